@@ -1,0 +1,13 @@
+"""pursuit: active efficient coding of smooth pursuit (Teulière et al. 2015).
+
+A pan-tilt camera-eye learns to pursue a moving textured plane with no
+calibration: two sparse coders (coarse and fine) encode pairs of successive
+frames, and a natural actor-critic turns their pooled codes into eye-velocity
+changes, rewarded only by how well the next frames are encoded.
+"""
+
+from .config import Config, ConfigError
+from .controller import Controller
+
+__all__ = ["Config", "ConfigError", "Controller"]
+__version__ = "0.1.0"

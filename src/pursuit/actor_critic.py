@@ -1,0 +1,90 @@
+"""Natural actor-critic with one softmax policy per eye axis (paper §2.3, design.md §4).
+
+Bhatnagar et al. 2009, Algorithm 3, as the lab's reference code applies it.
+With features ``x`` before the action, ``x'`` after it and reward ``r``::
+
+    J     <- (1 - xi_J) J + xi_J r                 # average reward
+    delta  = r - J + gamma v.x' - v.x              # TD error, critic V = v.x (eq. 6)
+    v     <- v + alpha_v delta x                   # critic
+    psi    = ((onehot(a) - pi) / T) outer x        # compatible features, per axis
+    w     <- w + alpha_n (delta psi - psi (psi.w)) # natural gradient, per axis
+    W     <- W (1 - alpha_p lambda) + alpha_p w    # actor, per axis
+
+The policy of each axis is ``pi = softmax(W x / T)`` (eqs. 7-8); at test time
+the greedy action ``argmax W x`` is taken.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import ActorCriticConfig
+
+
+def softmax(z: np.ndarray) -> np.ndarray:
+    e = np.exp(z - z.max())
+    return e / e.sum()
+
+
+class SoftmaxPolicy:
+    """One axis: actor weights ``W`` (``(A, n_features)``) and natural-gradient estimate ``w``."""
+
+    def __init__(self, actions, n_features: int, cfg: ActorCriticConfig, rng: np.random.Generator):
+        self.actions = np.asarray(actions, float)       # deg/s velocity changes
+        self.T = cfg.temperature
+        self.W = rng.uniform(-cfg.actor_init, cfg.actor_init, (len(self.actions), n_features))
+        self.w = np.zeros_like(self.W)
+
+    def probabilities(self, x: np.ndarray) -> np.ndarray:
+        """Eq. (8)."""
+        return softmax(self.W @ x / self.T)
+
+    def greedy(self, x: np.ndarray) -> int:
+        """``argmax_a z_a`` (eq. 7): the test-time action."""
+        return int(np.argmax(self.W @ x))
+
+    def update(self, x: np.ndarray, a: int, pi: np.ndarray, delta: float, cfg: ActorCriticConfig) -> None:
+        psi = np.outer(-pi / self.T, x)
+        psi[a] += x / self.T
+        self.w += cfg.alpha_n * (delta * psi - psi * float(np.vdot(psi, self.w)))
+        self.W *= 1.0 - cfg.alpha_p * cfg.weight_decay
+        self.W += cfg.alpha_p * self.w
+
+
+class NaturalActorCritic:
+    """Shared linear critic, one :class:`SoftmaxPolicy` per axis (pan, tilt)."""
+
+    def __init__(self, n_features: int, cfg: ActorCriticConfig, rng: np.random.Generator):
+        self.cfg = cfg
+        self.v = rng.uniform(-cfg.critic_init, cfg.critic_init, n_features)   # critic weights
+        self.J = 0.0                                                           # average reward
+        self.policies = [SoftmaxPolicy(cfg.pan_actions, n_features, cfg, rng),
+                         SoftmaxPolicy(cfg.tilt_actions, n_features, cfg, rng)]
+
+    def value(self, x: np.ndarray) -> float:
+        """Eq. (6)."""
+        return float(self.v @ x)
+
+    def update(self, x: np.ndarray, actions, probs, r: float, x_next: np.ndarray) -> float:
+        """One step of Algorithm 3 on the transition ``(x, a, r, x')``; returns the TD error."""
+        c = self.cfg
+        self.J = (1.0 - c.xi_J) * self.J + c.xi_J * r
+        delta = r - self.J + c.gamma * self.value(x_next) - self.value(x)
+        self.v += c.alpha_v * delta * x
+        for policy, a, pi in zip(self.policies, actions, probs):
+            policy.update(x, a, pi, delta, c)
+        return delta
+
+    def state_dict(self) -> dict:
+        s = {"v": self.v.copy(), "J": self.J}
+        for name, p in zip(("pan", "tilt"), self.policies):
+            s[f"W_{name}"] = p.W.copy()
+            s[f"w_{name}"] = p.w.copy()
+        return s
+
+    def load_state_dict(self, s: dict) -> None:
+        self.v = np.array(s["v"], float)
+        self.J = float(s["J"])
+        for name, p in zip(("pan", "tilt"), self.policies):
+            p.W = np.array(s[f"W_{name}"], float)
+            p.w = np.array(s[f"w_{name}"], float)

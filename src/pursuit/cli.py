@@ -1,0 +1,126 @@
+"""Command line: ``pursuit train`` and ``pursuit test``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .checkpoint import CheckpointError
+from .config import Config, ConfigError
+from .textures import TextureError
+
+TRAIN_HELP = """\
+Train the model online on the bundled training textures (or your own folder).
+
+The defaults are the paper's setup: 1,000,000 iterations of 100 ms, the object
+velocity redrawn every 20 iterations and reversed every 10, a new texture every
+200. The run directory receives config.toml, metrics.csv (MAE over the last
+1000 measurements, reward, reconstruction errors), initial.npz, checkpoint.npz
+(every training.checkpoint_every iterations) and model.npz at the end.
+Running the same command on a directory that holds a checkpoint resumes it.
+
+examples:
+  pursuit train --out runs/paper                       # the paper's 1M iterations
+  pursuit train --iterations 20000 --out runs/short    # a quick look
+  pursuit train --config my.toml --set actor_critic.temperature=0.5 --out runs/t05
+"""
+
+TEST_HELP = """\
+Test a trained run with the paper's protocol (§3.2): frozen bases and weights,
+greedy actions, held-out textures, 200 sequences of 20 iterations (new texture
+and velocity each, reversed at iteration 10), the velocity error measured just
+before each velocity change. Reports MAE and SD per axis for the initial model
+(before training) and the trained one.
+
+examples:
+  pursuit test runs/paper
+  pursuit test runs/paper --sequences 50 --json
+"""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="pursuit", description="Active efficient coding of smooth pursuit "
+                                "(Teulière et al. 2015): train and test the model.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    t = sub.add_parser("train", help="train (or resume) a model", description=TRAIN_HELP,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    t.add_argument("--config", type=Path, help="TOML file of parameters (see README for every key)")
+    t.add_argument("--iterations", type=int, help="training iterations (default 1,000,000)")
+    t.add_argument("--seed", type=int, help="random seed (default 0)")
+    t.add_argument("--out", type=Path, default=Path("runs/default"), help="run directory (default runs/default)")
+    t.add_argument("--textures", help="'train' (default), 'test' or a folder of your own images")
+    t.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override any parameter, e.g. --set coding.fine.eta=0.2 (repeatable)")
+    t.add_argument("--quiet", action="store_true", help="no progress line")
+
+    e = sub.add_parser("test", help="test a trained model", description=TEST_HELP,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    e.add_argument("run", type=Path, help="run directory (or a checkpoint file)")
+    e.add_argument("--sequences", type=int, default=200, help="test sequences (default 200)")
+    e.add_argument("--seed", type=int, default=0, help="seed of the test velocities and textures (default 0)")
+    e.add_argument("--textures", default="test", help="'test' (default, held out), 'train' or a folder")
+    e.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    return p
+
+
+def _train(args) -> int:
+    from .training import train
+
+    cfg = Config.from_toml(args.config) if args.config else Config()
+    sets = list(args.overrides)
+    if args.iterations is not None:
+        sets.append(f"training.iterations={args.iterations}")
+    if args.seed is not None:
+        sets.append(f"training.seed={args.seed}")
+    if args.textures is not None:
+        sets.append(f"world.textures={json.dumps(str(args.textures))}")
+    cfg = cfg.override(sets)
+    res = train(cfg, args.out, progress=not args.quiet)
+    print(f"{res.iterations:,} iterations in {res.seconds:.0f} s; training MAE pan {res.mae_pan:.2f} "
+          f"tilt {res.mae_tilt:.2f} deg/s; run in {res.out}")
+    return 0
+
+
+def _test(args) -> int:
+    from .controller import Controller
+    from .evaluation import evaluate
+    from .textures import load_set
+
+    if args.sequences < 1:
+        raise ConfigError(f"--sequences = {args.sequences} must be >= 1")
+    textures = load_set(args.textures)
+    trained = Controller.load(args.run)
+    res = {"trained": evaluate(trained, args.sequences, args.seed, textures).summary()}
+    initial_path = (args.run / "initial.npz") if args.run.is_dir() else None
+    if initial_path is not None and initial_path.exists():
+        res["initial"] = evaluate(Controller.load(initial_path), args.sequences, args.seed, textures).summary()
+    if args.json:
+        out = dict(res["trained"])
+        if "initial" in res:
+            out["initial"] = res["initial"]
+        print(json.dumps(out))
+    else:
+        print(f"test of {args.run}: {args.sequences} sequences, seed {args.seed}, textures {args.textures}")
+        print(f"{'model':<10}{'MAE pan':>10}{'SD pan':>10}{'MAE tilt':>10}{'SD tilt':>10}   (deg/s)")
+        for name in ("initial", "trained"):
+            if name in res:
+                r = res[name]
+                print(f"{name:<10}{r['mae_pan']:>10.2f}{r['sd_pan']:>10.2f}{r['mae_tilt']:>10.2f}{r['sd_tilt']:>10.2f}")
+        print(f"{'paper':<10}{2.6:>10.2f}{2.4:>10.2f}{2.2:>10.2f}{1.7:>10.2f}   (after 1M iterations)")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {"train": _train, "test": _test}[args.command](args)
+    except (ConfigError, TextureError, CheckpointError) as exc:
+        print(f"pursuit {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,349 @@
+"""Every parameter of the model, in one dataclass tree.
+
+Defaults are the paper's setup (Teulière et al. 2015, §2-3) completed by
+``design.md``. A configuration is read from TOML (``Config.from_toml``), can be
+overridden with dotted ``section.key=value`` pairs, and is validated as a whole
+(``Config.validate``): an unknown key, a wrong type or an out-of-range value
+raises :class:`ConfigError` with a one-line message that names the key.
+
+Each field carries its help text and its allowed range in ``metadata``; the
+README's parameter table and ``pursuit train --help`` are generated from them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration value that cannot be used (the message names it)."""
+
+
+def _f(default: Any, doc: str, lo: float | None = None, hi: float | None = None,
+       lo_open: bool = False, choices: tuple | None = None):
+    """A config field with its help text and allowed range."""
+    meta = {"doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices}
+    if isinstance(default, (list, tuple)):
+        return field(default_factory=lambda: tuple(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass
+class CameraConfig:
+    """Pinhole camera-eye (design.md §1)."""
+
+    width: int = _f(320, "image width in pixels", 16, 4096)
+    height: int = _f(240, "image height in pixels", 16, 4096)
+    focal_px: float = _f(257.0, "focal length in pixels (1 deg ~ 4.49 px at the centre)", 1.0, 1e5)
+
+
+@dataclass
+class EyeConfig:
+    """Eye velocity limits and position resets (paper §3.1)."""
+
+    max_pan_velocity: float = _f(30.0, "pan velocity limit, deg/s (commands are clipped)", 0.0, 1000.0, True)
+    max_tilt_velocity: float = _f(20.0, "tilt velocity limit, deg/s", 0.0, 1000.0, True)
+    pan_reset: float = _f(25.0, "|pan| in deg at which the eye is put back to 0", 0.0, 80.0, True)
+    tilt_reset: float = _f(15.0, "|tilt| in deg at which the eye is put back to 0", 0.0, 80.0, True)
+
+
+@dataclass
+class WorldConfig:
+    """The textured plane and its motion schedule (paper §3.1, design.md §2)."""
+
+    dt: float = _f(0.1, "seconds per iteration", 0.0, 10.0, True)
+    plane_distance: float = _f(1.0, "distance of the fronto-parallel plane, m", 0.0, 100.0, True)
+    plane_width: float = _f(2.0, "plane width in m (height follows the texture's aspect ratio)", 0.0, 100.0, True)
+    background: float = _f(0.5, "grey level where a ray misses the plane", 0.0, 1.0)
+    max_pan_speed: float = _f(25.0, "object velocity v_H is drawn uniformly in +-this, deg/s", 0.0, 1000.0)
+    max_tilt_speed: float = _f(15.0, "object velocity v_V is drawn uniformly in +-this, deg/s", 0.0, 1000.0)
+    velocity_interval: int = _f(20, "iterations between new object velocities", 1, 10**9)
+    reversal_interval: int = _f(10, "iterations between reversals of the object velocity", 1, 10**9)
+    texture_interval: int = _f(200, "iterations between new textures", 1, 10**9)
+    textures: str = _f("train", "'train', 'test' (the bundled split) or a folder of images")
+    rotation: float = _f(0.0, "rotation of the input images in deg (perturbation of paper §3.2.3)", -360.0, 360.0)
+
+
+@dataclass
+class ScaleConfig:
+    """One sparse coder: its foveal window and dictionary (paper §2.2)."""
+
+    window: int = _f(72, "side of the central window in pixels", 8, 4096)
+    pyramid_levels: int = _f(0, "Gaussian pyramid reductions (each halves the window)", 0, 6)
+    patch: int = _f(8, "patch side in pixels", 2, 64)
+    stride: int = _f(8, "patch stride in (reduced) pixels", 1, 64)
+    n_bases: int = _f(288, "dictionary size N", 1, 100000)
+    n_coefficients: int = _f(10, "non-zero coefficients per patch (matching pursuit steps)", 1, 1000)
+    eta: float = _f(0.5, "learning rate of the bases (design.md §3)", 0.0, 100.0)
+
+    @property
+    def reduced(self) -> int:
+        """Side of the window after the pyramid."""
+        return self.window >> self.pyramid_levels
+
+    @property
+    def grid(self) -> int:
+        """Patches per side."""
+        return (self.reduced - self.patch) // self.stride + 1
+
+    @property
+    def n_patches(self) -> int:
+        return self.grid**2
+
+    @property
+    def dim(self) -> int:
+        """Length of a spatio-temporal patch, eq. (1)."""
+        return 2 * self.patch**2
+
+
+def _coarse() -> ScaleConfig:
+    return ScaleConfig(window=96, pyramid_levels=2, patch=8, stride=2)
+
+
+def _fine() -> ScaleConfig:
+    return ScaleConfig(window=72, pyramid_levels=0, patch=8, stride=8)
+
+
+@dataclass
+class CodingConfig:
+    """The two sparse coders. ``scales`` selects which take part (Fig. 8)."""
+
+    coarse: ScaleConfig = field(default_factory=_coarse)
+    fine: ScaleConfig = field(default_factory=_fine)
+    scales: str = _f("coarse+fine", "scales used", choices=("coarse+fine", "coarse", "fine"))
+    gram_refresh: int = _f(1000, "iterations between exact recomputations of the Gram matrix", 1, 10**9)
+
+    @property
+    def active(self) -> tuple[str, ...]:
+        return tuple(self.scales.split("+"))
+
+
+@dataclass
+class ActorCriticConfig:
+    """Natural actor-critic (Bhatnagar et al. 2009, Alg. 3; design.md §4)."""
+
+    gamma: float = _f(0.3, "discount factor of eq. (5)", 0.0, 1.0)
+    xi_J: float = _f(0.01, "rate of the average-reward estimate J", 0.0, 1.0)
+    alpha_v: float = _f(0.4, "critic learning rate", 0.0, 100.0)
+    alpha_n: float = _f(0.4, "natural-gradient learning rate", 0.0, 100.0)
+    alpha_p: float = _f(0.4, "actor (policy) learning rate", 0.0, 100.0)
+    weight_decay: float = _f(0.01, "actor weight decay lambda", 0.0, 1.0)
+    temperature: float = _f(1.0, "softmax temperature T of eq. (8)", 0.0, 1e6, True)
+    pan_actions: tuple = _f((-32.0, -16.0, -8.0, -4.0, 0.0, 4.0, 8.0, 16.0, 32.0), "pan velocity changes, deg/s")
+    tilt_actions: tuple = _f((-24.0, -16.0, -8.0, -4.0, 0.0, 4.0, 8.0, 16.0, 24.0), "tilt velocity changes, deg/s")
+    actor_init: float = _f(0.4, "actor weights start uniform in +-this", 0.0, 100.0)
+    critic_init: float = _f(0.05, "critic weights start uniform in +-this", 0.0, 100.0)
+    feature_norm: str = _f("zscore", "feature scaling before the actor-critic", choices=("zscore", "none"))
+    feature_norm_rate: float = _f(1e-3, "rate of the running mean and variance of the features", 0.0, 1.0, True)
+
+
+@dataclass
+class TrainingConfig:
+    """The online training loop and what it records."""
+
+    iterations: int = _f(1_000_000, "training iterations (the paper: 1M)", 0, 10**10)
+    seed: int = _f(0, "seed of every random draw of the run", 0, 2**63 - 1)
+    checkpoint_every: int = _f(50_000, "iterations between checkpoints", 1, 10**10)
+    metrics_every: int = _f(1000, "iterations between rows of metrics.csv", 1, 10**9)
+    mae_window: int = _f(1000, "measurements per MAE window (paper: 1000)", 1, 10**9)
+
+
+@dataclass
+class Config:
+    """The whole model. ``Config()`` is the paper's setup."""
+
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    eye: EyeConfig = field(default_factory=EyeConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
+    coding: CodingConfig = field(default_factory=CodingConfig)
+    actor_critic: ActorCriticConfig = field(default_factory=ActorCriticConfig)
+    training: TrainingConfig = field(default_factory=TrainingConfig)
+
+    # ------------------------------------------------------------------ I/O
+    @classmethod
+    def from_dict(cls, data: dict) -> "Config":
+        cfg = _build(cls, data, "")
+        cfg.validate()
+        return cfg
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "Config":
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"config file {path} does not exist") from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
+        return cls.from_dict(data)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def to_toml(self) -> str:
+        return _to_toml(self.to_dict())
+
+    def override(self, assignments: list[str]) -> "Config":
+        """Return a copy with ``section.key=value`` assignments applied (TOML values)."""
+        data = self.to_dict()
+        for item in assignments:
+            key, sep, raw = item.partition("=")
+            if not sep:
+                raise ConfigError(f"override {item!r} is not of the form section.key=value")
+            try:
+                value = tomllib.loads(f"v = {raw}")["v"]
+            except tomllib.TOMLDecodeError:
+                value = raw  # a bare word is a string
+            node = data
+            parts = key.strip().split(".")
+            for p in parts[:-1]:
+                if not isinstance(node.get(p), dict):
+                    raise ConfigError(f"unknown config key {key.strip()!r}")
+                node = node[p]
+            if parts[-1] not in node:
+                raise ConfigError(f"unknown config key {key.strip()!r}")
+            node[parts[-1]] = value
+        return Config.from_dict(data)
+
+    # ----------------------------------------------------------- validation
+    def validate(self) -> None:
+        """Check ranges and the consistency of values; raise ConfigError naming the key."""
+        _check_ranges(self, "")
+        for name in ("coarse", "fine"):
+            s: ScaleConfig = getattr(self.coding, name)
+            key = f"coding.{name}"
+            if s.window > min(self.camera.width, self.camera.height):
+                raise ConfigError(f"{key}.window = {s.window} is larger than the "
+                                  f"{self.camera.width}x{self.camera.height} image")
+            if s.window % (1 << s.pyramid_levels):
+                raise ConfigError(f"{key}.window = {s.window} is not divisible by 2**pyramid_levels")
+            if s.patch > s.reduced:
+                raise ConfigError(f"{key}.patch = {s.patch} is larger than the reduced window {s.reduced}")
+            if (s.reduced - s.patch) % s.stride:
+                raise ConfigError(f"{key}.stride = {s.stride} does not tile the {s.reduced}px window "
+                                  f"with {s.patch}px patches")
+            if s.n_coefficients > s.dim:
+                raise ConfigError(f"{key}.n_coefficients = {s.n_coefficients} exceeds the patch dimension {s.dim}")
+        ac = self.actor_critic
+        for key in ("pan_actions", "tilt_actions"):
+            acts = getattr(ac, key)
+            if len(acts) < 2 or not all(isinstance(a, (int, float)) and math.isfinite(a) for a in acts):
+                raise ConfigError(f"actor_critic.{key} must be a list of at least 2 finite numbers")
+        if self.world.textures not in ("train", "test") and not Path(self.world.textures).is_dir():
+            raise ConfigError(f"world.textures = {self.world.textures!r} is neither 'train', 'test' nor a folder")
+
+    @property
+    def max_window(self) -> int:
+        """Side of the central region that training must render."""
+        return max(getattr(self.coding, s).window for s in self.coding.active)
+
+
+# ---------------------------------------------------------------- helpers
+def _build(cls, data: Any, prefix: str):
+    if not isinstance(data, dict):
+        raise ConfigError(f"config section {prefix.rstrip('.') or '<root>'} must be a table")
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in data.items():
+        if key not in known:
+            raise ConfigError(f"unknown config key {prefix + key!r}")
+        f = known[key]
+        default = cls().__getattribute__(key)
+        if dataclasses.is_dataclass(default):
+            kwargs[key] = _build(type(default), value, prefix + key + ".")
+        else:
+            kwargs[key] = _coerce(value, default, prefix + key)
+    return cls(**kwargs)
+
+
+def _coerce(value: Any, default: Any, key: str):
+    """Check a value's type against its default's type."""
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        value = float(value) if ok else value
+    elif isinstance(default, str):
+        ok = isinstance(value, str)
+    elif isinstance(default, tuple):
+        ok = isinstance(value, (list, tuple)) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        value = tuple(float(v) for v in value) if ok else value
+    else:  # pragma: no cover
+        ok = True
+    if not ok:
+        raise ConfigError(f"config key {key!r} must be of type {type(default).__name__}, "
+                          f"got {value!r}")
+    return value
+
+
+def _check_ranges(obj, prefix: str) -> None:
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        key = prefix + f.name
+        if dataclasses.is_dataclass(value):
+            _check_ranges(value, key + ".")
+            continue
+        m = f.metadata
+        if m.get("choices") and value not in m["choices"]:
+            raise ConfigError(f"{key} = {value!r} is not one of {', '.join(map(repr, m['choices']))}")
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if not math.isfinite(value):
+                raise ConfigError(f"{key} = {value} is not finite")
+            lo, hi = m.get("lo"), m.get("hi")
+            if lo is not None and (value < lo or (m.get("lo_open") and value == lo)):
+                raise ConfigError(f"{key} = {value} is out of range (must be "
+                                  f"{'>' if m.get('lo_open') else '>='} {lo})")
+            if hi is not None and value > hi:
+                raise ConfigError(f"{key} = {value} is out of range (must be <= {hi})")
+
+
+def _to_toml(data: dict, prefix: str = "") -> str:
+    lines, tables = [], []
+    for key, value in data.items():
+        if isinstance(value, dict):
+            tables.append((key, value))
+        else:
+            lines.append(f"{key} = {_toml_value(value)}")
+    out = []
+    if lines:
+        if prefix:
+            out.append(f"[{prefix}]")
+        out.extend(lines)
+        out.append("")
+    for key, value in tables:
+        out.append(_to_toml(value, f"{prefix}.{key}" if prefix else key))
+    return "\n".join(out)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def describe() -> list[tuple[str, str, str]]:
+    """(key, default, help) for every leaf parameter, for docs and --help."""
+    rows = []
+
+    def walk(obj, prefix):
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if dataclasses.is_dataclass(value):
+                walk(value, prefix + f.name + ".")
+            else:
+                rows.append((prefix + f.name, _toml_value(value), f.metadata.get("doc", "")))
+
+    walk(Config(), "")
+    return rows

@@ -1,0 +1,87 @@
+"""The Controller API: how a robot, a video or another simulator drives a trained model (design.md §6).
+
+::
+
+    from pursuit import Controller
+    ctrl = Controller.load(path)       # a run directory or a checkpoint file
+    ctrl.reset()                       # forget the previous frame and velocities
+    v_pan, v_tilt = ctrl.step(frame)   # frame: full 240x320 greyscale camera image
+
+``step`` returns the velocity command (deg/s, within the eye's limits) that the
+eye should hold between the next frame and the one after (eq. 9, Fig. 4). It is
+greedy and deterministic and learns nothing. After ``reset`` the controller
+assumes the eye is at rest.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from . import checkpoint
+from .agent import Agent
+from .config import Config
+from .retina import central
+
+MODEL_FILES = ("model.npz", "checkpoint.npz")
+
+
+def resolve(path: str | Path) -> Path:
+    """The checkpoint file behind a run directory (final model first) or a file path."""
+    path = Path(path)
+    if path.is_dir():
+        for name in MODEL_FILES:
+            if (path / name).is_file():
+                return path / name
+        raise checkpoint.CheckpointError(f"{path} is not a pursuit run directory "
+                                         f"(it holds neither {' nor '.join(MODEL_FILES)})")
+    return path
+
+
+class Controller:
+    """A frozen, greedy model that maps camera frames to eye velocity commands."""
+
+    def __init__(self, agent: Agent):
+        self.agent = agent
+        cam = agent.cfg.camera
+        self.shape = (cam.height, cam.width)
+        self.reset()
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Controller":
+        state = checkpoint.load(resolve(path))
+        cfg = Config.from_dict(state["config"])
+        agent = Agent(cfg, 0)
+        agent.load_state_dict(state["agent"])
+        return cls(agent)
+
+    @property
+    def config(self) -> Config:
+        return self.agent.cfg
+
+    def reset(self) -> None:
+        """Forget the previous frame and the velocity history (the eye is taken to be at rest)."""
+        self.agent.reset()
+
+    def step(self, frame) -> tuple[float, float]:
+        """The command ``(v_pan, v_tilt)`` in deg/s for the frame after this one."""
+        img = self._check(frame)
+        v, _ = self.agent.step(central(img, self.agent.window), learn=False)
+        return float(v[0]), float(v[1])
+
+    def _check(self, frame) -> np.ndarray:
+        if not isinstance(frame, np.ndarray):
+            raise ValueError(f"frame must be a numpy array, got {type(frame).__name__}")
+        if frame.shape != self.shape:
+            raise ValueError(f"frame has shape {frame.shape}, expected {self.shape} (rows, cols) greyscale")
+        if frame.dtype == np.uint8:
+            return frame.astype(np.float32) / 255.0
+        if frame.dtype not in (np.float32, np.float64):
+            raise ValueError(f"frame has dtype {frame.dtype}, expected uint8 or float32/float64 in [0, 1]")
+        if not np.all(np.isfinite(frame)):
+            raise ValueError("frame contains NaN or infinite values")
+        lo, hi = float(frame.min()), float(frame.max())
+        if lo < -1e-6 or hi > 1 + 1e-6:
+            raise ValueError(f"float frame values span [{lo:.3g}, {hi:.3g}], expected [0, 1]")
+        return frame.astype(np.float32, copy=False)

@@ -1,0 +1,71 @@
+"""The test protocol of paper §3.2 (design.md §5), run through the Controller API.
+
+Bases and weights frozen, greedy policy, held-out textures. 200 sequences;
+each draws a new texture and object velocity, lasts 20 iterations and reverses
+the velocity at iteration 10. The error ``|v_eye - v_obj|`` per axis is measured
+at the last iteration before each velocity change (iterations 10 and 20 of a
+sequence): 400 measurements. The eye carries its state from one sequence to the
+next, as in training; it starts at rest, looking straight ahead.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import Config
+from .controller import Controller
+from .textures import load_set
+from .world import World
+
+SEQUENCE = 20  # iterations per test sequence
+
+
+@dataclass
+class TestResult:
+    """Velocity errors of a test (deg/s), ``(n_measurements, 2)`` as (pan, tilt)."""
+
+    errors: np.ndarray
+    sequences: int
+    seed: int
+
+    @property
+    def mae(self) -> np.ndarray:
+        return np.mean(np.abs(self.errors), axis=0)
+
+    @property
+    def sd(self) -> np.ndarray:
+        return np.std(np.abs(self.errors), axis=0)
+
+    def summary(self) -> dict:
+        return {"mae_pan": float(self.mae[0]), "mae_tilt": float(self.mae[1]),
+                "sd_pan": float(self.sd[0]), "sd_tilt": float(self.sd[1]),
+                "measurements": int(len(self.errors)), "sequences": self.sequences, "seed": self.seed}
+
+
+def test_world(cfg: Config, textures: list[np.ndarray], seed: int) -> World:
+    """A world on the test schedule: a new texture and velocity every sequence."""
+    w = dataclasses.replace(cfg.world, texture_interval=SEQUENCE, velocity_interval=SEQUENCE,
+                            reversal_interval=SEQUENCE // 2)
+    return World(dataclasses.replace(cfg, world=w), textures, np.random.default_rng(seed))
+
+
+def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
+             textures: list[np.ndarray] | None = None, speed: float | None = None) -> TestResult:
+    """Run the test protocol; ``speed`` fixes |v_obj| (deg/s, along a random direction) for Fig. 7."""
+    cfg = controller.config
+    world = test_world(cfg, textures if textures is not None else load_set("test"), seed)
+    direction_rng = np.random.default_rng([seed, 1])
+    controller.reset()
+    errors = []
+    for _ in range(sequences * SEQUENCE):
+        if speed is not None and world.k % SEQUENCE == 0:
+            angle = direction_rng.uniform(0, 2 * np.pi)
+            world.obj_velocity = speed * np.array([np.cos(angle), np.sin(angle)])
+        v = controller.step(world.frame())
+        if world.measuring:
+            errors.append(world.error.copy())
+        world.advance(v)
+    return TestResult(np.array(errors), sequences, seed)

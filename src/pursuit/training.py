@@ -1,0 +1,250 @@
+"""The online training loop (paper §3.1): world -> retina -> coders -> agent -> world.
+
+Everything is updated at every iteration. A run directory holds::
+
+    config.toml      the resolved configuration
+    metrics.csv      one row every ``training.metrics_every`` iterations
+    initial.npz      the model before training (for the "initial model" test)
+    checkpoint.npz   the latest full training state (resume point)
+    model.npz        the final model
+
+``train(cfg, out)`` on a directory that already holds ``checkpoint.npz`` resumes
+it; the resumed run equals the uninterrupted one, bit for bit, for the same
+configuration and seed (every generator state is in the checkpoint).
+
+Metrics (paper §3.2): the absolute velocity error ``|v_eye - v_obj|`` per axis is
+measured at the last iteration before each object velocity change; ``mae_pan``
+and ``mae_tilt`` are the mean over the last ``mae_window`` (1000) measurements.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import signal
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from . import checkpoint
+from .agent import Agent
+from .config import Config, ConfigError
+from .textures import load_set
+from .world import World
+
+METRICS = ("iteration", "mae_pan", "mae_tilt", "reward", "error_coarse", "error_fine", "it_per_s")
+
+
+def seeds(seed: int) -> tuple[np.random.Generator, np.random.SeedSequence]:
+    """The run's generators, derived from one seed in a fixed order: (world, agent)."""
+    world_seq, agent_seq = np.random.SeedSequence(seed).spawn(2)
+    return np.random.default_rng(world_seq), agent_seq
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` did."""
+
+    out: Path
+    iterations: int
+    seconds: float
+    mae_pan: float
+    mae_tilt: float
+    resumed_from: int
+
+
+class Progress:
+    """A one-line progress report on stderr: it/s, ETA and the current MAE."""
+
+    def __init__(self, total: int, start: int, stream=None, every: float = 0.5):
+        self.total, self.start = total, start
+        self.stream = stream or sys.stderr
+        self.tty = getattr(self.stream, "isatty", lambda: False)()
+        self.every = every if self.tty else 30.0
+        self.t0 = self.last = time.perf_counter()
+
+    def rate(self, k: int) -> float:
+        dt = time.perf_counter() - self.t0
+        return (k - self.start) / dt if dt > 0 else 0.0
+
+    def __call__(self, k: int, mae: tuple[float, float], force: bool = False) -> None:
+        now = time.perf_counter()
+        if not force and now - self.last < self.every:
+            return
+        self.last = now
+        rate = self.rate(k)
+        eta = (self.total - k) / rate if rate > 0 else math.inf
+        eta_s = "?" if not math.isfinite(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
+        line = (f"iter {k:>9,}/{self.total:,} {100 * k / max(self.total, 1):5.1f}% | "
+                f"{rate:7.0f} it/s | ETA {eta_s} | MAE pan {mae[0]:5.2f} tilt {mae[1]:5.2f} deg/s")
+        self.stream.write(("\r" + line) if self.tty else line + "\n")
+        if force and self.tty:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+class Trainer:
+    """The training state of one run: world, agent, metric windows."""
+
+    def __init__(self, cfg: Config, textures: list[np.ndarray] | None = None):
+        self.cfg = cfg
+        world_rng, agent_seed = seeds(cfg.training.seed)
+        self.world = World(cfg, textures if textures is not None else load_set(cfg.world.textures), world_rng)
+        self.agent = Agent(cfg, agent_seed)
+        w = cfg.training.mae_window
+        self.errors = (deque(maxlen=w), deque(maxlen=w))   # |v_eye - v_obj| per axis
+        self._reset_interval()
+
+    def _reset_interval(self) -> None:
+        self.acc = {"reward": 0.0, "coarse": 0.0, "fine": 0.0, "n": 0}
+
+    @property
+    def iteration(self) -> int:
+        return self.world.k
+
+    def mae(self) -> tuple[float, float]:
+        return tuple(float(np.mean(e)) if e else math.nan for e in self.errors)
+
+    def step(self) -> None:
+        """One training iteration."""
+        world = self.world
+        cmd, info = self.agent.step(world.window(self.agent.window), learn=True)
+        if world.measuring:
+            err = np.abs(world.error)
+            self.errors[0].append(float(err[0]))
+            self.errors[1].append(float(err[1]))
+        if info.reward is not None:
+            a = self.acc
+            a["reward"] += info.reward
+            a["coarse"] += info.errors.get("coarse", 0.0)
+            a["fine"] += info.errors.get("fine", 0.0)
+            a["n"] += 1
+        world.advance(cmd)
+
+    def metrics_row(self, rate: float) -> dict:
+        a, n = self.acc, max(self.acc["n"], 1)
+        mae = self.mae()
+        row = {"iteration": self.iteration, "mae_pan": mae[0], "mae_tilt": mae[1],
+               "reward": a["reward"] / n, "error_coarse": a["coarse"] / n,
+               "error_fine": a["fine"] / n, "it_per_s": rate}
+        self._reset_interval()
+        return row
+
+    # ------------------------------------------------------------ checkpoint
+    def state_dict(self) -> dict:
+        return {"iteration": self.iteration, "config": self.cfg.to_dict(),
+                "world": self.world.state_dict(), "agent": self.agent.state_dict(),
+                "errors": [np.array(e) for e in self.errors], "acc": dict(self.acc)}
+
+    def load_state_dict(self, s: dict) -> None:
+        self.world.load_state_dict(s["world"])
+        self.agent.load_state_dict(s["agent"])
+        w = self.cfg.training.mae_window
+        self.errors = tuple(deque((float(x) for x in e), maxlen=w) for e in s["errors"])
+        self.acc = dict(s["acc"])
+
+
+def _read_metrics(path: Path, upto: int) -> list[dict]:
+    if not path.exists():
+        return []
+    with open(path, newline="") as f:
+        return [r for r in csv.DictReader(f) if int(r["iteration"]) <= upto]
+
+
+def _write_metrics(path: Path, rows: list[dict]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=METRICS)
+        w.writeheader()
+        w.writerows(rows)
+    tmp.replace(path)
+
+
+def _same_model(saved: dict, cfg: Config) -> bool:
+    """A checkpoint may be resumed under a config that differs only in run length or logging."""
+    a, b = dict(saved), cfg.to_dict()
+    a_tr, b_tr = dict(a.pop("training")), dict(b.pop("training"))
+    a_tr.pop("iterations"), b_tr.pop("iterations")
+    a_tr.pop("checkpoint_every", None), b_tr.pop("checkpoint_every", None)
+    return a == b and a_tr == b_tr
+
+
+def train(cfg: Config, out: str | Path, progress: bool = True,
+          textures: list[np.ndarray] | None = None) -> TrainResult:
+    """Train (or resume) the run in ``out`` up to ``cfg.training.iterations`` iterations.
+
+    BLAS runs single-threaded: the matrices are small, and a second BLAS thread
+    spinning between calls halves the speed of the compiled kernels on 2 cores.
+    """
+    with threadpool_limits(1):
+        return _train(cfg, out, progress, textures)
+
+
+def _train(cfg, out, progress, textures) -> TrainResult:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    trainer = Trainer(cfg, textures)
+    ckpt_path, metrics_path = out / "checkpoint.npz", out / "metrics.csv"
+    resumed_from = 0
+    if ckpt_path.exists():
+        state = checkpoint.load(ckpt_path)
+        if not _same_model(state["config"], cfg):
+            raise ConfigError(f"{out} holds a run with another configuration; "
+                              f"use another --out or the same config (see {out / 'config.toml'})")
+        trainer.load_state_dict(state)
+        resumed_from = trainer.iteration
+    else:
+        checkpoint.save(out / "initial.npz", trainer.state_dict())
+    (out / "config.toml").write_text(cfg.to_toml())
+    rows = _read_metrics(metrics_path, resumed_from)
+
+    total, tr = cfg.training.iterations, cfg.training
+    bar = Progress(total, resumed_from) if progress else None
+    interrupted = False
+
+    def on_signal(signum, frame):  # finish the iteration, save, stop
+        nonlocal interrupted
+        interrupted = True
+
+    old = signal.signal(signal.SIGTERM, on_signal) if _main_thread() else None
+    t0 = time.perf_counter()
+    t_row, k_row = t0, trainer.iteration
+    try:
+        while trainer.iteration < total and not interrupted:
+            trainer.step()
+            k = trainer.iteration
+            if k % tr.metrics_every == 0:
+                now = time.perf_counter()
+                rows.append(trainer.metrics_row((k - k_row) / max(now - t_row, 1e-9)))
+                t_row, k_row = now, k
+                _write_metrics(metrics_path, rows)
+            if k % tr.checkpoint_every == 0:
+                checkpoint.save(ckpt_path, trainer.state_dict())
+            if bar:
+                bar(k, trainer.mae())
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
+    checkpoint.save(ckpt_path, trainer.state_dict())
+    if not interrupted:
+        checkpoint.save(out / "model.npz", trainer.state_dict())
+    if bar:
+        bar(trainer.iteration, trainer.mae(), force=True)
+    mae = trainer.mae()
+    if interrupted:
+        print(f"interrupted at iteration {trainer.iteration:,}; run the same command to resume",
+              file=sys.stderr)
+    return TrainResult(out, trainer.iteration, time.perf_counter() - t0, mae[0], mae[1], resumed_from)
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()

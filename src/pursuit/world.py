@@ -1,0 +1,235 @@
+"""The simulated eye and the moving textured plane (paper §3.1, design.md §1-2).
+
+Geometry
+--------
+World frame: X right, Y up, Z along the primary gaze. The plane is
+fronto-parallel at ``Z = plane_distance``; its centre sits at angular position
+``theta = (theta_H, theta_V)``, i.e. at ``d * (tan theta_H, tan theta_V, 1)``.
+Camera frame: x right, y up, z along the line of sight. The camera-to-world
+rotation is ``R = R_tilt(phi) @ R_pan(psi)`` (tilt is the outer gimbal). A pixel
+at column ``c``, row ``r`` (row 0 at the top, pixel centres at ``c + 0.5``) has
+the ray ``((c + 0.5 - cx) / f, -(r + 0.5 - cy) / f, 1)`` in the camera frame.
+Positive pan turns the gaze right, positive tilt turns it up.
+
+Timeline (Fig. 4, eq. 9)
+------------------------
+``World`` is at frame ``k``: the eye holds ``v(k)`` (between frames ``k`` and
+``k+1``) and the object ``v_obj(k)``. ``advance(command)`` moves both over
+``dt``, resets an eye axis that reached its limit angle, makes ``command`` the
+eye velocity ``v(k+1)`` and applies the schedule for frame ``k+1``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .config import Config
+
+
+def rotation(pan_deg: float, tilt_deg: float) -> np.ndarray:
+    """Camera-to-world rotation ``R_tilt(phi) @ R_pan(psi)`` (design.md §1)."""
+    p, t = math.radians(pan_deg), math.radians(tilt_deg)
+    r_pan = np.array([[math.cos(p), 0.0, math.sin(p)], [0.0, 1.0, 0.0], [-math.sin(p), 0.0, math.cos(p)]])
+    r_tilt = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(t), math.sin(t)], [0.0, -math.sin(t), math.cos(t)]])
+    return r_tilt @ r_pan
+
+
+def gaze_angles(pan_deg: float, tilt_deg: float) -> tuple[float, float]:
+    """Angular position ``(theta_H, theta_V)`` of the point of the plane the eye looks at."""
+    p, t = math.radians(pan_deg), math.radians(tilt_deg)
+    return math.degrees(math.atan(math.tan(p) / math.cos(t))), tilt_deg
+
+
+@dataclass
+class View:
+    """Everything the renderer needs for one frame."""
+
+    R: np.ndarray          # (3, 3) camera-to-world rotation
+    centre: tuple          # plane centre (X0, Y0) in m
+    size: tuple            # plane (width, height) in m
+    distance: float        # plane distance in m
+    focal: float           # focal length, px
+    principal: tuple       # principal point (cx, cy), px
+    roll: float            # image rotation, deg (perturbation)
+    background: float
+
+
+def _params(view: View) -> np.ndarray:
+    c, s = math.cos(math.radians(view.roll)), math.sin(math.radians(view.roll))
+    return np.array([*view.R.ravel(), *view.centre, *view.size, view.distance, view.focal,
+                     *view.principal, c, s, view.background], dtype=np.float64)
+
+
+@numba.njit(cache=True)
+def _render_kernel(tex, p, row0, col0, out):
+    th, tw = tex.shape
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
+    x0, y0, pw, ph, dist, f, cx, cy, rc, rs, bg = p[9], p[10], p[11], p[12], p[13], p[14], p[15], p[16], p[17], p[18], p[19]
+    rows, cols = out.shape
+    for i in range(rows):
+        yi = -((row0 + i) + 0.5 - cy)
+        for j in range(cols):
+            xj = (col0 + j) + 0.5 - cx
+            x = (rc * xj - rs * yi) / f
+            y = (rs * xj + rc * yi) / f
+            dx = r00 * x + r01 * y + r02
+            dy = r10 * x + r11 * y + r12
+            dz = r20 * x + r21 * y + r22
+            if dz <= 1e-12:
+                out[i, j] = bg
+                continue
+            t = dist / dz
+            u = (t * dx - x0) / pw + 0.5
+            v = 0.5 - (t * dy - y0) / ph
+            if u < 0.0 or u >= 1.0 or v < 0.0 or v >= 1.0:
+                out[i, j] = bg
+                continue
+            tu = min(max(u * tw - 0.5, 0.0), tw - 1.0)
+            tv = min(max(v * th - 0.5, 0.0), th - 1.0)
+            iu = min(int(tu), tw - 2)
+            iv = min(int(tv), th - 2)
+            fu = tu - iu
+            fv = tv - iv
+            a = tex[iv, iu] * (1.0 - fu) + tex[iv, iu + 1] * fu
+            b = tex[iv + 1, iu] * (1.0 - fu) + tex[iv + 1, iu + 1] * fu
+            out[i, j] = a * (1.0 - fv) + b * fv
+
+
+def render(texture: np.ndarray, view: View, row0: int, col0: int, rows: int, cols: int,
+           out: np.ndarray | None = None) -> np.ndarray:
+    """Exact projective rendering of the pixels ``[row0:row0+rows, col0:col0+cols]``.
+
+    Returns a ``(rows, cols)`` float32 array; texture sampled bilinearly.
+    """
+    if out is None:
+        out = np.empty((rows, cols), np.float32)
+    _render_kernel(texture, _params(view), row0, col0, out)
+    return out
+
+
+def render_reference(texture: np.ndarray, view: View, row0: int, col0: int, rows: int, cols: int) -> np.ndarray:
+    """Plain NumPy version of :func:`render` (for tests)."""
+    th, tw = texture.shape
+    cx, cy = view.principal
+    jj, ii = np.meshgrid(np.arange(col0, col0 + cols) + 0.5 - cx, -(np.arange(row0, row0 + rows) + 0.5 - cy))
+    c, s = math.cos(math.radians(view.roll)), math.sin(math.radians(view.roll))
+    rays = np.stack([(c * jj - s * ii) / view.focal, (s * jj + c * ii) / view.focal, np.ones_like(jj)], -1)
+    d = rays @ view.R.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = view.distance / d[..., 2]
+        u = (t * d[..., 0] - view.centre[0]) / view.size[0] + 0.5
+        v = 0.5 - (t * d[..., 1] - view.centre[1]) / view.size[1]
+    hit = (d[..., 2] > 1e-12) & (u >= 0) & (u < 1) & (v >= 0) & (v < 1)
+    tu = np.clip(np.where(hit, u, 0) * tw - 0.5, 0, tw - 1)
+    tv = np.clip(np.where(hit, v, 0) * th - 0.5, 0, th - 1)
+    iu = np.minimum(tu.astype(int), tw - 2)
+    iv = np.minimum(tv.astype(int), th - 2)
+    fu, fv = tu - iu, tv - iv
+    tex = texture.astype(np.float64)
+    a = tex[iv, iu] * (1 - fu) + tex[iv, iu + 1] * fu
+    b = tex[iv + 1, iu] * (1 - fu) + tex[iv + 1, iu + 1] * fu
+    return np.where(hit, a * (1 - fv) + b * fv, view.background).astype(np.float32)
+
+
+class World:
+    """A pan-tilt eye watching a textured plane that moves on the training schedule.
+
+    Parameters
+    ----------
+    cfg : Config
+        ``cfg.world``, ``cfg.eye`` and ``cfg.camera`` are used.
+    textures : list of (h, w) float32 arrays
+        The set a new texture is drawn from (uniformly, with replacement).
+    rng : numpy.random.Generator
+        The only source of randomness (velocities and texture draws).
+    """
+
+    def __init__(self, cfg: Config, textures: list[np.ndarray], rng: np.random.Generator):
+        if not textures:
+            raise ValueError("World needs at least one texture")
+        self.cfg = cfg
+        self.textures = textures
+        self.rng = rng
+        w = cfg.world
+        self.dt = w.dt                                    # seconds per iteration
+        self.limits = np.array([cfg.eye.max_pan_velocity, cfg.eye.max_tilt_velocity])  # deg/s
+        self.resets = np.array([cfg.eye.pan_reset, cfg.eye.tilt_reset])               # deg
+        self.speeds = np.array([w.max_pan_speed, w.max_tilt_speed])                   # deg/s
+        self.k = 0
+        self.eye = np.zeros(2)            # (pan, tilt) angle, deg
+        self.eye_velocity = np.zeros(2)   # v(k), deg/s
+        self.obj = np.zeros(2)            # (theta_H, theta_V), deg
+        self.obj_velocity = np.zeros(2)   # v_obj(k), deg/s
+        self.texture_index = 0
+        self._schedule()
+
+    # -------------------------------------------------------------- schedule
+    def _schedule(self) -> None:
+        """Texture, velocity and reversal events of frame ``k`` (paper §3.1)."""
+        w = self.cfg.world
+        if self.k % w.texture_interval == 0:
+            self.texture_index = int(self.rng.integers(len(self.textures)))
+            self.obj[:] = gaze_angles(*self.eye)
+        if self.k % w.velocity_interval == 0:
+            self.obj_velocity = self.rng.uniform(-self.speeds, self.speeds)
+        elif self.k % w.reversal_interval == 0:
+            self.obj_velocity = -self.obj_velocity
+
+    def advance(self, command) -> None:
+        """Integrate over ``dt`` and make ``command`` (deg/s) the eye velocity ``v(k+1)``."""
+        self.eye += self.eye_velocity * self.dt
+        self.eye[np.abs(self.eye) >= self.resets] = 0.0
+        self.obj += self.obj_velocity * self.dt
+        self.eye_velocity = np.clip(np.asarray(command, dtype=float), -self.limits, self.limits)
+        self.k += 1
+        self._schedule()
+
+    @property
+    def measuring(self) -> bool:
+        """True on the last iteration before an object velocity change (paper §3.2)."""
+        return (self.k + 1) % self.cfg.world.reversal_interval == 0
+
+    @property
+    def error(self) -> np.ndarray:
+        """Velocity error ``v_eye(k) - v_obj(k)`` per axis, deg/s."""
+        return self.eye_velocity - self.obj_velocity
+
+    # ------------------------------------------------------------- rendering
+    def view(self) -> View:
+        cam, w = self.cfg.camera, self.cfg.world
+        tex = self.textures[self.texture_index]
+        height = w.plane_width * tex.shape[0] / tex.shape[1]
+        d = w.plane_distance
+        centre = (d * math.tan(math.radians(self.obj[0])), d * math.tan(math.radians(self.obj[1])))
+        return View(rotation(*self.eye), centre, (w.plane_width, height), d, cam.focal_px,
+                    (cam.width / 2, cam.height / 2), w.rotation, w.background)
+
+    def window(self, side: int, out: np.ndarray | None = None) -> np.ndarray:
+        """The central ``side x side`` pixels of the current frame (all training needs)."""
+        cam = self.cfg.camera
+        r0, c0 = (cam.height - side) // 2, (cam.width - side) // 2
+        return render(self.textures[self.texture_index], self.view(), r0, c0, side, side, out)
+
+    def frame(self) -> np.ndarray:
+        """The full ``(height, width)`` camera image."""
+        cam = self.cfg.camera
+        return render(self.textures[self.texture_index], self.view(), 0, 0, cam.height, cam.width)
+
+    # ----------------------------------------------------------------- state
+    def state_dict(self) -> dict:
+        return {"k": self.k, "eye": self.eye.copy(), "eye_velocity": self.eye_velocity.copy(),
+                "obj": self.obj.copy(), "obj_velocity": self.obj_velocity.copy(),
+                "texture_index": self.texture_index, "rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, s: dict) -> None:
+        self.k = int(s["k"])
+        self.eye = np.array(s["eye"], float)
+        self.eye_velocity = np.array(s["eye_velocity"], float)
+        self.obj = np.array(s["obj"], float)
+        self.obj_velocity = np.array(s["obj_velocity"], float)
+        self.texture_index = int(s["texture_index"])
+        self.rng.bit_generator.state = s["rng"]
