@@ -49,42 +49,42 @@ class Code:
     corr: np.ndarray | None = None
 
 
-_ABS = 0x7FFFFFFFFFFFFFFF  # clears the sign bit of a float64 seen as int64
+def index_bits(N: int) -> int:
+    """Bits that hold an atom index in the argmax keys of :func:`_argmax_abs`."""
+    return max(1, int(N).bit_length())
 
 
-@numba.njit(cache=True, fastmath=True)
-def _argmax_abs(c):
-    """First index of ``max |c|`` (as ``np.argmax(np.abs(c))``) for finite ``c``.
+@numba.njit(cache=True, fastmath=True, nogil=True)
+def _argmax_abs(bits, low):
+    """Index of ``max |c|`` where ``bits`` is a float64 vector ``c`` viewed as int64.
 
-    Non-negative IEEE doubles order like their bit patterns as integers, and an
-    integer max-reduction vectorises where a float one does not.
+    Non-negative IEEE doubles order like their bit patterns read as integers.
+    The key of element ``j`` is ``|c_j|``'s bits with the ``low`` lowest mantissa
+    bits replaced by ``2**low - 1 - j``, so one vectorised integer max-reduction
+    finds the value and its first index at once. Two values that agree to
+    ``2**(low - 52)`` (about 1e-13 for 288 bases) count as tied, and the lower
+    index wins, as in ``np.argmax``.
     """
-    bits = c.view(np.int64)
-    n = bits.shape[0]
-    best = 0
-    for j in range(n):
-        best = max(best, bits[j] & _ABS)
-    for j0 in range(0, n, 32):           # find the block first (vectorised), then the index
-        j1 = min(j0 + 32, n)
-        hit = False
-        for j in range(j0, j1):
-            hit |= (bits[j] & _ABS) == best
-        if hit:
-            for j in range(j0, j1):
-                if bits[j] & _ABS == best:
-                    return j
-    return 0
+    top = (np.int64(1) << low) - 1
+    hi = np.int64(0x7FFFFFFFFFFFFFFF) ^ top
+    best = np.int64(-1)
+    for j in range(bits.shape[0]):
+        best = max(best, (bits[j] & hi) | (top - j))
+    return top - (best & top)
 
 
-@numba.njit(cache=True, fastmath=True)
-def _mp_gram_kernel(corr, gram, n_coef, coef, index, value):
+@numba.njit(cache=True, fastmath=True, nogil=True)
+def _mp_gram_kernel(corr, bits, low, gram, n_coef, coef, index, value):
+    """Matching pursuit of every row on its correlations ``corr`` (modified in place)."""
     n, N = corr.shape
     for i in range(n):
-        c = corr[i]
+        c, cb, ci = corr[i], bits[i], coef[i]
+        for j in range(N):
+            ci[j] = 0.0
         for s in range(n_coef):
-            k = _argmax_abs(c)
+            k = _argmax_abs(cb, low)
             ck = c[k]
-            coef[i, k] += ck
+            ci[k] += ck
             index[i, s] = k
             value[i, s] = ck
             g = gram[k]
@@ -92,22 +92,22 @@ def _mp_gram_kernel(corr, gram, n_coef, coef, index, value):
                 c[j] -= g[j] * ck
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=True, nogil=True)
 def _residual_kernel(X, D, index, value, out):
     n, dim = X.shape
     n_coef = index.shape[1]
     for i in range(n):
+        o, x = out[i], X[i]
         for d in range(dim):
-            out[i, d] = X[i, d]
+            o[d] = x[d]
         for s in range(n_coef):
-            k = index[i, s]
-            v = value[i, s]
+            v, Dk = value[i, s], D[index[i, s]]
             for d in range(dim):
-                out[i, d] -= v * D[k, d]
+                o[d] -= v * Dk[d]
 
 
-@numba.njit(cache=True, fastmath=True)
-def _learn_kernel(D, G, corr, residual, M, index, value, rate, Us, Ts, slot, atoms):
+@numba.njit(cache=True, fastmath=True, nogil=True)
+def _learn_kernel(D, G, corr, residual, M, index, value, rate, Us, Ts, TT, Vs, UT, inv, slot, atoms):
     """Sparse gradient step on the bases and the exact low-rank update of their Gram matrix.
 
     Only the ``m`` atoms picked by matching pursuit (the set ``S``) move:
@@ -119,8 +119,9 @@ def _learn_kernel(D, G, corr, residual, M, index, value, rate, Us, Ts, slot, ato
     only on the rows (and columns) of ``S``. Renormalising the moved bases
     divides ``G_raw`` by ``s s^T``, ``s = sqrt(diag G_raw)`` (1 outside ``S``).
 
-    Work arrays: ``Us`` (N, N), ``Ts`` (N, n), ``slot`` (N,) int filled with -1,
-    ``atoms`` (N,) int. ``slot`` is left filled with -1.
+    Work arrays (N = bases, n = patches): ``Us``, ``Vs``, ``UT`` (N, N); ``Ts``,
+    ``TT`` (N, n); ``inv`` (N,); ``slot`` (N,) int filled with -1 (left so);
+    ``atoms`` (N,) int.
     """
     n, dim = residual.shape
     N = D.shape[0]
@@ -136,35 +137,41 @@ def _learn_kernel(D, G, corr, residual, M, index, value, rate, Us, Ts, slot, ato
     for r in range(m):
         Us[r, :] = 0.0
         Ts[r, :] = 0.0
-    for i in range(n):                   # Delta, U^T and T = rate coef^T M, rows of S
+        Vs[r, :m] = 0.0
+    for i in range(n):                   # Delta, U^T and T = rate coef^T M, on the rows of S
+        e, c, mm = residual[i], corr[i], M[i]
         for s in range(n_coef):
             k = index[i, s]
             w = rate * value[i, s]
             Dk, Uk, Tk = D[k], Us[slot[k]], Ts[slot[k]]
-            e, c, mm = residual[i], corr[i], M[i]
             for d in range(dim):
                 Dk[d] += w * e[d]
             for j in range(N):
                 Uk[j] += w * c[j]
             for j in range(n):
                 Tk[j] += w * mm[j]
-    TT = np.ascontiguousarray(Ts[:m].T)  # (n, m)
-    Vs = np.zeros((m, m))                # V restricted to S x S
-    for i in range(n):
+    for r in range(m):                   # TT = T^T, (n, m)
+        for i in range(n):
+            TT[i, r] = Ts[r, i]
+    for i in range(n):                   # V on S x S
+        t = TT[i]
         for s in range(n_coef):
             w = rate * value[i, s]
-            Vk, t = Vs[slot[index[i, s]]], TT[i]
+            Vk = Vs[slot[index[i, s]]]
             for r in range(m):
                 Vk[r] += w * t[r]
-    for ra in range(m):                  # U^T + V / 2, so that G_raw = G + X + X^T
+    for ra in range(m):                  # Us = U^T + V / 2, so that G_raw = G + Us + Us^T
         Ua, Va = Us[ra], Vs[ra]
         for rb in range(m):
             Ua[atoms[rb]] += 0.5 * Va[rb]
-    inv = np.ones(N)
+    for a in range(N):
+        inv[a] = 1.0
     for r in range(m):
         a = atoms[r]
         inv[a] = 1.0 / np.sqrt(G[a, a] + 2.0 * Us[r, a])
-    UT = np.ascontiguousarray(Us[:m].T)  # (N, m)
+    for r in range(m):                   # UT = Us^T, (N, m)
+        for b in range(N):
+            UT[b, r] = Us[r, b]
     for a in range(N):
         row = G[a]
         ra = slot[a]
@@ -183,25 +190,51 @@ def _learn_kernel(D, G, corr, residual, M, index, value, rate, Us, Ts, slot, ato
     for r in range(m):
         a = atoms[r]
         Da = D[a]
+        f = inv[a]
         for d in range(dim):
-            Da[d] *= inv[a]
+            Da[d] *= f
         slot[a] = -1
 
 
-def matching_pursuit(X: np.ndarray, D: np.ndarray, G: np.ndarray, n_coef: int) -> Code:
+class Workspace:
+    """Preallocated buffers of one coder's kernels (no allocation per step)."""
+
+    def __init__(self, n: int, N: int, dim: int, n_coef: int):
+        dtype = np.float64
+        self.corr = np.empty((n, N), dtype)
+        self.bits = self.corr.view(np.int64)
+        self.low = index_bits(N)
+        self.coef = np.empty((n, N), dtype)
+        self.index = np.empty((n, n_coef), np.int64)
+        self.value = np.empty((n, n_coef), dtype)
+        self.residual = np.empty((n, dim), dtype)
+        self.M = np.empty((n, n), dtype)
+        self.learn = (np.empty((N, N), dtype), np.empty((N, n), dtype), np.empty((n, N), dtype),
+                      np.empty((N, N), dtype), np.empty((N, N), dtype), np.empty(N, dtype),
+                      np.full(N, -1, np.int64), np.empty(N, np.int64))
+
+
+def matching_pursuit(X: np.ndarray, D: np.ndarray, G: np.ndarray, n_coef: int,
+                     work: Workspace | None = None) -> Code:
     """Greedy matching pursuit of every row of ``X`` (``(n, dim)``) over the rows of ``D``.
 
-    ``G`` must be ``D @ D.T``. Returns a :class:`Code`. Unvalidated: the hot path.
+    ``G`` must be ``D @ D.T``; all arrays float64, C-contiguous. With a
+    ``work`` space the returned arrays are its buffers, valid until its next use.
+    Unvalidated: the hot path.
     """
-    n, N = X.shape[0], D.shape[0]
-    corr = X @ D.T
-    coef = np.zeros((n, N))
-    index = np.zeros((n, n_coef), np.int64)
-    value = np.zeros((n, n_coef))
-    _mp_gram_kernel(corr, G, n_coef, coef, index, value)
-    residual = np.empty_like(X)
-    _residual_kernel(X, D, index, value, residual)
-    return Code(coef, index, value, residual, corr)
+    if work is None:
+        work = Workspace(X.shape[0], D.shape[0], D.shape[1], n_coef)
+    np.matmul(X, D.T, out=work.corr)
+    _mp_gram_kernel(work.corr, work.bits, work.low, G, n_coef, work.coef, work.index, work.value)
+    _residual_kernel(X, D, work.index, work.value, work.residual)
+    return Code(work.coef, work.index, work.value, work.residual, work.corr)
+
+
+def learn_step(D: np.ndarray, G: np.ndarray, code: Code, rate: float, work: Workspace) -> None:
+    """In place: ``D += rate coef^T E``, renormalised, and ``G`` kept equal to ``D D^T``."""
+    np.matmul(code.residual, code.residual.T, out=work.M)
+    _learn_kernel(D, G, code.corr, code.residual, work.M, code.index, code.value,
+                  float(rate), *work.learn)
 
 
 def matching_pursuit_reference(X: np.ndarray, D: np.ndarray, n_coef: int) -> Code:
@@ -268,21 +301,16 @@ class SparseCoder:
         self.D = random_dictionary(cfg.n_bases, cfg.dim, rng)  # (N, dim), rows Phi_n
         self.G = self.D @ self.D.T                              # (N, N) Gram matrix
         self.steps = 0                                          # learning steps taken
-        self._work = None                                       # buffers of _learn_kernel
+        self.work = Workspace(cfg.n_patches, cfg.n_bases, cfg.dim, cfg.n_coefficients)
 
     def encode(self, X: np.ndarray) -> Code:
-        """Matching pursuit of the ``(n, dim)`` patches ``X``."""
-        return matching_pursuit(X, self.D, self.G, self.cfg.n_coefficients)
+        """Matching pursuit of the ``(n, dim)`` patches ``X``; the code lives until the next call."""
+        return matching_pursuit(np.ascontiguousarray(X, np.float64), self.D, self.G,
+                                self.cfg.n_coefficients, self.work)
 
     def learn(self, code: Code) -> None:
         """One gradient step on eq. (3): ``D += eta coef^T E / n``, then renormalise every basis."""
-        n = code.coef.shape[0]
-        E = code.residual
-        if self._work is None or self._work[1].shape[1] != n:
-            N = self.cfg.n_bases
-            self._work = (np.empty((N, N)), np.empty((N, n)), np.full(N, -1, np.int64), np.empty(N, np.int64))
-        _learn_kernel(self.D, self.G, code.corr, E, E @ E.T, code.index, code.value,
-                      self.cfg.eta / n, *self._work)
+        learn_step(self.D, self.G, code, self.cfg.eta / code.coef.shape[0], self.work)
         self.steps += 1
         if self.steps % self.gram_refresh == 0:
             self.refresh()
@@ -296,8 +324,8 @@ class SparseCoder:
         return {"D": self.D.copy(), "G": self.G.copy(), "steps": self.steps}
 
     def load_state_dict(self, s: dict) -> None:
-        self.D = np.array(s["D"], float)
-        self.G = np.array(s["G"], float)
+        self.D = np.array(s["D"], np.float64)
+        self.G = np.array(s["G"], np.float64)
         self.steps = int(s["steps"])
 
 

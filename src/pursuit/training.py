@@ -167,7 +167,7 @@ def _write_metrics(path: Path, rows: list[dict]) -> None:
 
 def _same_model(saved: dict, cfg: Config) -> bool:
     """A checkpoint may be resumed under a config that differs only in run length or logging."""
-    a, b = dict(saved), cfg.to_dict()
+    a, b = Config.from_dict(saved).to_dict(), cfg.to_dict()
     a_tr, b_tr = dict(a.pop("training")), dict(b.pop("training"))
     a_tr.pop("iterations"), b_tr.pop("iterations")
     a_tr.pop("checkpoint_every", None), b_tr.pop("checkpoint_every", None)

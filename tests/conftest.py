@@ -1,0 +1,21 @@
+import numpy as np
+import pytest
+
+from pursuit.config import Config
+
+
+@pytest.fixture
+def small_cfg():
+    """A quick configuration: small dictionaries, short intervals."""
+    cfg = Config()
+    return cfg.override(["coding.coarse.n_bases=32", "coding.fine.n_bases=32",
+                         "training.metrics_every=50", "training.checkpoint_every=100",
+                         "training.mae_window=20"])
+
+
+@pytest.fixture
+def texture():
+    rng = np.random.default_rng(0)
+    from scipy.ndimage import gaussian_filter
+
+    return np.clip(gaussian_filter(rng.random((512, 512)), 1.0) * 3 - 1.0, 0, 1).astype(np.float32)

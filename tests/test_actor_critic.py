@@ -1,0 +1,72 @@
+import numpy as np
+import pytest
+
+from pursuit.actor_critic import NaturalActorCritic, SoftmaxPolicy, softmax
+from pursuit.config import ActorCriticConfig
+
+
+def test_softmax_is_stable_and_normalised():
+    p = softmax(np.array([1000.0, 1000.0, -1000.0]))
+    np.testing.assert_allclose(p, [0.5, 0.5, 0.0])
+
+
+def test_update_against_hand_computation():
+    """One step of Algorithm 3 with 2 features and 2 actions, written out by hand."""
+    cfg = ActorCriticConfig(pan_actions=(-1.0, 1.0), tilt_actions=(-1.0, 1.0), actor_init=0.0, critic_init=0.0)
+    ac = NaturalActorCritic(2, cfg, np.random.default_rng(0))
+    ac.v[:] = [0.5, -0.25]
+    ac.J = 0.1
+    pan, tilt = ac.policies
+    pan.W[:] = [[0.2, 0.0], [0.0, -0.2]]
+    pan.w[:] = [[0.1, 0.0], [0.0, 0.1]]
+    x, x_next, r = np.array([1.0, 2.0]), np.array([0.5, 0.0]), -0.3
+    pi = pan.probabilities(x)
+    z = np.array([0.2, -0.4])
+    np.testing.assert_allclose(pi, np.exp(z) / np.exp(z).sum())
+
+    delta = ac.update(x, (0, 1), [pi, tilt.probabilities(x)], r, x_next)
+
+    J = 0.99 * 0.1 + 0.01 * -0.3                                   # 0.096
+    v_x, v_xn = 0.5 * 1 - 0.25 * 2, 0.5 * 0.5                      # 0.0, 0.25
+    d = r - J + 0.3 * v_xn - v_x
+    assert ac.J == pytest.approx(J)
+    assert delta == pytest.approx(d)
+    np.testing.assert_allclose(ac.v, [0.5 + 0.4 * d * 1.0, -0.25 + 0.4 * d * 2.0])
+    psi = np.outer(np.array([1.0, 0.0]) - pi, x)                   # action 0, T = 1
+    w_old = np.array([[0.1, 0.0], [0.0, 0.1]])
+    w = w_old + 0.4 * (d * psi - psi * np.sum(psi * w_old))
+    np.testing.assert_allclose(pan.w, w)
+    np.testing.assert_allclose(pan.W, np.array([[0.2, 0.0], [0.0, -0.2]]) * (1 - 0.4 * 0.01) + 0.4 * w)
+
+
+def test_temperature_scales_compatible_features():
+    cfg = ActorCriticConfig(temperature=2.0, actor_init=0.0, alpha_p=0.0)
+    pol = SoftmaxPolicy((0.0, 1.0), 1, cfg, np.random.default_rng(0))
+    x = np.array([1.0])
+    pi = pol.probabilities(x)
+    pol.update(x, 1, pi, 1.0, cfg)
+    np.testing.assert_allclose(pol.w, 0.4 * np.outer((np.array([0, 1]) - pi) / 2.0, x))
+
+
+def test_greedy_is_argmax():
+    cfg = ActorCriticConfig()
+    pol = SoftmaxPolicy(cfg.pan_actions, 3, cfg, np.random.default_rng(1))
+    x = np.array([0.3, -1.0, 2.0])
+    assert pol.greedy(x) == int(np.argmax(pol.W @ x))
+
+
+def test_learns_a_contextual_bandit():
+    """With x' = 0 and gamma = 0 the critic-actor pair learns which action pays in which context."""
+    cfg = ActorCriticConfig(gamma=0.0, pan_actions=(0.0, 1.0), tilt_actions=(0.0, 1.0))
+    ac = NaturalActorCritic(2, cfg, np.random.default_rng(2))
+    rng = np.random.default_rng(3)
+    for _ in range(3000):
+        ctx = int(rng.integers(2))
+        x = np.eye(2)[ctx]
+        probs = [p.probabilities(x) for p in ac.policies]
+        acts = [int(rng.choice(2, p=pi)) for pi in probs]
+        r = float(acts[0] == ctx) - 0.5 * float(acts[1] == 1)
+        ac.update(x, acts, probs, r, np.zeros(2))
+    pan, tilt = ac.policies
+    assert pan.greedy(np.eye(2)[0]) == 0 and pan.greedy(np.eye(2)[1]) == 1
+    assert tilt.greedy(np.eye(2)[0]) == 0 and tilt.greedy(np.eye(2)[1]) == 0

@@ -1,0 +1,59 @@
+import pytest
+
+from pursuit.config import Config, ConfigError, describe
+
+
+def test_defaults_are_the_paper():
+    cfg = Config()
+    assert cfg.coding.fine.n_patches == 81 and cfg.coding.coarse.n_patches == 81
+    assert cfg.coding.fine.dim == 128 and cfg.coding.fine.n_bases == 288
+    assert cfg.actor_critic.gamma == 0.3 and cfg.actor_critic.temperature == 1.0
+    assert cfg.actor_critic.pan_actions == (-32, -16, -8, -4, 0, 4, 8, 16, 32)
+    assert cfg.training.iterations == 1_000_000
+
+
+def test_toml_round_trip(tmp_path):
+    cfg = Config().override(["training.seed=7", "coding.fine.eta=0.2", "world.textures='test'"])
+    path = tmp_path / "c.toml"
+    path.write_text(cfg.to_toml())
+    assert Config.from_toml(path) == cfg
+
+
+@pytest.mark.parametrize("data, match", [
+    ({"training": {"iteratons": 5}}, "training.iteratons"),
+    ({"nonsense": 1}, "'nonsense'"),
+    ({"training": {"iterations": "many"}}, "training.iterations"),
+    ({"actor_critic": {"gamma": 1.5}}, "actor_critic.gamma"),
+    ({"actor_critic": {"temperature": 0.0}}, "actor_critic.temperature"),
+    ({"coding": {"fine": {"window": 400}}}, "coding.fine.window"),
+    ({"coding": {"coarse": {"stride": 3}}}, "coding.coarse.stride"),
+    ({"coding": {"scales": "both"}}, "coding.scales"),
+    ({"world": {"textures": "/no/such/folder"}}, "world.textures"),
+    ({"actor_critic": {"pan_actions": [1.0]}}, "actor_critic.pan_actions"),
+    ({"eye": {"max_pan_velocity": float("nan")}}, "eye.max_pan_velocity"),
+])
+def test_bad_values_name_the_key(data, match):
+    with pytest.raises(ConfigError, match=match):
+        Config.from_dict(data)
+
+
+def test_bad_toml_and_missing_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[training\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        Config.from_toml(bad)
+    with pytest.raises(ConfigError, match="does not exist"):
+        Config.from_toml(tmp_path / "none.toml")
+
+
+def test_override_errors():
+    with pytest.raises(ConfigError, match="section.key=value"):
+        Config().override(["training.seed"])
+    with pytest.raises(ConfigError, match="training.sed"):
+        Config().override(["training.sed=1"])
+
+
+def test_every_parameter_is_documented():
+    rows = describe()
+    assert len(rows) > 40
+    assert all(doc for _, _, doc in rows)

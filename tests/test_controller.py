@@ -1,0 +1,73 @@
+import numpy as np
+import pytest
+
+from pursuit import Controller
+from pursuit.checkpoint import CheckpointError
+from pursuit.evaluation import evaluate
+from pursuit.training import train
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    from pursuit.config import Config
+
+    cfg = Config().override(["coding.coarse.n_bases=32", "coding.fine.n_bases=32", "training.iterations=60",
+                             "training.metrics_every=30", "training.checkpoint_every=30"])
+    out = tmp_path_factory.mktemp("run")
+    rng = np.random.default_rng(0)
+    train(cfg, out, progress=False, textures=[rng.random((200, 200)).astype(np.float32)])
+    return out
+
+
+def test_step_returns_commands_within_limits(run_dir):
+    ctrl = Controller.load(run_dir)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        v = ctrl.step((rng.random((240, 320)) * 255).astype(np.uint8))
+        assert len(v) == 2 and abs(v[0]) <= 30 and abs(v[1]) <= 20
+    assert ctrl.step(rng.random((240, 320)).astype(np.float32)) is not None
+
+
+def test_step_is_deterministic_and_reset_forgets(run_dir):
+    frames = [np.random.default_rng(i).random((240, 320)) for i in range(6)]
+    a, b = Controller.load(run_dir), Controller.load(run_dir / "model.npz")
+    ra = [a.step(f) for f in frames]
+    rb = [b.step(f) for f in frames]
+    assert ra == rb
+    a.reset()
+    assert [a.step(f) for f in frames] == ra
+    assert ra[0] == (0.0, 0.0)  # no previous frame yet: hold the (resting) velocity
+
+
+@pytest.mark.parametrize("frame, match", [
+    (np.zeros((240, 321)), "shape"),
+    (np.zeros((240, 320, 3)), "shape"),
+    (np.zeros((240, 320), np.int32), "dtype"),
+    (np.full((240, 320), np.nan), "NaN"),
+    (np.full((240, 320), 3.0), r"\[0, 1\]"),
+    ([[0.0] * 320] * 240, "numpy array"),
+])
+def test_bad_frames_raise_value_error(run_dir, frame, match):
+    ctrl = Controller.load(run_dir)
+    with pytest.raises(ValueError, match=match):
+        ctrl.step(frame)
+
+
+def test_load_errors(tmp_path):
+    with pytest.raises(CheckpointError, match="not a pursuit run directory"):
+        Controller.load(tmp_path)
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip file")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        Controller.load(bad)
+
+
+def test_evaluation_protocol_counts(run_dir):
+    ctrl = Controller.load(run_dir)
+    tex = [np.random.default_rng(2).random((200, 200)).astype(np.float32)]
+    res = evaluate(ctrl, sequences=3, seed=0, textures=tex)
+    assert res.errors.shape == (6, 2)  # measured at iterations 10 and 20 of each sequence
+    s = res.summary()
+    assert set(s) >= {"mae_pan", "mae_tilt", "sd_pan", "sd_tilt"}
+    again = evaluate(ctrl, sequences=3, seed=0, textures=tex)
+    np.testing.assert_array_equal(res.errors, again.errors)

@@ -1,0 +1,45 @@
+import numpy as np
+import pytest
+
+from pursuit import retina
+from pursuit.config import Config
+
+
+@pytest.mark.parametrize("scale", ["coarse", "fine"])
+def test_patch_shapes_and_normalisation(texture, scale):
+    sc = getattr(Config().coding, scale)
+    window = texture[:96, :96]
+    p = retina.scale_patches(window, sc)
+    assert p.shape == (81, 64)
+    np.testing.assert_allclose(p.mean(axis=1), 0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(p, axis=1), 1, atol=1e-12)
+
+
+def test_fine_patches_tile_the_72px_window():
+    img = np.arange(96 * 96, dtype=np.float32).reshape(96, 96)
+    raw = retina.extract_patches(retina.central(img, 72), 8, 8)
+    assert raw.shape == (81, 64)
+    np.testing.assert_array_equal(raw[0].reshape(8, 8), img[12:20, 12:20])
+    np.testing.assert_array_equal(raw[80].reshape(8, 8), img[76:84, 76:84])
+
+
+def test_coarse_window_is_reduced_by_four():
+    img = np.random.default_rng(0).random((96, 96)).astype(np.float32)
+    small = retina.reduce(img, 2)
+    assert small.shape == (24, 24)
+    raw = retina.extract_patches(small, 8, 2)
+    assert raw.shape == (81, 64)  # 9 x 9 positions at stride 2
+
+
+def test_flat_patches_become_zero_without_nan():
+    p = retina.normalise(np.ones((3, 64)) * 0.5)
+    assert np.all(np.isfinite(p)) and np.all(p == 0)
+    p = retina.normalise(np.zeros((2, 64)))
+    assert np.all(p == 0)
+
+
+def test_spatiotemporal_stacks_previous_over_current():
+    a, b = np.ones((81, 64)), np.zeros((81, 64))
+    x = retina.spatiotemporal(a, b)
+    assert x.shape == (81, 128)
+    assert np.all(x[:, :64] == 1) and np.all(x[:, 64:] == 0)

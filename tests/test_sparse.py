@@ -1,0 +1,150 @@
+import numpy as np
+import pytest
+
+from pursuit import sparse as sp
+
+
+def _batch(rng, n=81, dim=128):
+    X = rng.standard_normal((n, dim))
+    return X / np.linalg.norm(X, axis=1, keepdims=True)
+
+
+@pytest.fixture
+def dictionary():
+    rng = np.random.default_rng(1)
+    D = sp.random_dictionary(288, 128, rng)
+    return D, D @ D.T
+
+
+def test_random_dictionary_unit_norm():
+    D = sp.random_dictionary(50, 16, np.random.default_rng(0))
+    assert D.shape == (50, 16)
+    np.testing.assert_allclose(np.linalg.norm(D, axis=1), 1.0, atol=1e-12)
+
+
+def test_fast_matching_pursuit_equals_reference(dictionary):
+    """The Gram kernel and the plain residual loop pick the same atoms and coefficients."""
+    D, G = dictionary
+    X = _batch(np.random.default_rng(2))
+    fast = sp.matching_pursuit(X, D, G, 10)
+    ref = sp.matching_pursuit_reference(X, D, 10)
+    np.testing.assert_array_equal(fast.index, ref.index)
+    np.testing.assert_allclose(fast.value, ref.value, atol=1e-12)
+    np.testing.assert_allclose(fast.coef, ref.coef, atol=1e-12)
+    np.testing.assert_allclose(fast.residual, ref.residual, atol=1e-12)
+    # what MP leaves in corr is the residual correlation D (x - x_hat)
+    np.testing.assert_allclose(fast.corr, fast.residual @ D.T, atol=1e-12)
+
+
+def test_brute_force_first_pick(dictionary):
+    """Step one is the atom of largest |<x, Phi>|, found by brute force."""
+    D, G = dictionary
+    X = _batch(np.random.default_rng(3), n=5)
+    code = sp.matching_pursuit(X, D, G, 1)
+    for i, x in enumerate(X):
+        k = max(range(D.shape[0]), key=lambda j: abs(float(D[j] @ x)))
+        assert code.index[i, 0] == k
+        assert code.value[i, 0] == pytest.approx(float(D[k] @ x))
+
+
+def test_residual_never_grows_and_at_most_n_atoms(dictionary):
+    D, G = dictionary
+    X = _batch(np.random.default_rng(4), n=20)
+    previous = np.linalg.norm(X, axis=1)
+    for n_coef in range(1, 11):
+        code = sp.matching_pursuit(X, D, G, n_coef)
+        norms = np.linalg.norm(code.residual, axis=1)
+        assert np.all(norms <= previous + 1e-12)
+        assert np.all((code.coef != 0).sum(axis=1) <= n_coef)
+        # x = x_hat + residual exactly
+        np.testing.assert_allclose(code.coef @ D + code.residual, X, atol=1e-12)
+        previous = norms
+
+
+def test_exact_recovery_of_one_atom(dictionary):
+    D, G = dictionary
+    X = 0.7 * D[[5, 100, 287]]
+    code = sp.matching_pursuit(X, D, G, 10)
+    np.testing.assert_array_equal(code.index[:, 0], [5, 100, 287])
+    np.testing.assert_allclose(code.value[:, 0], 0.7)
+    np.testing.assert_allclose(code.residual, 0.0, atol=1e-12)
+
+
+def test_flat_patches_give_zero_code_and_no_nan(dictionary):
+    D, G = dictionary
+    X = np.zeros((4, 128))
+    code = sp.matching_pursuit(X, D, G, 10)
+    assert np.all(np.isfinite(code.coef)) and np.all(code.coef == 0)
+    assert sp.reconstruction_error(X, code) == 1.0  # nothing to encode counts as nothing encoded
+    assert np.all(sp.pooled_features(code) == 0)
+
+
+def test_argmax_key_matches_numpy_including_ties():
+    rng = np.random.default_rng(5)
+    low = sp.index_bits(288)
+    for _ in range(200):
+        c = rng.standard_normal(288)
+        assert sp._argmax_abs(c.view(np.int64), low) == np.argmax(np.abs(c))
+    c = np.zeros(288)
+    c[[7, 50]] = [-2.0, 2.0]  # a tie: the first index wins, as in np.argmax
+    assert sp._argmax_abs(c.view(np.int64), low) == 7
+
+
+def test_pooled_features_and_error(dictionary):
+    """Eq. (4) and the normalised error of eq. (3)."""
+    D, G = dictionary
+    X = _batch(np.random.default_rng(6), n=9)
+    code = sp.matching_pursuit(X, D, G, 10)
+    np.testing.assert_allclose(sp.pooled_features(code), (code.coef ** 2).mean(axis=0))
+    e = sp.reconstruction_error(X, code)
+    assert e == pytest.approx(np.sum(code.residual ** 2) / np.sum(X ** 2))
+    assert 0 < e < 1
+
+
+def test_learning_step_equals_reference(dictionary):
+    """Sparse update of D and incremental update of G equal the plain dense step."""
+    D, G = dictionary
+    X = _batch(np.random.default_rng(7))
+    code = sp.matching_pursuit(X, D, G, 10)
+    D_ref, G_ref = sp.learn_reference(D, code, eta=0.5)
+    D2, G2 = D.copy(), G.copy()
+    sp.learn_step(D2, G2, code, 0.5 / X.shape[0], sp.Workspace(81, 288, 128, 10))
+    np.testing.assert_allclose(D2, D_ref, atol=1e-12)
+    np.testing.assert_allclose(G2, G_ref, atol=1e-12)
+
+
+def test_incremental_gram_stays_exact_over_many_steps():
+    from pursuit.config import ScaleConfig
+
+    cfg = ScaleConfig(n_bases=64, eta=0.5)
+    rng = np.random.default_rng(8)
+    coder = sp.SparseCoder(cfg, np.random.default_rng(9), gram_refresh=10**9)
+    for _ in range(300):
+        X = _batch(rng, n=cfg.n_patches, dim=cfg.dim)
+        coder.learn(coder.encode(X))
+    np.testing.assert_allclose(coder.G, coder.D @ coder.D.T, atol=1e-10)
+    np.testing.assert_allclose(np.linalg.norm(coder.D, axis=1), 1.0, atol=1e-10)
+
+
+def test_coder_learns_structure():
+    """Bases adapt: the error on a fixed low-dimensional source falls with learning."""
+    from pursuit.config import ScaleConfig
+
+    cfg = ScaleConfig(n_bases=32, eta=0.5)
+    rng = np.random.default_rng(10)
+    source = sp.random_dictionary(8, cfg.dim, rng)
+    coder = sp.SparseCoder(cfg, np.random.default_rng(11))
+
+    def batch():
+        X = rng.standard_normal((cfg.n_patches, 8)) ** 3 @ source
+        return X / np.linalg.norm(X, axis=1, keepdims=True)
+
+    def error():
+        X = batch()
+        return sp.reconstruction_error(X, coder.encode(X))
+
+    before = np.mean([error() for _ in range(5)])
+    for _ in range(300):
+        coder.learn(coder.encode(batch()))
+    after = np.mean([error() for _ in range(5)])
+    assert after < 0.2 * before

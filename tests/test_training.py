@@ -1,0 +1,64 @@
+import csv
+
+import numpy as np
+import pytest
+
+from pursuit import checkpoint
+from pursuit.config import ConfigError
+from pursuit.training import Trainer, train
+
+
+def _agent_arrays(state):
+    a = state["agent"]
+    out = {f"D_{n}": c["D"] for n, c in a["coders"].items()}
+    out.update({f"G_{n}": c["G"] for n, c in a["coders"].items()})
+    out.update({k: v for k, v in a["ac"].items() if isinstance(v, np.ndarray)})
+    return out
+
+
+def test_same_seed_same_run_bit_for_bit(small_cfg, texture):
+    cfg = small_cfg.override(["training.iterations=120"])
+    a, b = Trainer(cfg, [texture]), Trainer(cfg, [texture])
+    for _ in range(120):
+        a.step(), b.step()
+    for (k, x), (_, y) in zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()):
+        np.testing.assert_array_equal(x, y, err_msg=k)
+    c = Trainer(small_cfg.override(["training.seed=1"]), [texture])
+    for _ in range(120):
+        c.step()
+    assert not np.array_equal(c.agent.ac.policies[0].W, a.agent.ac.policies[0].W)
+
+
+def test_resume_equals_uninterrupted(small_cfg, texture, tmp_path):
+    full = small_cfg.override(["training.iterations=300"])
+    train(full, tmp_path / "a", progress=False, textures=[texture])
+    train(small_cfg.override(["training.iterations=170"]), tmp_path / "b", progress=False, textures=[texture])
+    assert checkpoint.load(tmp_path / "b" / "checkpoint.npz")["iteration"] == 170
+    res = train(full, tmp_path / "b", progress=False, textures=[texture])
+    assert res.resumed_from == 170 and res.iterations == 300
+    sa = checkpoint.load(tmp_path / "a" / "model.npz")
+    sb = checkpoint.load(tmp_path / "b" / "model.npz")
+    for (k, x), (_, y) in zip(_agent_arrays(sa).items(), _agent_arrays(sb).items()):
+        np.testing.assert_array_equal(x, y, err_msg=k)
+    assert sa["world"]["rng"] == sb["world"]["rng"]
+    rows_a = list(csv.DictReader(open(tmp_path / "a" / "metrics.csv")))
+    rows_b = list(csv.DictReader(open(tmp_path / "b" / "metrics.csv")))
+    assert [r["iteration"] for r in rows_b] == [r["iteration"] for r in rows_a] == ["50", "100", "150", "200", "250", "300"]
+    for ra, rb in zip(rows_a, rows_b):
+        assert ra["mae_pan"] == rb["mae_pan"] and ra["reward"] == rb["reward"]
+
+
+def test_run_directory_contents(small_cfg, texture, tmp_path):
+    train(small_cfg.override(["training.iterations=100"]), tmp_path, progress=False, textures=[texture])
+    for name in ("config.toml", "metrics.csv", "initial.npz", "checkpoint.npz", "model.npz"):
+        assert (tmp_path / name).is_file(), name
+    rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
+    assert len(rows) == 2
+    assert all(np.isfinite(float(rows[-1][k])) for k in ("mae_pan", "mae_tilt", "reward", "error_fine"))
+
+
+def test_resume_with_another_model_config_is_refused(small_cfg, texture, tmp_path):
+    train(small_cfg.override(["training.iterations=50"]), tmp_path, progress=False, textures=[texture])
+    with pytest.raises(ConfigError, match="another configuration"):
+        train(small_cfg.override(["training.iterations=100", "actor_critic.gamma=0.5"]), tmp_path,
+              progress=False, textures=[texture])
