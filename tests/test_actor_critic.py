@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from pursuit.actor_critic import NaturalActorCritic, SoftmaxPolicy, softmax
+from pursuit.actor_critic import NaturalActorCritic, SoftmaxPolicy, policy_update_reference, sample, softmax
 from pursuit.config import ActorCriticConfig
 
 
@@ -70,3 +70,27 @@ def test_learns_a_contextual_bandit():
     pan, tilt = ac.policies
     assert pan.greedy(np.eye(2)[0]) == 0 and pan.greedy(np.eye(2)[1]) == 1
     assert tilt.greedy(np.eye(2)[0]) == 0 and tilt.greedy(np.eye(2)[1]) == 0
+
+
+def test_policy_kernel_equals_reference():
+    cfg = ActorCriticConfig(temperature=0.7)
+    rng = np.random.default_rng(4)
+    pol = SoftmaxPolicy(cfg.pan_actions, 576, cfg, rng)
+    pol.w[:] = rng.normal(size=pol.w.shape)
+    W, w = pol.W.copy(), pol.w.copy()
+    for _ in range(5):
+        x = rng.normal(size=576) / 24
+        pi = pol.probabilities(x)
+        a, delta = int(rng.integers(9)), float(rng.normal())
+        pol.update(x, a, pi, delta, cfg)
+        policy_update_reference(W, w, x, a, pi, delta, cfg)
+    np.testing.assert_allclose(pol.w, w, atol=1e-12)
+    np.testing.assert_allclose(pol.W, W, atol=1e-12)
+
+
+def test_sample_follows_the_probabilities():
+    rng = np.random.default_rng(5)
+    pi = np.array([0.1, 0.0, 0.6, 0.3])
+    counts = np.bincount([sample(pi, rng) for _ in range(20000)], minlength=4) / 20000
+    np.testing.assert_allclose(counts, pi, atol=0.015)
+    assert counts[1] == 0

@@ -43,3 +43,12 @@ def test_spatiotemporal_stacks_previous_over_current():
     x = retina.spatiotemporal(a, b)
     assert x.shape == (81, 128)
     assert np.all(x[:, :64] == 1) and np.all(x[:, 64:] == 0)
+
+
+@pytest.mark.parametrize("scale", ["coarse", "fine"])
+def test_fused_patch_kernel_equals_reference(texture, scale):
+    sc = getattr(Config().coding, scale)
+    window = texture[50:146, 20:116].copy()
+    window[:20, :40] = 0.3   # some flat patches too
+    np.testing.assert_allclose(retina.scale_patches(window, sc), retina.scale_patches_reference(window, sc),
+                               atol=1e-12)

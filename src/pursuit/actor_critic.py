@@ -16,6 +16,7 @@ the greedy action ``argmax W x`` is taken.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from .config import ActorCriticConfig
@@ -24,6 +25,43 @@ from .config import ActorCriticConfig
 def softmax(z: np.ndarray) -> np.ndarray:
     e = np.exp(z - z.max())
     return e / e.sum()
+
+
+def sample(pi: np.ndarray, rng: np.random.Generator) -> int:
+    """Draw an action index from the probabilities ``pi`` (inverse CDF, one uniform draw)."""
+    return min(int(np.searchsorted(np.cumsum(pi), rng.random() * pi.sum(), side="right")), len(pi) - 1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _policy_update(W, w, x, a, pi, delta, T, alpha_n, alpha_p, decay):
+    """The natural-gradient and actor steps of one axis, in place, without forming ``psi``.
+
+    ``psi = g outer x`` with ``g = (onehot(a) - pi) / T``, so ``psi.w = g.(w x)`` and
+    ``w += alpha_n psi (delta - psi.w)``.
+    """
+    A, n = W.shape
+    dot = 0.0
+    for b in range(A):
+        g = ((1.0 if b == a else 0.0) - pi[b]) / T
+        s = 0.0
+        for j in range(n):
+            s += w[b, j] * x[j]
+        dot += g * s
+    keep = 1.0 - alpha_p * decay
+    for b in range(A):
+        c = alpha_n * ((1.0 if b == a else 0.0) - pi[b]) / T * (delta - dot)
+        for j in range(n):
+            w[b, j] += c * x[j]
+            W[b, j] = W[b, j] * keep + alpha_p * w[b, j]
+
+
+def policy_update_reference(W, w, x, a, pi, delta, cfg: ActorCriticConfig) -> None:
+    """The same step written as in Algorithm 3, with the compatible features ``psi`` formed."""
+    psi = np.outer(-pi / cfg.temperature, x)
+    psi[a] += x / cfg.temperature
+    w += cfg.alpha_n * (delta * psi - psi * float(np.vdot(psi, w)))
+    W *= 1.0 - cfg.alpha_p * cfg.weight_decay
+    W += cfg.alpha_p * w
 
 
 class SoftmaxPolicy:
@@ -44,11 +82,7 @@ class SoftmaxPolicy:
         return int(np.argmax(self.W @ x))
 
     def update(self, x: np.ndarray, a: int, pi: np.ndarray, delta: float, cfg: ActorCriticConfig) -> None:
-        psi = np.outer(-pi / self.T, x)
-        psi[a] += x / self.T
-        self.w += cfg.alpha_n * (delta * psi - psi * float(np.vdot(psi, self.w)))
-        self.W *= 1.0 - cfg.alpha_p * cfg.weight_decay
-        self.W += cfg.alpha_p * self.w
+        _policy_update(self.W, self.w, x, a, pi, delta, self.T, cfg.alpha_n, cfg.alpha_p, cfg.weight_decay)
 
 
 class NaturalActorCritic:

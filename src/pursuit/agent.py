@@ -24,12 +24,13 @@ so the rates mean what they say. ``"none"`` feeds ``f`` as in the paper.
 from __future__ import annotations
 
 from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import retina
-from .actor_critic import NaturalActorCritic
+from .actor_critic import NaturalActorCritic, sample
 from .config import Config
 from .sparse import SparseCoder, pooled_features, reconstruction_error
 
@@ -89,53 +90,89 @@ class Agent:
     seed : numpy.random.SeedSequence or int
         Parent seed; the two dictionaries, the weights and the exploration each
         get a child generator, in that fixed order.
+    reference : bool
+        Plain NumPy sparse coding instead of the compiled kernels (tests, benchmarks).
+    threads : int
+        2 runs the two scales in parallel threads (same results as 1).
     """
 
-    def __init__(self, cfg: Config, seed: np.random.SeedSequence | int):
+    def __init__(self, cfg: Config, seed: np.random.SeedSequence | int, reference: bool = False,
+                 threads: int = 1):
         self.cfg = cfg
         if not isinstance(seed, np.random.SeedSequence):
             seed = np.random.SeedSequence(seed)
         gens = [np.random.default_rng(s) for s in seed.spawn(4)]
         self.scales = {name: getattr(cfg.coding, name) for name in cfg.coding.active}
         scale_gen = {"coarse": gens[0], "fine": gens[1]}
-        self.coders = {name: SparseCoder(sc, scale_gen[name], cfg.coding.gram_refresh) for name, sc in self.scales.items()}
+        self.coders = {name: SparseCoder(sc, scale_gen[name], cfg.coding.gram_refresh, reference) for name, sc in self.scales.items()}
         n_features = sum(sc.n_bases for sc in self.scales.values())
         self.normaliser = FeatureNormaliser(n_features, cfg.actor_critic.feature_norm_rate,
                                             cfg.actor_critic.feature_norm == "zscore")
+        self.reward_normaliser = FeatureNormaliser(1, cfg.actor_critic.feature_norm_rate,
+                                                   cfg.actor_critic.reward_norm == "zscore")
+        self.reward_normaliser.scale = 1.0
         self.ac = NaturalActorCritic(n_features, cfg.actor_critic, gens[2])
         self.explore = gens[3]
         self.limits = np.array([cfg.eye.max_pan_velocity, cfg.eye.max_tilt_velocity])
         self.window = cfg.max_window
+        self.timer = None                          # a StageTimer, for benchmarks
+        self.pool = ThreadPoolExecutor(1) if threads > 1 and len(self.scales) > 1 else None
         self.reset()
 
     # ----------------------------------------------------------------- state
     def reset(self) -> None:
         """Forget the previous frame, the pending transitions and the velocity history."""
-        self.previous = None                       # scale -> patches of frame k-1
+        # per scale, the spatio-temporal patches x = [p(k-1) | p(k)] of eq. (1)
+        self.X = {name: np.zeros((sc.n_patches, sc.dim)) for name, sc in self.scales.items()}
+        self.primed = False                        # is p(k-1) there yet?
         self.history = np.zeros((2, 2))            # rows: v(k-1), v(k), deg/s
         self.pending = deque(maxlen=2)             # (x, actions, probs) of steps k-2, k-1
 
     # ------------------------------------------------------------------ step
+    def _see(self, name: str, window: np.ndarray) -> None:
+        """Shift p(k) into the p(k-1) half of x and extract the new p(k) (eq. 1)."""
+        X, half = self.X[name], self.scales[name].patch ** 2
+        X[:, :half] = X[:, half:]
+        retina.scale_patches(window, self.scales[name], out=X[:, half:])
+
+    def _code(self, name: str, learn: bool) -> tuple[np.ndarray, float]:
+        """Encode one scale: pooled features (eq. 4) and error (eq. 3); the bases learn."""
+        coder, X, timer = self.coders[name], self.X[name], self.timer
+        code = coder.encode(X)
+        f, e = pooled_features(code), reconstruction_error(X, code)
+        if timer:
+            timer.lap("encode")
+        if learn:
+            coder.learn(code)
+            if timer:
+                timer.lap("learn bases")
+        return f, e
+
     def step(self, window: np.ndarray, learn: bool = True) -> tuple[np.ndarray, StepInfo]:
         """One iteration on the central window of frame ``k``; returns ``(v(k+1), info)``.
 
         ``window`` is at least ``cfg.max_window`` pixels square (float32 in [0, 1]).
         With ``learn=False`` nothing is updated and actions are greedy (test mode).
         """
-        current = {name: retina.scale_patches(window, sc) for name, sc in self.scales.items()}
-        previous, self.previous = self.previous, current
-        if previous is None:
+        timer = self.timer
+        for name in self.scales:
+            self._see(name, window)
+        if timer:
+            timer.lap("retina")
+        if not self.primed:
+            self.primed = True
             return self._command(None), StepInfo({}, None, None)
 
-        feats, errors = [], {}
-        for name, coder in self.coders.items():
-            X = retina.spatiotemporal(previous[name], current[name])
-            code = coder.encode(X)
-            errors[name] = reconstruction_error(X, code)
-            feats.append(pooled_features(code))
-            if learn:
-                coder.learn(code)
-        f = np.concatenate(feats)
+        names = list(self.scales)
+        if self.pool is not None and timer is None:
+            # the scales are independent until their features meet: one runs in a second thread
+            other = self.pool.submit(self._code, names[0], learn)
+            results = [None] + [self._code(n, learn) for n in names[1:]]
+            results[0] = other.result()
+        else:
+            results = [self._code(n, learn) for n in names]
+        f = np.concatenate([r[0] for r in results])
+        errors = {n: r[1] for n, r in zip(names, results)}
         reward = -sum(errors.values())
         if learn:
             self.normaliser.update(f)
@@ -143,15 +180,20 @@ class Agent:
 
         if learn and len(self.pending) == 2:
             x_old, a_old, pi_old = self.pending[0]
-            self.ac.update(x_old, a_old, pi_old, reward, x)
+            r = np.array([reward])
+            self.reward_normaliser.update(r)
+            self.ac.update(x_old, a_old, pi_old, float(self.reward_normaliser(r)[0]), x)
 
         if learn:
             probs = [p.probabilities(x) for p in self.ac.policies]
-            actions = tuple(int(self.explore.choice(len(pi), p=pi)) for pi in probs)
+            actions = tuple(sample(pi, self.explore) for pi in probs)
             self.pending.append((x, actions, probs))
         else:
             actions = tuple(p.greedy(x) for p in self.ac.policies)
-        return self._command(actions), StepInfo(errors, reward, actions)
+        command = self._command(actions)
+        if timer:
+            timer.lap("actor-critic")
+        return command, StepInfo(errors, reward, actions)
 
     def _command(self, actions) -> np.ndarray:
         """Eq. (9): ``v(k+1) = v(k-1) + a(k)``, clipped; shifts the velocity history."""
@@ -166,8 +208,9 @@ class Agent:
     def state_dict(self) -> dict:
         s = {"coders": {n: c.state_dict() for n, c in self.coders.items()},
              "normaliser": self.normaliser.state_dict(), "ac": self.ac.state_dict(),
+             "reward_normaliser": self.reward_normaliser.state_dict(),
              "explore": self.explore.bit_generator.state, "history": self.history.copy(),
-             "previous": None if self.previous is None else {n: p.copy() for n, p in self.previous.items()},
+             "X": {n: X.copy() for n, X in self.X.items()}, "primed": self.primed,
              "pending": [(x.copy(), list(a), [p.copy() for p in pi]) for x, a, pi in self.pending]}
         return s
 
@@ -175,9 +218,11 @@ class Agent:
         for n, c in self.coders.items():
             c.load_state_dict(s["coders"][n])
         self.normaliser.load_state_dict(s["normaliser"])
+        self.reward_normaliser.load_state_dict(s["reward_normaliser"])
         self.ac.load_state_dict(s["ac"])
         self.explore.bit_generator.state = s["explore"]
         self.history = np.array(s["history"], float)
-        self.previous = None if s["previous"] is None else {n: np.array(p) for n, p in s["previous"].items()}
+        self.X = {n: np.array(s["X"][n], float) for n in self.scales}
+        self.primed = bool(s["primed"])
         self.pending = deque(((np.array(x), tuple(int(v) for v in a), [np.array(p) for p in pi])
                               for x, a, pi in s["pending"]), maxlen=2)

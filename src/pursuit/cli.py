@@ -1,4 +1,4 @@
-"""Command line: ``pursuit train`` and ``pursuit test``."""
+"""Command line: ``pursuit train``, ``pursuit test`` and ``pursuit plot``."""
 
 from __future__ import annotations
 
@@ -63,7 +63,23 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=0, help="seed of the test velocities and textures (default 0)")
     e.add_argument("--textures", default="test", help="'test' (default, held out), 'train' or a folder")
     e.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    e.add_argument("--snapshots", action="store_true",
+                   help="test every snapshot of the run too: the learning curve (written to test_curve.csv)")
+    g = sub.add_parser("plot", help="draw a run's learning curves into DIR/training.png",
+                       description="Draw the training MAE, the reconstruction errors and (after "
+                       "'pursuit test DIR --snapshots') the test learning curve into DIR/training.png.")
+    g.add_argument("run", type=Path, help="run directory")
     return p
+
+
+def _plot(args) -> int:
+    from .figures import training_figure
+
+    try:
+        print(training_figure(args.run))
+    except (FileNotFoundError, ValueError) as exc:
+        raise ConfigError(f"cannot plot {args.run}: {exc}") from None
+    return 0
 
 
 def _train(args) -> int:
@@ -85,22 +101,40 @@ def _train(args) -> int:
 
 
 def _test(args) -> int:
-    from .controller import Controller
+    from . import checkpoint
+    from .controller import Controller, resolve
     from .evaluation import evaluate
     from .textures import load_set
 
     if args.sequences < 1:
         raise ConfigError(f"--sequences = {args.sequences} must be >= 1")
     textures = load_set(args.textures)
-    trained = Controller.load(args.run)
-    res = {"trained": evaluate(trained, args.sequences, args.seed, textures).summary()}
-    initial_path = (args.run / "initial.npz") if args.run.is_dir() else None
-    if initial_path is not None and initial_path.exists():
-        res["initial"] = evaluate(Controller.load(initial_path), args.sequences, args.seed, textures).summary()
+
+    def test(path):
+        return evaluate(Controller.load(path), args.sequences, args.seed, textures).summary()
+
+    res = {"trained": test(args.run)}
+    run_dir = args.run if args.run.is_dir() else args.run.parent
+    if run_dir.name == "snapshots":
+        run_dir = run_dir.parent
+    if (run_dir / "initial.npz").exists():
+        res["initial"] = test(run_dir / "initial.npz")
+    if args.snapshots:
+        rows = [(0, res.get("initial"))]
+        for snap in sorted((run_dir / "snapshots").glob("model_*.npz")):
+            rows.append((int(snap.stem.split("_")[1]), test(snap)))
+        rows.append((int(checkpoint.load(resolve(args.run))["iteration"]), res["trained"]))
+        rows = sorted({k: r for k, r in rows if r is not None}.items())
+        with open(run_dir / "test_curve.csv", "w") as f:
+            f.write("iteration,mae_pan,sd_pan,mae_tilt,sd_tilt\n")
+            for k, r in rows:
+                f.write(f"{k},{r['mae_pan']:.4f},{r['sd_pan']:.4f},{r['mae_tilt']:.4f},{r['sd_tilt']:.4f}\n")
+        res["curve"] = [{"iteration": k, **r} for k, r in rows]
     if args.json:
         out = dict(res["trained"])
-        if "initial" in res:
-            out["initial"] = res["initial"]
+        for key in ("initial", "curve"):
+            if key in res:
+                out[key] = res[key]
         print(json.dumps(out))
     else:
         print(f"test of {args.run}: {args.sequences} sequences, seed {args.seed}, textures {args.textures}")
@@ -110,13 +144,18 @@ def _test(args) -> int:
                 r = res[name]
                 print(f"{name:<10}{r['mae_pan']:>10.2f}{r['sd_pan']:>10.2f}{r['mae_tilt']:>10.2f}{r['sd_tilt']:>10.2f}")
         print(f"{'paper':<10}{2.6:>10.2f}{2.4:>10.2f}{2.2:>10.2f}{1.7:>10.2f}   (after 1M iterations)")
+        if "curve" in res:
+            print(f"\nlearning curve ({run_dir / 'test_curve.csv'}):")
+            print(f"{'iteration':>10}{'MAE pan':>10}{'MAE tilt':>10}")
+            for r in res["curve"]:
+                print(f"{r['iteration']:>10,}{r['mae_pan']:>10.2f}{r['mae_tilt']:>10.2f}")
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"train": _train, "test": _test}[args.command](args)
+        return {"train": _train, "test": _test, "plot": _plot}[args.command](args)
     except (ConfigError, TextureError, CheckpointError) as exc:
         print(f"pursuit {args.command}: error: {exc}", file=sys.stderr)
         return 2

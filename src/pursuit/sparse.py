@@ -107,21 +107,21 @@ def _residual_kernel(X, D, index, value, out):
 
 
 @numba.njit(cache=True, fastmath=True, nogil=True)
-def _learn_kernel(D, G, corr, residual, M, index, value, rate, Us, Ts, TT, Vs, UT, inv, slot, atoms):
+def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, TT, inv, slot, atoms):
     """Sparse gradient step on the bases and the exact low-rank update of their Gram matrix.
 
-    Only the ``m`` atoms picked by matching pursuit (the set ``S``) move:
+    Only the atoms picked by matching pursuit (the set ``S``, ``m`` of them) move:
     ``Delta = rate * coef^T E``. Then
-    ``G_raw = (D + Delta)(D + Delta)^T = G + U + U^T + V`` with
-    ``U^T = Delta D^T = rate * coef^T R`` (``R = E D^T``, the residual correlations
-    that matching pursuit leaves in ``corr``) and
-    ``V = Delta Delta^T = rate^2 coef^T M coef`` (``M = E E^T``), both non-zero
-    only on the rows (and columns) of ``S``. Renormalising the moved bases
-    divides ``G_raw`` by ``s s^T``, ``s = sqrt(diag G_raw)`` (1 outside ``S``).
+    ``G_raw = (D + Delta)(D + Delta)^T = G + U + U^T`` with
+    ``U = Delta D^T + Delta Delta^T / 2``, where
+    ``Delta D^T = rate * coef^T R`` uses the residual correlations ``R = E D^T``
+    that matching pursuit leaves in ``corr``, and
+    ``Delta Delta^T = rate^2 coef^T M coef`` uses ``M = E E^T``; ``U`` is zero
+    outside the rows of ``S``. Renormalising the moved bases divides ``G_raw``
+    by ``s s^T``, ``s = sqrt(diag G_raw)`` (1 outside ``S``).
 
-    Work arrays (N = bases, n = patches): ``Us``, ``Vs``, ``UT`` (N, N); ``Ts``,
-    ``TT`` (N, n); ``inv`` (N,); ``slot`` (N,) int filled with -1 (left so);
-    ``atoms`` (N,) int.
+    Work arrays (N bases, n patches): ``U`` (N, N); ``T`` (N, n); ``TT`` (n, N);
+    ``inv`` (N,); ``slot`` (N,) int filled with -1 (left so); ``atoms`` (N,) int.
     """
     n, dim = residual.shape
     N = D.shape[0]
@@ -134,16 +134,15 @@ def _learn_kernel(D, G, corr, residual, M, index, value, rate, Us, Ts, TT, Vs, U
                 slot[k] = m
                 atoms[m] = k
                 m += 1
+    U[:, :] = 0.0
     for r in range(m):
-        Us[r, :] = 0.0
-        Ts[r, :] = 0.0
-        Vs[r, :m] = 0.0
-    for i in range(n):                   # Delta, U^T and T = rate coef^T M, on the rows of S
+        T[r, :] = 0.0
+    for i in range(n):                   # Delta, Delta D^T and T = rate coef^T M, on the rows of S
         e, c, mm = residual[i], corr[i], M[i]
         for s in range(n_coef):
             k = index[i, s]
             w = rate * value[i, s]
-            Dk, Uk, Tk = D[k], Us[slot[k]], Ts[slot[k]]
+            Dk, Uk, Tk = D[k], U[k], T[slot[k]]
             for d in range(dim):
                 Dk[d] += w * e[d]
             for j in range(N):
@@ -152,41 +151,28 @@ def _learn_kernel(D, G, corr, residual, M, index, value, rate, Us, Ts, TT, Vs, U
                 Tk[j] += w * mm[j]
     for r in range(m):                   # TT = T^T, (n, m)
         for i in range(n):
-            TT[i, r] = Ts[r, i]
-    for i in range(n):                   # V on S x S
+            TT[i, r] = T[r, i]
+    for i in range(n):                   # + Delta Delta^T / 2 = rate coef^T TT / 2
         t = TT[i]
         for s in range(n_coef):
-            w = rate * value[i, s]
-            Vk = Vs[slot[index[i, s]]]
+            w = 0.5 * rate * value[i, s]
+            Uk = U[index[i, s]]
             for r in range(m):
-                Vk[r] += w * t[r]
-    for ra in range(m):                  # Us = U^T + V / 2, so that G_raw = G + Us + Us^T
-        Ua, Va = Us[ra], Vs[ra]
-        for rb in range(m):
-            Ua[atoms[rb]] += 0.5 * Va[rb]
+                Uk[atoms[r]] += w * t[r]
     for a in range(N):
         inv[a] = 1.0
     for r in range(m):
         a = atoms[r]
-        inv[a] = 1.0 / np.sqrt(G[a, a] + 2.0 * Us[r, a])
-    for r in range(m):                   # UT = Us^T, (N, m)
-        for b in range(N):
-            UT[b, r] = Us[r, b]
-    for a in range(N):
-        row = G[a]
-        ra = slot[a]
-        if ra >= 0:
-            Ua = Us[ra]
-            for b in range(N):
-                row[b] += Ua[b]
-        u = UT[a]
-        for rb in range(m):
-            b = atoms[rb]
-            row[b] = (row[b] + u[rb]) * inv[b]
-        if ra >= 0:
-            f = inv[a]
-            for b in range(N):
-                row[b] *= f
+        inv[a] = 1.0 / np.sqrt(G[a, a] + 2.0 * U[a, a])
+    B = 32                               # G = (G + U + U^T) / (s s^T), in cache-sized tiles
+    for a0 in range(0, N, B):
+        a1 = min(a0 + B, N)
+        for b0 in range(0, N, B):
+            b1 = min(b0 + B, N)
+            for a in range(a0, a1):
+                row, ua, fa = G[a], U[a], inv[a]
+                for b in range(b0, b1):
+                    row[b] = (row[b] + ua[b] + U[b, a]) * (fa * inv[b])
     for r in range(m):
         a = atoms[r]
         Da = D[a]
@@ -210,8 +196,7 @@ class Workspace:
         self.residual = np.empty((n, dim), dtype)
         self.M = np.empty((n, n), dtype)
         self.learn = (np.empty((N, N), dtype), np.empty((N, n), dtype), np.empty((n, N), dtype),
-                      np.empty((N, N), dtype), np.empty((N, N), dtype), np.empty(N, dtype),
-                      np.full(N, -1, np.int64), np.empty(N, np.int64))
+                      np.empty(N, dtype), np.full(N, -1, np.int64), np.empty(N, np.int64))
 
 
 def matching_pursuit(X: np.ndarray, D: np.ndarray, G: np.ndarray, n_coef: int,
@@ -293,11 +278,16 @@ class SparseCoder:
         Draws the initial bases.
     gram_refresh : int
         Learning steps between exact recomputations of ``G``.
+    reference : bool
+        Use the plain NumPy implementations (:func:`matching_pursuit_reference`,
+        :func:`learn_reference`) instead of the compiled kernels.
     """
 
-    def __init__(self, cfg: ScaleConfig, rng: np.random.Generator, gram_refresh: int = 1000):
+    def __init__(self, cfg: ScaleConfig, rng: np.random.Generator, gram_refresh: int = 1000,
+                 reference: bool = False):
         self.cfg = cfg
         self.gram_refresh = gram_refresh
+        self.reference = reference
         self.D = random_dictionary(cfg.n_bases, cfg.dim, rng)  # (N, dim), rows Phi_n
         self.G = self.D @ self.D.T                              # (N, N) Gram matrix
         self.steps = 0                                          # learning steps taken
@@ -305,11 +295,16 @@ class SparseCoder:
 
     def encode(self, X: np.ndarray) -> Code:
         """Matching pursuit of the ``(n, dim)`` patches ``X``; the code lives until the next call."""
+        if self.reference:
+            return matching_pursuit_reference(X, self.D, self.cfg.n_coefficients)
         return matching_pursuit(np.ascontiguousarray(X, np.float64), self.D, self.G,
                                 self.cfg.n_coefficients, self.work)
 
     def learn(self, code: Code) -> None:
         """One gradient step on eq. (3): ``D += eta coef^T E / n``, then renormalise every basis."""
+        if self.reference:
+            self.D, self.G = learn_reference(self.D, code, self.cfg.eta)
+            return
         learn_step(self.D, self.G, code, self.cfg.eta / code.coef.shape[0], self.work)
         self.steps += 1
         if self.steps % self.gram_refresh == 0:

@@ -6,6 +6,7 @@ Everything is updated at every iteration. A run directory holds::
     metrics.csv      one row every ``training.metrics_every`` iterations
     initial.npz      the model before training (for the "initial model" test)
     checkpoint.npz   the latest full training state (resume point)
+    snapshots/       the model every ``training.snapshot_every`` iterations (learning curves)
     model.npz        the final model
 
 ``train(cfg, out)`` on a directory that already holds ``checkpoint.npz`` resumes
@@ -91,11 +92,12 @@ class Progress:
 class Trainer:
     """The training state of one run: world, agent, metric windows."""
 
-    def __init__(self, cfg: Config, textures: list[np.ndarray] | None = None):
+    def __init__(self, cfg: Config, textures: list[np.ndarray] | None = None, reference: bool = False):
         self.cfg = cfg
         world_rng, agent_seed = seeds(cfg.training.seed)
-        self.world = World(cfg, textures if textures is not None else load_set(cfg.world.textures), world_rng)
-        self.agent = Agent(cfg, agent_seed)
+        textures = textures if textures is not None else load_set(cfg.world.textures)
+        self.world = World(cfg, textures, world_rng, reference)
+        self.agent = Agent(cfg, agent_seed, reference, cfg.training.threads)
         w = cfg.training.mae_window
         self.errors = (deque(maxlen=w), deque(maxlen=w))   # |v_eye - v_obj| per axis
         self._reset_interval()
@@ -112,8 +114,13 @@ class Trainer:
 
     def step(self) -> None:
         """One training iteration."""
-        world = self.world
-        cmd, info = self.agent.step(world.window(self.agent.window), learn=True)
+        world, timer = self.world, self.agent.timer
+        if timer:
+            timer.start()
+        window = world.window(self.agent.window)
+        if timer:
+            timer.lap("render")
+        cmd, info = self.agent.step(window, learn=True)
         if world.measuring:
             err = np.abs(world.error)
             self.errors[0].append(float(err[0]))
@@ -125,6 +132,8 @@ class Trainer:
             a["fine"] += info.errors.get("fine", 0.0)
             a["n"] += 1
         world.advance(cmd)
+        if timer:
+            timer.lap("bookkeeping")
 
     def metrics_row(self, rate: float) -> dict:
         a, n = self.acc, max(self.acc["n"], 1)
@@ -170,7 +179,8 @@ def _same_model(saved: dict, cfg: Config) -> bool:
     a, b = Config.from_dict(saved).to_dict(), cfg.to_dict()
     a_tr, b_tr = dict(a.pop("training")), dict(b.pop("training"))
     a_tr.pop("iterations"), b_tr.pop("iterations")
-    a_tr.pop("checkpoint_every", None), b_tr.pop("checkpoint_every", None)
+    for key in ("checkpoint_every", "snapshot_every", "threads"):
+        a_tr.pop(key, None), b_tr.pop(key, None)
     return a == b and a_tr == b_tr
 
 
@@ -225,6 +235,9 @@ def _train(cfg, out, progress, textures) -> TrainResult:
                 _write_metrics(metrics_path, rows)
             if k % tr.checkpoint_every == 0:
                 checkpoint.save(ckpt_path, trainer.state_dict())
+            if tr.snapshot_every and k % tr.snapshot_every == 0:
+                (out / "snapshots").mkdir(exist_ok=True)
+                checkpoint.save(out / "snapshots" / f"model_{k:09d}.npz", trainer.state_dict())
             if bar:
                 bar(k, trainer.mae())
     except KeyboardInterrupt:

@@ -64,32 +64,41 @@ def _params(view: View) -> np.ndarray:
                      *view.principal, c, s, view.background], dtype=np.float64)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=True, nogil=True)
 def _render_kernel(tex, p, row0, col0, out):
     th, tw = tex.shape
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
     x0, y0, pw, ph, dist, f, cx, cy, rc, rs, bg = p[9], p[10], p[11], p[12], p[13], p[14], p[15], p[16], p[17], p[18], p[19]
     rows, cols = out.shape
+    su, sv = tw / pw, th / ph            # texture pixels per metre
+    ex, ey = rc / f, rs / f              # the ray is linear along a row: d(j) = d0 + j * dd
+    ddx = r00 * ex + r01 * ey
+    ddy = r10 * ex + r11 * ey
+    ddz = r20 * ex + r21 * ey
+    tus = np.empty(cols)
+    tvs = np.empty(cols)
     for i in range(rows):
         yi = -((row0 + i) + 0.5 - cy)
-        for j in range(cols):
-            xj = (col0 + j) + 0.5 - cx
-            x = (rc * xj - rs * yi) / f
-            y = (rs * xj + rc * yi) / f
-            dx = r00 * x + r01 * y + r02
-            dy = r10 * x + r11 * y + r12
-            dz = r20 * x + r21 * y + r22
-            if dz <= 1e-12:
+        xj = col0 + 0.5 - cx
+        x = (rc * xj - rs * yi) / f
+        y = (rs * xj + rc * yi) / f
+        dx0 = r00 * x + r01 * y + r02
+        dy0 = r10 * x + r11 * y + r12
+        dz0 = r20 * x + r21 * y + r22
+        for j in range(cols):            # texture coordinates, pixel centres at integers (vectorised)
+            dz = dz0 + j * ddz
+            t = dist / max(dz, 1e-12)
+            tu = ((t * (dx0 + j * ddx) - x0) + 0.5 * pw) * su - 0.5
+            tv = (0.5 * ph - (t * (dy0 + j * ddy) - y0)) * sv - 0.5
+            hit = dz > 1e-12 and tu >= -0.5 and tu < tw - 0.5 and tv >= -0.5 and tv < th - 0.5
+            tus[j] = min(max(tu, 0.0), tw - 1.0) if hit else -1.0
+            tvs[j] = min(max(tv, 0.0), th - 1.0)
+        for j in range(cols):            # bilinear samples
+            tu = tus[j]
+            if tu < 0.0:
                 out[i, j] = bg
                 continue
-            t = dist / dz
-            u = (t * dx - x0) / pw + 0.5
-            v = 0.5 - (t * dy - y0) / ph
-            if u < 0.0 or u >= 1.0 or v < 0.0 or v >= 1.0:
-                out[i, j] = bg
-                continue
-            tu = min(max(u * tw - 0.5, 0.0), tw - 1.0)
-            tv = min(max(v * th - 0.5, 0.0), th - 1.0)
+            tv = tvs[j]
             iu = min(int(tu), tw - 2)
             iv = min(int(tv), th - 2)
             fu = tu - iu
@@ -146,12 +155,16 @@ class World:
         The set a new texture is drawn from (uniformly, with replacement).
     rng : numpy.random.Generator
         The only source of randomness (velocities and texture draws).
+    reference : bool
+        Render with the plain NumPy :func:`render_reference`.
     """
 
-    def __init__(self, cfg: Config, textures: list[np.ndarray], rng: np.random.Generator):
+    def __init__(self, cfg: Config, textures: list[np.ndarray], rng: np.random.Generator,
+                 reference: bool = False):
         if not textures:
             raise ValueError("World needs at least one texture")
         self.cfg = cfg
+        self._render = render_reference if reference else render
         self.textures = textures
         self.rng = rng
         w = cfg.world
@@ -208,16 +221,16 @@ class World:
         return View(rotation(*self.eye), centre, (w.plane_width, height), d, cam.focal_px,
                     (cam.width / 2, cam.height / 2), w.rotation, w.background)
 
-    def window(self, side: int, out: np.ndarray | None = None) -> np.ndarray:
+    def window(self, side: int) -> np.ndarray:
         """The central ``side x side`` pixels of the current frame (all training needs)."""
         cam = self.cfg.camera
         r0, c0 = (cam.height - side) // 2, (cam.width - side) // 2
-        return render(self.textures[self.texture_index], self.view(), r0, c0, side, side, out)
+        return self._render(self.textures[self.texture_index], self.view(), r0, c0, side, side)
 
     def frame(self) -> np.ndarray:
         """The full ``(height, width)`` camera image."""
         cam = self.cfg.camera
-        return render(self.textures[self.texture_index], self.view(), 0, 0, cam.height, cam.width)
+        return self._render(self.textures[self.texture_index], self.view(), 0, 0, cam.height, cam.width)
 
     # ----------------------------------------------------------------- state
     def state_dict(self) -> dict:

@@ -1,0 +1,96 @@
+"""Training throughput: the fast iteration against the plain NumPy reference, in one run.
+
+    python benchmarks/bench_training.py [--iterations 3000] [--reference-iterations 200]
+
+Prints it/s of the full training iteration (default configuration, bundled
+training textures), the time per stage, the same for the plain reference
+implementation (NumPy renderer, textbook matching pursuit, dense basis step
+with a recomputed Gram matrix), their ratio, the flops of one iteration
+against the GEMM rate measured in the same run, and the peak memory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from pursuit.config import Config
+from pursuit.textures import load_set
+from pursuit.timing import StageTimer
+from pursuit.training import Trainer
+
+
+def run(trainer: Trainer, n: int, warmup: int) -> tuple[float, dict]:
+    for _ in range(warmup):
+        trainer.step()
+    trainer.agent.timer = StageTimer()
+    t0 = time.perf_counter()
+    for _ in range(n):
+        trainer.step()
+    seconds = time.perf_counter() - t0
+    stages = {k: v / n for k, v in trainer.agent.timer.totals.items()}
+    trainer.agent.timer = None
+    return n / seconds, stages
+
+
+def gemm_rate(seconds: float = 1.0) -> float:
+    """Single-thread float64 GEMM rate (flop/s) on a 288x128x288 product, the Gram's shape."""
+    a = np.random.default_rng(0).random((288, 128))
+    b = a.T.copy()
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        a @ b
+        n += 1
+    return n * 2 * 288 * 128 * 288 / (time.perf_counter() - t0)
+
+
+def flops_per_iteration(cfg: Config) -> int:
+    """Dense-equivalent flops of the model's arithmetic per iteration: correlations,
+    matching pursuit updates, reconstruction, basis step and Gram matrix, per scale."""
+    total = 0
+    for name in cfg.coding.active:
+        s = getattr(cfg.coding, name)
+        n, N, d, k = s.n_patches, s.n_bases, s.dim, s.n_coefficients
+        total += 2 * n * d * N          # correlations D x
+        total += 2 * n * k * N          # Gram updates of the correlations
+        total += 2 * n * k * d * 2      # reconstruction and basis step
+        total += 2 * N * N * d          # Gram matrix
+    return total
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--iterations", type=int, default=3000)
+    p.add_argument("--reference-iterations", type=int, default=200)
+    p.add_argument("--warmup", type=int, default=300)
+    args = p.parse_args()
+
+    cfg = Config()
+    textures = load_set("train")
+    with threadpool_limits(1):
+        fast_rate, fast_stages = run(Trainer(cfg, textures), args.iterations, args.warmup)
+        ref_rate, ref_stages = run(Trainer(cfg, textures, reference=True), args.reference_iterations, 5)
+        rate = gemm_rate()
+    flops = flops_per_iteration(cfg)
+
+    print(f"training iteration, default configuration, 1 thread ({args.iterations} iterations fast, "
+          f"{args.reference_iterations} reference)")
+    print(f"{'stage':<16}{'fast us':>10}{'reference us':>14}")
+    for stage in ref_stages:
+        print(f"{stage:<16}{fast_stages.get(stage, 0) * 1e6:>10.1f}{ref_stages[stage] * 1e6:>14.1f}")
+    print(f"{'total':<16}{1e6 / fast_rate:>10.1f}{1e6 / ref_rate:>14.1f}")
+    print(f"fast:      {fast_rate:8.0f} it/s")
+    print(f"reference: {ref_rate:8.0f} it/s")
+    print(f"speed-up:  {fast_rate / ref_rate:8.1f} x")
+    print(f"floor:     {flops / 1e6:.1f} Mflop per iteration at the measured GEMM rate of "
+          f"{rate / 1e9:.1f} Gflop/s = {rate / flops:.0f} it/s; fast path reaches "
+          f"{fast_rate / (rate / flops):.0%} of it")
+    print(f"peak memory (max RSS): {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
