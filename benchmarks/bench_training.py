@@ -24,17 +24,24 @@ from pursuit.timing import StageTimer
 from pursuit.training import Trainer
 
 
-def run(trainer: Trainer, n: int, warmup: int) -> tuple[float, dict]:
+def rate(trainer: Trainer, n: int, warmup: int) -> float:
+    """Iterations per second of the real loop (no stage timer)."""
     for _ in range(warmup):
         trainer.step()
-    trainer.agent.timer = StageTimer()
     t0 = time.perf_counter()
     for _ in range(n):
         trainer.step()
-    seconds = time.perf_counter() - t0
-    stages = {k: v / n for k, v in trainer.agent.timer.totals.items()}
+    return n / (time.perf_counter() - t0)
+
+
+def stages(trainer: Trainer, n: int) -> dict:
+    """Seconds per iteration of each stage (the scales run one after the other here)."""
+    trainer.agent.timer = StageTimer()
+    for _ in range(n):
+        trainer.step()
+    out = {k: v / n for k, v in trainer.agent.timer.totals.items()}
     trainer.agent.timer = None
-    return n / seconds, stages
+    return out
 
 
 def gemm_rate(seconds: float = 1.0) -> float:
@@ -69,26 +76,32 @@ def main() -> None:
     p.add_argument("--warmup", type=int, default=300)
     args = p.parse_args()
 
-    cfg = Config()
     textures = load_set("train")
+    cfg1 = Config().override(["training.threads=1"])
+    cfg2 = Config().override(["training.threads=2"])
     with threadpool_limits(1):
-        fast_rate, fast_stages = run(Trainer(cfg, textures), args.iterations, args.warmup)
-        ref_rate, ref_stages = run(Trainer(cfg, textures, reference=True), args.reference_iterations, 5)
-        rate = gemm_rate()
-    flops = flops_per_iteration(cfg)
+        fast2 = rate(Trainer(cfg2, textures), args.iterations, args.warmup)
+        fast1_trainer = Trainer(cfg1, textures)
+        fast1 = rate(fast1_trainer, args.iterations, args.warmup)
+        fast_stages = stages(fast1_trainer, max(args.iterations // 3, 1))
+        ref_trainer = Trainer(cfg1, textures, reference=True)
+        ref = rate(ref_trainer, args.reference_iterations, 5)
+        ref_stages = stages(ref_trainer, args.reference_iterations)
+        gemm = gemm_rate()
+    flops = flops_per_iteration(cfg1)
 
-    print(f"training iteration, default configuration, 1 thread ({args.iterations} iterations fast, "
-          f"{args.reference_iterations} reference)")
+    print(f"training iteration, default configuration ({args.iterations} iterations fast, "
+          f"{args.reference_iterations} reference); BLAS single-threaded")
     print(f"{'stage':<16}{'fast us':>10}{'reference us':>14}")
     for stage in ref_stages:
         print(f"{stage:<16}{fast_stages.get(stage, 0) * 1e6:>10.1f}{ref_stages[stage] * 1e6:>14.1f}")
-    print(f"{'total':<16}{1e6 / fast_rate:>10.1f}{1e6 / ref_rate:>14.1f}")
-    print(f"fast:      {fast_rate:8.0f} it/s")
-    print(f"reference: {ref_rate:8.0f} it/s")
-    print(f"speed-up:  {fast_rate / ref_rate:8.1f} x")
-    print(f"floor:     {flops / 1e6:.1f} Mflop per iteration at the measured GEMM rate of "
-          f"{rate / 1e9:.1f} Gflop/s = {rate / flops:.0f} it/s; fast path reaches "
-          f"{fast_rate / (rate / flops):.0%} of it")
+    print(f"{'total':<16}{sum(fast_stages.values()) * 1e6:>10.1f}{sum(ref_stages.values()) * 1e6:>14.1f}")
+    print(f"fast, 2 threads (default): {fast2:8.0f} it/s")
+    print(f"fast, 1 thread:            {fast1:8.0f} it/s")
+    print(f"plain NumPy reference:     {ref:8.0f} it/s")
+    print(f"speed-up over reference:   {fast2 / ref:8.1f} x (2 threads), {fast1 / ref:.1f} x (1 thread)")
+    print(f"floor: {flops / 1e6:.1f} Mflop per iteration (dense equivalent) at the measured GEMM rate of "
+          f"{gemm / 1e9:.1f} Gflop/s = {gemm / flops:.0f} it/s on one core")
     print(f"peak memory (max RSS): {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
 
 

@@ -135,44 +135,43 @@ def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, TT, inv, sl
                 atoms[m] = k
                 m += 1
     U[:, :] = 0.0
-    for r in range(m):
-        T[r, :] = 0.0
+    T[:, :] = 0.0
     for i in range(n):                   # Delta, Delta D^T and T = rate coef^T M, on the rows of S
         e, c, mm = residual[i], corr[i], M[i]
         for s in range(n_coef):
             k = index[i, s]
             w = rate * value[i, s]
-            Dk, Uk, Tk = D[k], U[k], T[slot[k]]
+            Dk, Uk, Tk = D[k], U[k], T[k]
             for d in range(dim):
                 Dk[d] += w * e[d]
             for j in range(N):
                 Uk[j] += w * c[j]
             for j in range(n):
                 Tk[j] += w * mm[j]
-    for r in range(m):                   # TT = T^T, (n, m)
+    for a in range(N):                   # TT = T^T, (n, N)
         for i in range(n):
-            TT[i, r] = T[r, i]
+            TT[i, a] = T[a, i]
     for i in range(n):                   # + Delta Delta^T / 2 = rate coef^T TT / 2
         t = TT[i]
         for s in range(n_coef):
             w = 0.5 * rate * value[i, s]
             Uk = U[index[i, s]]
-            for r in range(m):
-                Uk[atoms[r]] += w * t[r]
+            for j in range(N):
+                Uk[j] += w * t[j]
     for a in range(N):
         inv[a] = 1.0
     for r in range(m):
         a = atoms[r]
         inv[a] = 1.0 / np.sqrt(G[a, a] + 2.0 * U[a, a])
-    B = 32                               # G = (G + U + U^T) / (s s^T), in cache-sized tiles
-    for a0 in range(0, N, B):
-        a1 = min(a0 + B, N)
-        for b0 in range(0, N, B):
-            b1 = min(b0 + B, N)
-            for a in range(a0, a1):
+    B = 16                               # G = (G + U + U^T) / (s s^T): upper triangle by tiles,
+    for a0 in range(0, N, B):            # mirrored into the lower one
+        for b0 in range(a0, N, B):
+            for a in range(a0, min(a0 + B, N)):
                 row, ua, fa = G[a], U[a], inv[a]
-                for b in range(b0, b1):
-                    row[b] = (row[b] + ua[b] + U[b, a]) * (fa * inv[b])
+                for b in range(max(b0, a), min(b0 + B, N)):
+                    v = (row[b] + ua[b] + U[b, a]) * (fa * inv[b])
+                    row[b] = v
+                    G[b, a] = v
     for r in range(m):
         a = atoms[r]
         Da = D[a]

@@ -1,15 +1,21 @@
 """Natural-photograph textures for the moving plane.
 
 The paper draws 20 training textures and a disjoint test set from the
-TESTIMAGES collection, which needs a download. We use the photographs that ship
-inside the scikit-image wheel (and one inside matplotlib's), so that a fresh
-install trains with no network. The split is fixed:
+TESTIMAGES collection of natural photographs, which needs a download. We use
+the photographs that ship inside the scikit-image wheel (and one inside
+matplotlib's), so that a fresh install trains with no network. The split is
+fixed:
 
-* ``TRAIN`` (14 photographs): the textures seen while learning.
-* ``TEST`` (5 photographs): held out, used only by the test protocol (§5).
+* ``TEST`` (5): natural photographs of everyday scenes, like the paper's
+  TESTIMAGES test set; held out, used only by the test protocol (§5).
+* ``TRAIN`` (13): every other bundled photograph: scenes, surface textures
+  (brick, grass, gravel), documents, astronomy, microscopy, a retinal fundus.
+  Variety here helps the bases generalise (paper §3.1).
 
-The two motorcycle views are a stereo pair, so they are on the same side of the
-split. A folder of the user's own images may replace either set.
+Left out: ``clock`` (skimage's deliberately motion-blurred photograph: the blur
+removes the horizontal texture that pan pursuit needs) and the synthetic images.
+The stereo pair ``motorcycle_left``/``motorcycle_right`` contributes one view.
+A folder of the user's own images may replace either set.
 
 Every texture is greyscale ``float32`` in [0, 1].
 """
@@ -21,11 +27,10 @@ from pathlib import Path
 import numpy as np
 
 TRAIN: tuple[str, ...] = (
-    "astronaut", "brick", "camera", "chelsea", "coffee", "coins", "grass",
-    "gravel", "hubble_deep_field", "immunohistochemistry", "moon", "page",
-    "rocket", "text",
+    "astronaut", "brick", "camera", "cell", "coins", "grass", "gravel", "hubble_deep_field",
+    "immunohistochemistry", "moon", "page", "retina", "text",
 )
-TEST: tuple[str, ...] = ("retina", "cell", "clock", "motorcycle_left", "grace_hopper")
+TEST: tuple[str, ...] = ("chelsea", "coffee", "grace_hopper", "motorcycle_left", "rocket")
 
 MIN_SIDE = 96  # a texture must at least cover the coarse window at 1:1
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm", ".webp")
