@@ -139,9 +139,7 @@ class ActorCriticConfig:
     actor_init: float = _f(0.4, "actor weights start uniform in +-this", 0.0, 100.0)
     critic_init: float = _f(0.05, "critic weights start uniform in +-this", 0.0, 100.0)
     feature_norm: str = _f("zscore", "feature scaling before the actor-critic", choices=("zscore", "none"))
-    feature_norm_rate: float = _f(1e-3, "rate of the running mean and variance of the features", 0.0, 1.0, True)
-    reward_norm: str = _f("none", "reward scaling before the actor-critic: 'zscore' divides by a running sd",
-                          choices=("none", "zscore"))
+    feature_norm_rate: float = _f(1e-2, "rate of the running mean and variance of the features", 0.0, 1.0, True)
 
 
 @dataclass
