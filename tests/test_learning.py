@@ -1,15 +1,15 @@
-"""End to end: the model learns to pursue, with no calibration, on an easy setting.
+"""End to end: the model learns to pursue, with no calibration.
 
-Easy: horizontal motion only (|v_H| <= 12 deg/s, v_V = 0), 5 actions per axis,
-64 bases per scale, 4 training textures, 30,000 iterations (about a minute and
-a half on 2 cores). The tolerances were set from measured runs; the behaviour
-tested is the paper's: the velocity error falls with training, on the training
-schedule and on the held-out test protocol.
+The paper's model with the default configuration, trained for 30,000
+iterations (about a minute on 2 cores) on the bundled training photographs,
+then tested with the paper's protocol on the held-out photographs. The
+tolerances come from measured runs (see the assertions); the behaviour is the
+paper's: the velocity error falls with training, during training and on the
+held-out test.
 """
 
 import csv
 
-import numpy as np
 import pytest
 
 from pursuit import Controller
@@ -18,21 +18,19 @@ from pursuit.evaluation import evaluate
 from pursuit.textures import load_set
 from pursuit.training import train
 
-EASY = ["coding.coarse.n_bases=64", "coding.fine.n_bases=64", "world.max_tilt_speed=0.0",
-        "world.max_pan_speed=12.0", "actor_critic.pan_actions=[-8.0, -4.0, 0.0, 4.0, 8.0]",
-        "actor_critic.tilt_actions=[-4.0, 0.0, 4.0]", "training.iterations=30000",
-        "training.snapshot_every=0", "training.checkpoint_every=10000"]
+SHORT = ["training.iterations=30000", "training.snapshot_every=0", "training.checkpoint_every=10000"]
 
 
 @pytest.mark.slow
-def test_error_falls_on_an_easy_setting(tmp_path):
-    cfg = Config().override(EASY)
-    train(cfg, tmp_path, progress=False, textures=load_set("train")[:4])
+def test_error_falls_with_training(tmp_path):
+    train(Config().override(SHORT), tmp_path, progress=False)
     rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
     first, last = rows[0], rows[-1]
-    assert float(last["mae_pan"]) < 0.6 * float(first["mae_pan"])
+    # measured, seed 0: pan 22.7 -> 15.2, tilt 15.0 -> 11.3 deg/s (exploring policy)
+    assert float(last["mae_pan"]) < 0.8 * float(first["mae_pan"])
+    assert float(last["mae_tilt"]) < 0.9 * float(first["mae_tilt"])
 
     textures = load_set("test")
     initial = evaluate(Controller.load(tmp_path / "initial.npz"), 30, 0, textures).mae
     trained = evaluate(Controller.load(tmp_path), 30, 0, textures).mae
-    assert trained[0] < 0.6 * initial[0], (initial, trained)
+    assert trained[0] < 0.7 * initial[0] and trained[1] < 0.7 * initial[1], (initial, trained)

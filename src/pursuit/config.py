@@ -149,7 +149,7 @@ class TrainingConfig:
     iterations: int = _f(1_000_000, "training iterations (the paper: 1M)", 0, 10**10)
     seed: int = _f(0, "seed of every random draw of the run", 0, 2**63 - 1)
     checkpoint_every: int = _f(50_000, "iterations between checkpoints", 1, 10**10)
-    snapshot_every: int = _f(100_000, "iterations between kept model snapshots (0 = none)", 0, 10**10)
+    snapshot_every: int = _f(50_000, "iterations between kept model snapshots (0 = none)", 0, 10**10)
     metrics_every: int = _f(1000, "iterations between rows of metrics.csv", 1, 10**9)
     mae_window: int = _f(1000, "measurements per MAE window (paper: 1000)", 1, 10**9)
     threads: int = _f(2, "threads of one training: 2 codes the two scales in parallel (same results)", 1, 2)
