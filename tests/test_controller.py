@@ -71,3 +71,21 @@ def test_evaluation_protocol_counts(run_dir):
     assert set(s) >= {"mae_pan", "mae_tilt", "sd_pan", "sd_tilt"}
     again = evaluate(ctrl, sequences=3, seed=0, textures=tex)
     np.testing.assert_array_equal(res.errors, again.errors)
+
+
+def test_controller_learns_nothing(run_dir):
+    """Bases and weights stay frozen; the normaliser adapts, and reset restores it."""
+    ctrl = Controller.load(run_dir)
+    agent = ctrl.agent
+    before = {n: c.D.copy() for n, c in agent.coders.items()}
+    W = [p.W.copy() for p in agent.ac.policies]
+    m1 = agent.normaliser.m1.copy()
+    for i in range(5):
+        ctrl.step(np.random.default_rng(i).random((240, 320)))
+    for n, c in agent.coders.items():
+        np.testing.assert_array_equal(c.D, before[n])
+    for p, w in zip(agent.ac.policies, W):
+        np.testing.assert_array_equal(p.W, w)
+    assert not np.array_equal(agent.normaliser.m1, m1)   # adapting (actor_critic.adapt_at_test)
+    ctrl.reset()
+    np.testing.assert_array_equal(agent.normaliser.m1, m1)

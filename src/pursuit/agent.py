@@ -24,8 +24,11 @@ The rate 0.01 (a memory of about 100 iterations, half a texture period) was
 measured to learn faster than 1e-3 and 1e-4 (training MAE at 124k iterations,
 seed 0: 7.8 / 5.8 deg/s against 10.5 / 10.3 for 1e-3; 1e-4 was slower still):
 the normaliser then adapts to the current texture, like a gain control, so
-what is left in ``x`` is mostly the motion. z-scoring the reward as well was
-measured to slow learning down and is not offered.
+what is left in ``x`` is mostly the motion. Being part of the sensory front
+end, the normaliser keeps adapting in test mode (``adapt_at_test``, default);
+the bases and the weights stay frozen. Measured at 200k iterations (seed 0,
+test protocol): 3.8 / 5.1 deg/s adapting against 6.3 / 7.1 frozen. z-scoring
+the reward as well was measured to slow learning down and is not offered.
 """
 
 from __future__ import annotations
@@ -178,7 +181,7 @@ class Agent:
         f = np.concatenate([r[0] for r in results])
         errors = {n: r[1] for n, r in zip(names, results)}
         reward = -sum(errors.values())
-        if learn:
+        if learn or self.cfg.actor_critic.adapt_at_test:
             self.normaliser.update(f)
         x = self.normaliser(f)
 

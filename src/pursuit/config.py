@@ -140,6 +140,7 @@ class ActorCriticConfig:
     critic_init: float = _f(0.05, "critic weights start uniform in +-this", 0.0, 100.0)
     feature_norm: str = _f("zscore", "feature scaling before the actor-critic", choices=("zscore", "none"))
     feature_norm_rate: float = _f(1e-2, "rate of the running mean and variance of the features", 0.0, 1.0, True)
+    adapt_at_test: bool = _f(True, "the feature normaliser keeps adapting in test mode (bases, weights frozen)")
 
 
 @dataclass

@@ -9,8 +9,10 @@
 
 ``step`` returns the velocity command (deg/s, within the eye's limits) that the
 eye should hold between the next frame and the one after (eq. 9, Fig. 4). It is
-greedy and deterministic and learns nothing. After ``reset`` the controller
-assumes the eye is at rest.
+greedy and deterministic and learns nothing: the bases and the weights are
+frozen; only the feature normaliser keeps adapting to what it sees
+(``actor_critic.adapt_at_test``), from the trained state that ``reset``
+restores. After ``reset`` the controller assumes the eye is at rest.
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ class Controller:
         self.agent = agent
         cam = agent.cfg.camera
         self.shape = (cam.height, cam.width)
+        self._normaliser = agent.normaliser.state_dict()   # the trained state, restored by reset
         self.reset()
 
     @classmethod
@@ -61,8 +64,10 @@ class Controller:
         return self.agent.cfg
 
     def reset(self) -> None:
-        """Forget the previous frame and the velocity history (the eye is taken to be at rest)."""
+        """Forget the previous frame, the velocity history (the eye is taken to be at rest)
+        and any adaptation of the feature normaliser since loading."""
         self.agent.reset()
+        self.agent.normaliser.load_state_dict(self._normaliser)
 
     def step(self, frame) -> tuple[float, float]:
         """The command ``(v_pan, v_tilt)`` in deg/s for the frame after this one."""
