@@ -17,12 +17,13 @@ patches: each is of order ``1/N`` and the feature vector's norm is about 0.1,
 so the paper's learning rates of 0.4 make steps a hundred times smaller than
 they read. With ``actor_critic.feature_norm = "zscore"`` (default) the
 actor-critic sees ``x = (f - mean) / (sd * sqrt(2N))`` with a running mean and
-variance (rate ``feature_norm_rate``, frozen at test time): unit-norm input,
-so the rates mean what they say. ``"none"`` feeds ``f`` as in the paper.
+variance (rate ``feature_norm_rate``): unit-norm input, so the rates mean
+what they say. ``"none"`` feeds ``f`` as in the paper.
 
 The rate 0.01 (a memory of about 100 iterations, half a texture period) was
 measured to learn faster than 1e-3 and 1e-4 (training MAE at 124k iterations,
-seed 0: 7.8 / 5.8 deg/s against 10.5 / 10.3 for 1e-3; 1e-4 was slower still):
+seed 0, an earlier texture split: 7.8 / 5.8 deg/s against 10.5 / 10.3 for
+1e-3; 1e-4 was slower still):
 the normaliser then adapts to the current texture, like a gain control, so
 what is left in ``x`` is mostly the motion. Being part of the sensory front
 end, the normaliser keeps adapting in test mode (``adapt_at_test``, default);
