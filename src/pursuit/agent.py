@@ -46,6 +46,10 @@ from .config import Config
 from .sparse import SparseCoder, pooled_features, reconstruction_error
 
 
+class NumericalError(RuntimeError):
+    """A non-finite value in the model (the message names the quantity and the iteration)."""
+
+
 class FeatureNormaliser:
     """Running z-score of the features, scaled to unit expected norm."""
 
@@ -148,6 +152,8 @@ class Agent:
         coder, X, timer = self.coders[name], self.X[name], self.timer
         code = coder.encode(X)
         f, e = pooled_features(code), reconstruction_error(X, code)
+        if not (np.isfinite(e) and np.all(np.isfinite(f))):   # before the bases learn from it
+            raise NumericalError(f"non-finite features or reconstruction error of the {name} scale")
         if timer:
             timer.lap("encode")
         if learn:

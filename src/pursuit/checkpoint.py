@@ -2,12 +2,17 @@
 
 Arrays are stored as ``.npz`` members; everything else (scalars, generator
 states, lists) goes into a JSON document held in the member ``__state__``. No
-pickle is involved, so loading a checkpoint never executes code. Writes are
-atomic: a temporary file in the same folder, fsync, then ``os.replace``.
+pickle is involved, so loading a checkpoint never executes code. A SHA-256 of
+the document and of every array is stored beside them and checked on load, so
+a truncated or altered file is detected, not half-read. Writes are atomic: a
+temporary file in the same folder, fsync, then ``os.replace``; with
+``keep_previous`` the file being replaced survives as ``NAME.prev.npz`` until
+the new one is complete.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -17,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 FORMAT = "pursuit-checkpoint"
-VERSION = 1
+VERSION = 2
+READABLE = (1, 2)  # version 1 had no checksum
 
 
 class CheckpointError(ValueError):
@@ -48,22 +54,46 @@ def _unflatten(obj, arrays):
     return obj
 
 
-def save(path: str | Path, state: dict) -> None:
-    """Write ``state`` to ``path`` atomically."""
+def _digest(doc: bytes, arrays: dict) -> str:
+    h = hashlib.sha256(doc)
+    for key in sorted(arrays):
+        a = np.ascontiguousarray(arrays[key])
+        h.update(key.encode())
+        h.update(str(a.dtype).encode() + str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def previous(path: str | Path) -> Path:
+    """Where :func:`save` with ``keep_previous`` keeps the file it replaces."""
+    path = Path(path)
+    return path.with_name(path.stem + ".prev" + path.suffix)
+
+
+def save(path: str | Path, state: dict, keep_previous: bool = False) -> None:
+    """Write ``state`` to ``path`` atomically (and keep the replaced file as ``.prev``)."""
     path = Path(path)
     arrays: dict = {}
     skeleton = _flatten(state, arrays, "")
-    doc = json.dumps({"format": FORMAT, "version": VERSION, "state": skeleton})
+    doc = json.dumps({"format": FORMAT, "version": VERSION, "state": skeleton}).encode()
     buf = io.BytesIO()
-    np.savez(buf, __state__=np.frombuffer(doc.encode(), np.uint8), **arrays)
+    np.savez(buf, __state__=np.frombuffer(doc, np.uint8),
+             __sha256__=np.frombuffer(_digest(doc, arrays).encode(), np.uint8), **arrays)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as f:
         f.write(buf.getbuffer())
         f.flush()
         os.fsync(f.fileno())
+    if keep_previous and path.exists():
+        os.replace(path, previous(path))
     os.replace(tmp, path)
-    try:  # make the rename itself durable
-        fd = os.open(path.parent, os.O_RDONLY)
+    _sync_dir(path.parent)
+
+
+def _sync_dir(folder: Path) -> None:
+    """Make renames in ``folder`` durable."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
         try:
             os.fsync(fd)
         finally:
@@ -73,19 +103,26 @@ def save(path: str | Path, state: dict) -> None:
 
 
 def load(path: str | Path) -> dict:
-    """Read a checkpoint written by :func:`save`; CheckpointError if it is not one."""
+    """Read a checkpoint written by :func:`save`; CheckpointError if it is not one or is damaged."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-        doc = json.loads(arrays.pop("__state__").tobytes().decode())
+        raw = arrays.pop("__state__").tobytes()
+        digest = arrays.pop("__sha256__", None)
+        doc = json.loads(raw.decode())
     except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError, UnicodeDecodeError) as exc:
         raise CheckpointError(f"checkpoint {path} is corrupt or not a pursuit checkpoint ({exc})") from None
-    if doc.get("format") != FORMAT:
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {path} is not a pursuit checkpoint")
-    if doc.get("version") != VERSION:
-        raise CheckpointError(f"checkpoint {path} has format version {doc.get('version')}, "
-                              f"this pursuit reads version {VERSION}")
-    return _unflatten(doc["state"], arrays)
+    if doc.get("version") not in READABLE:
+        raise CheckpointError(f"checkpoint {path} has format version {doc.get('version')}; "
+                              f"this pursuit reads versions {', '.join(map(str, READABLE))}")
+    if doc["version"] >= 2 and (digest is None or digest.tobytes().decode() != _digest(raw, arrays)):
+        raise CheckpointError(f"checkpoint {path} is corrupt (checksum mismatch)")
+    try:
+        return _unflatten(doc["state"], arrays)
+    except (KeyError, TypeError) as exc:
+        raise CheckpointError(f"checkpoint {path} is corrupt ({exc})") from None

@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from .agent import NumericalError
 from .checkpoint import CheckpointError
 from .config import Config, ConfigError
 from .textures import TextureError
@@ -159,6 +160,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, TextureError, CheckpointError) as exc:
         print(f"pursuit {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except NumericalError as exc:
+        print(f"pursuit {args.command}: numerical error: {exc}", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

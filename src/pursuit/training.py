@@ -33,7 +33,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from . import checkpoint
-from .agent import Agent
+from .agent import Agent, NumericalError
 from .config import Config, ConfigError
 from .textures import load_set
 from .world import World
@@ -120,7 +120,10 @@ class Trainer:
         window = world.window(self.agent.window)
         if timer:
             timer.lap("render")
-        cmd, info = self.agent.step(window, learn=True)
+        try:
+            cmd, info = self.agent.step(window, learn=True)
+        except NumericalError as exc:
+            raise NumericalError(f"{exc} at iteration {world.k:,}") from None
         if world.measuring:
             err = np.abs(world.error)
             self.errors[0].append(float(err[0]))
@@ -195,14 +198,51 @@ def train(cfg: Config, out: str | Path, progress: bool = True,
         return _train(cfg, out, progress, textures)
 
 
+def _resume_state(out: Path) -> dict | None:
+    """The newest readable checkpoint of a run: ``checkpoint.npz``, else the one it replaced."""
+    path = out / "checkpoint.npz"
+    candidates = [p for p in (path, checkpoint.previous(path)) if p.exists()]
+    errors = []
+    for p in candidates:
+        try:
+            state = checkpoint.load(p)
+        except checkpoint.CheckpointError as exc:
+            errors.append(str(exc))
+            print(f"warning: {exc}; trying the previous checkpoint", file=sys.stderr)
+            continue
+        if p != path:
+            print(f"resuming from {p}", file=sys.stderr)
+        return state
+    if errors:
+        raise checkpoint.CheckpointError(f"no readable checkpoint in {out}: " + "; ".join(errors))
+    return None
+
+
+def check_finite(trainer: Trainer) -> None:
+    """NumericalError naming the first non-finite quantity of the model."""
+    k = trainer.iteration
+    agent = trainer.agent
+    for name, coder in agent.coders.items():
+        for label, a in (("bases", coder.D), ("Gram matrix", coder.G)):
+            if not np.all(np.isfinite(a)):
+                raise NumericalError(f"non-finite {label} of the {name} scale at iteration {k:,}")
+    if not np.all(np.isfinite(agent.ac.v)) or not np.isfinite(agent.ac.J):
+        raise NumericalError(f"non-finite critic weights at iteration {k:,}")
+    for axis, policy in zip(("pan", "tilt"), agent.ac.policies):
+        if not (np.all(np.isfinite(policy.W)) and np.all(np.isfinite(policy.w))):
+            raise NumericalError(f"non-finite {axis} actor weights at iteration {k:,}")
+
+
 def _train(cfg, out, progress, textures) -> TrainResult:
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file, not a run directory")
     out.mkdir(parents=True, exist_ok=True)
     trainer = Trainer(cfg, textures)
     ckpt_path, metrics_path = out / "checkpoint.npz", out / "metrics.csv"
     resumed_from = 0
-    if ckpt_path.exists():
-        state = checkpoint.load(ckpt_path)
+    state = _resume_state(out)
+    if state is not None:
         if not _same_model(state["config"], cfg):
             raise ConfigError(f"{out} holds a run with another configuration; "
                               f"use another --out or the same config (see {out / 'config.toml'})")
@@ -217,11 +257,17 @@ def _train(cfg, out, progress, textures) -> TrainResult:
     bar = Progress(total, resumed_from) if progress else None
     interrupted = False
 
-    def on_signal(signum, frame):  # finish the iteration, save, stop
+    def on_signal(signum, frame):  # finish the iteration, save, stop: never save half an update
         nonlocal interrupted
         interrupted = True
 
-    old = signal.signal(signal.SIGTERM, on_signal) if _main_thread() else None
+    handled = (signal.SIGTERM, signal.SIGINT)
+    old = {sig: signal.signal(sig, on_signal) for sig in handled} if _main_thread() else {}
+
+    def save(path: Path, keep_previous: bool = False) -> None:
+        check_finite(trainer)
+        checkpoint.save(path, trainer.state_dict(), keep_previous)
+
     t0 = time.perf_counter()
     t_row, k_row = t0, trainer.iteration
     try:
@@ -234,20 +280,20 @@ def _train(cfg, out, progress, textures) -> TrainResult:
                 t_row, k_row = now, k
                 _write_metrics(metrics_path, rows)
             if k % tr.checkpoint_every == 0:
-                checkpoint.save(ckpt_path, trainer.state_dict())
+                save(ckpt_path, keep_previous=True)
             if tr.snapshot_every and k % tr.snapshot_every == 0:
                 (out / "snapshots").mkdir(exist_ok=True)
-                checkpoint.save(out / "snapshots" / f"model_{k:09d}.npz", trainer.state_dict())
+                save(out / "snapshots" / f"model_{k:09d}.npz")
             if bar:
                 bar(k, trainer.mae())
-    except KeyboardInterrupt:
-        interrupted = True
+        save(ckpt_path, keep_previous=True)
+        if not interrupted:
+            save(out / "model.npz")
+    except NumericalError as exc:
+        raise NumericalError(f"{exc}; training stopped, the last good checkpoint in {out} is kept") from None
     finally:
-        if old is not None:
-            signal.signal(signal.SIGTERM, old)
-    checkpoint.save(ckpt_path, trainer.state_dict())
-    if not interrupted:
-        checkpoint.save(out / "model.npz", trainer.state_dict())
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
     if bar:
         bar(trainer.iteration, trainer.mae(), force=True)
     mae = trainer.mae()

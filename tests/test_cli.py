@@ -1,0 +1,44 @@
+import json
+
+import pytest
+
+from pursuit.cli import main
+
+SMALL = ["--set", "coding.coarse.n_bases=24", "--set", "coding.fine.n_bases=24",
+         "--set", "training.metrics_every=20", "--set", "training.checkpoint_every=20", "--quiet"]
+
+
+def test_train_test_plot(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--iterations", "40", "--seed", "3", "--out", str(out), *SMALL]) == 0
+    assert "40 iterations" in capsys.readouterr().out
+    assert main(["test", str(out), "--sequences", "2", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert {"mae_pan", "mae_tilt", "sd_pan", "sd_tilt", "initial"} <= set(res)
+    assert res["measurements"] == 4
+    assert main(["test", str(out), "--sequences", "2"]) == 0
+    table = capsys.readouterr().out
+    assert "initial" in table and "trained" in table and "paper" in table
+    assert main(["plot", str(out)]) == 0
+    assert (out / "training.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["train", "--set", "training.iteratons=5"], "training.iteratons"),
+    (["train", "--set", "actor_critic.gamma=2"], "actor_critic.gamma"),
+    (["train", "--config", "/no/such.toml"], "does not exist"),
+    (["train", "--textures", "/no/such/folder"], "world.textures"),
+    (["test", "/no/such/run"], "does not exist"),
+])
+def test_errors_are_one_line(argv, message, capsys, tmp_path):
+    assert main(argv + (["--out", str(tmp_path / "x")] if argv[0] == "train" else [])) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err and err.startswith("pursuit ")
+
+
+def test_out_must_be_a_directory(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("precious")
+    assert main(["train", "--iterations", "5", "--out", str(f), *SMALL]) == 2
+    assert "is a file" in capsys.readouterr().err
+    assert f.read_text() == "precious"
