@@ -96,10 +96,10 @@ def main() -> None:
     for stage in ref_stages:
         print(f"{stage:<16}{fast_stages.get(stage, 0) * 1e6:>10.1f}{ref_stages[stage] * 1e6:>14.1f}")
     print(f"{'total':<16}{sum(fast_stages.values()) * 1e6:>10.1f}{sum(ref_stages.values()) * 1e6:>14.1f}")
-    print(f"fast, 2 threads (default): {fast2:8.0f} it/s")
-    print(f"fast, 1 thread:            {fast1:8.0f} it/s")
+    print(f"fast, 1 thread (default):  {fast1:8.0f} it/s")
+    print(f"fast, 2 threads:           {fast2:8.0f} it/s")
     print(f"plain NumPy reference:     {ref:8.0f} it/s")
-    print(f"speed-up over reference:   {fast2 / ref:8.1f} x (2 threads), {fast1 / ref:.1f} x (1 thread)")
+    print(f"speed-up over reference:   {fast1 / ref:8.1f} x (1 thread), {fast2 / ref:.1f} x (2 threads)")
     print(f"floor: {flops / 1e6:.1f} Mflop per iteration (dense equivalent) at the measured GEMM rate of "
           f"{gemm / 1e9:.1f} Gflop/s = {gemm / flops:.0f} it/s on one core")
     print(f"peak memory (max RSS): {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")

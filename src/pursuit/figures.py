@@ -22,6 +22,15 @@ def _read(path: Path) -> dict[str, np.ndarray]:
     return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]} if rows else {}
 
 
+def _smooth(y: np.ndarray, n: int = 20) -> np.ndarray:
+    """Running mean over ``n`` rows (the per-interval errors swing with the texture)."""
+    if len(y) < n:
+        return y
+    c = np.cumsum(np.insert(y, 0, 0.0))
+    head = c[1:n] / np.arange(1, n)
+    return np.concatenate([head, (c[n:] - c[:-n]) / n])
+
+
 def anaglyph(previous: np.ndarray, current: np.ndarray) -> np.ndarray:
     """Red = frame k-1, cyan = frame k (paper Fig. 6): aligned frames look grey."""
     return np.stack([previous, current, current], axis=-1).clip(0, 1)
@@ -46,10 +55,10 @@ def training_figure(run: str | Path, out: str | Path | None = None) -> Path:
     ax.set(xlabel="iteration", ylabel="|v_eye - v_obj| (deg/s)", title="training MAE (exploring)")
     ax.legend()
     ax = axes[1]
-    ax.plot(m["iteration"], m["error_coarse"], label="e coarse")
-    ax.plot(m["iteration"], m["error_fine"], label="e fine")
-    ax.plot(m["iteration"], -m["reward"], label="-reward", color="k", lw=0.8)
-    ax.set(xlabel="iteration", ylabel="normalised error", title="reconstruction error")
+    ax.plot(m["iteration"], _smooth(m["error_coarse"]), label="e coarse")
+    ax.plot(m["iteration"], _smooth(m["error_fine"]), label="e fine")
+    ax.plot(m["iteration"], _smooth(-m["reward"]), label="-reward", color="k", lw=0.8)
+    ax.set(xlabel="iteration", ylabel="normalised error", title="reconstruction error (running mean)")
     ax.legend()
     if curve:
         ax = axes[2]
