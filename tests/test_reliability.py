@@ -163,37 +163,39 @@ def test_sigkill_at_random_points_then_resume_is_bit_identical(tmp_path):
     script.write_text(KILL_SCRIPT)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
 
-    def run(out, kill_after=None):
+    def run(out, kill=False):
+        """Run to the end, or SIGKILL a random moment (0-0.3 s) after the run's first new
+        checkpoint, so that every restart makes some progress, but never much."""
+        ckpt = out / "checkpoint.npz"
+        before = ckpt.stat().st_mtime_ns if ckpt.exists() else None
         p = subprocess.Popen([sys.executable, str(script), str(out), *sets], env=env,
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        if kill_after is None:
+        if not kill:
             _, err = p.communicate(timeout=600)
             assert p.returncode == 0, err.decode()[-2000:]
-            return True
-        try:
-            p.wait(timeout=kill_after)
-            return p.returncode == 0
-        except subprocess.TimeoutExpired:
-            p.send_signal(signal.SIGKILL)
-            p.wait()
-            return False
+            return
+        deadline = time.time() + 120
+        while time.time() < deadline and p.poll() is None:
+            if ckpt.exists() and ckpt.stat().st_mtime_ns != before:
+                time.sleep(float(rng.uniform(0.0, 0.3)))
+                break
+            time.sleep(0.01)
+        assert p.poll() is None, "the run ended before it could be killed"
+        p.send_signal(signal.SIGKILL)
+        p.wait()
 
     run(tmp_path / "ref")
     out = tmp_path / "killed"
-    kills, start = 0, time.time()
-    while kills < 20:
-        assert time.time() - start < 900, "kill loop took too long"
-        done = run(out, kill_after=float(rng.uniform(1.5, 2.5)))
-        if done:
-            break
-        kills += 1
+    reached = []
+    for _ in range(20):
+        run(out, kill=True)
         # the run directory stays usable after every kill
-        if (out / "checkpoint.npz").exists() or (out / "checkpoint.prev.npz").exists():
-            try:
-                checkpoint.load(out / "checkpoint.npz")
-            except CheckpointError:
-                checkpoint.load(out / "checkpoint.prev.npz")
-    assert kills == 20 and not (out / "model.npz").exists()
+        try:
+            state = checkpoint.load(out / "checkpoint.npz")
+        except CheckpointError:
+            state = checkpoint.load(out / "checkpoint.prev.npz")
+        reached.append(state["iteration"])
+    assert not (out / "model.npz").exists() and reached == sorted(reached) and reached[-1] < 10000
     run(out)
     ref, got = checkpoint.load(tmp_path / "ref" / "model.npz"), checkpoint.load(out / "model.npz")
     assert got["iteration"] == ref["iteration"] == 10000
