@@ -52,3 +52,18 @@ def test_fused_patch_kernel_equals_reference(texture, scale):
     window[:20, :40] = 0.3   # some flat patches too
     np.testing.assert_allclose(retina.scale_patches(window, sc), retina.scale_patches_reference(window, sc),
                                atol=1e-12)
+
+
+def test_agent_builds_eq1_patches_from_successive_frames(texture):
+    """The agent's spatio-temporal patches are [p(k-1) | p(k)] (eq. 1)."""
+    from pursuit.agent import Agent
+
+    cfg = Config()
+    agent = Agent(cfg, 0)
+    w0, w1 = texture[:96, :96].copy(), texture[3:99, 2:98].copy()
+    agent.step(w0, learn=False)
+    agent.step(w1, learn=False)
+    for name, sc in agent.scales.items():
+        expected = retina.spatiotemporal(retina.scale_patches_reference(w0, sc),
+                                         retina.scale_patches_reference(w1, sc))
+        np.testing.assert_allclose(agent.X[name], expected, atol=1e-12)

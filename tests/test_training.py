@@ -62,3 +62,23 @@ def test_resume_with_another_model_config_is_refused(small_cfg, texture, tmp_pat
     with pytest.raises(ConfigError, match="another configuration"):
         train(small_cfg.override(["training.iterations=100", "actor_critic.gamma=0.5"]), tmp_path,
               progress=False, textures=[texture])
+
+
+def test_two_threads_give_the_same_run(small_cfg, texture):
+    a = Trainer(small_cfg.override(["training.threads=1"]), [texture])
+    b = Trainer(small_cfg.override(["training.threads=2"]), [texture])
+    assert a.agent.pool is None and b.agent.pool is not None
+    for _ in range(80):
+        a.step(), b.step()
+    for (k, x), (_, y) in zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()):
+        np.testing.assert_array_equal(x, y, err_msg=k)
+
+
+def test_fast_path_matches_the_plain_numpy_reference(small_cfg, texture):
+    """A short training with the compiled kernels learns the same weights as the plain reference."""
+    a = Trainer(small_cfg, [texture])
+    b = Trainer(small_cfg, [texture], reference=True)
+    for _ in range(60):
+        a.step(), b.step()
+    for (k, x), (_, y) in zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()):
+        np.testing.assert_allclose(x, y, atol=1e-8, err_msg=k)

@@ -41,13 +41,24 @@ examples:
 """
 
 
+def _parameters() -> str:
+    """Every configuration key with its default and help (for --set and TOML files)."""
+    from .config import describe
+
+    rows = describe()
+    width = max(len(k) for k, _, _ in rows)
+    lines = ["parameters (TOML sections = the dotted prefix; --set KEY=VALUE overrides one):"]
+    lines += [f"  {k:<{width}}  {d:<12} {h}" for k, d, h in rows]
+    return "\n".join(lines)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pursuit", description="Active efficient coding of smooth pursuit "
                                 "(Teulière et al. 2015): train and test the model.")
     sub = p.add_subparsers(dest="command", required=True)
 
     t = sub.add_parser("train", help="train (or resume) a model", description=TRAIN_HELP,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+                       formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_parameters())
     t.add_argument("--config", type=Path, help="TOML file of parameters (see README for every key)")
     t.add_argument("--iterations", type=int, help="training iterations (default 1,000,000)")
     t.add_argument("--seed", type=int, help="random seed (default 0)")

@@ -6,8 +6,8 @@ overridden with dotted ``section.key=value`` pairs, and is validated as a whole
 (``Config.validate``): an unknown key, a wrong type or an out-of-range value
 raises :class:`ConfigError` with a one-line message that names the key.
 
-Each field carries its help text and its allowed range in ``metadata``; the
-README's parameter table and ``pursuit train --help`` are generated from them.
+Each field carries its help text and its allowed range in ``metadata``;
+``pursuit train --help`` lists every key from them (:func:`describe`).
 """
 
 from __future__ import annotations

@@ -53,17 +53,13 @@ def test_world(cfg: Config, textures: list[np.ndarray], seed: int) -> World:
 
 
 def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
-             textures: list[np.ndarray] | None = None, speed: float | None = None) -> TestResult:
-    """Run the test protocol; ``speed`` fixes |v_obj| (deg/s, along a random direction) for Fig. 7."""
+             textures: list[np.ndarray] | None = None) -> TestResult:
+    """Run the test protocol with the held-out textures (or the given ones)."""
     cfg = controller.config
     world = test_world(cfg, textures if textures is not None else load_set("test"), seed)
-    direction_rng = np.random.default_rng([seed, 1])
     controller.reset()
     errors = []
     for _ in range(sequences * SEQUENCE):
-        if speed is not None and world.k % SEQUENCE == 0:
-            angle = direction_rng.uniform(0, 2 * np.pi)
-            world.obj_velocity = speed * np.array([np.cos(angle), np.sin(angle)])
         v = controller.step(world.frame())
         if world.measuring:
             errors.append(world.error.copy())

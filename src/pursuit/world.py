@@ -108,14 +108,12 @@ def _render_kernel(tex, p, row0, col0, out):
             out[i, j] = a * (1.0 - fv) + b * fv
 
 
-def render(texture: np.ndarray, view: View, row0: int, col0: int, rows: int, cols: int,
-           out: np.ndarray | None = None) -> np.ndarray:
+def render(texture: np.ndarray, view: View, row0: int, col0: int, rows: int, cols: int) -> np.ndarray:
     """Exact projective rendering of the pixels ``[row0:row0+rows, col0:col0+cols]``.
 
     Returns a ``(rows, cols)`` float32 array; texture sampled bilinearly.
     """
-    if out is None:
-        out = np.empty((rows, cols), np.float32)
+    out = np.empty((rows, cols), np.float32)
     _render_kernel(texture, _params(view), row0, col0, out)
     return out
 
