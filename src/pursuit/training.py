@@ -73,11 +73,13 @@ class Progress:
         dt = time.perf_counter() - self.t0
         return (k - self.start) / dt if dt > 0 else 0.0
 
-    def __call__(self, k: int, mae: tuple[float, float], force: bool = False) -> None:
+    def __call__(self, k: int, mae_fn, force: bool = False) -> None:
+        """Print if due; ``mae_fn()`` gives the current (pan, tilt) MAE, computed only then."""
         now = time.perf_counter()
         if not force and now - self.last < self.every:
             return
         self.last = now
+        mae = mae_fn()
         rate = self.rate(k)
         eta = (self.total - k) / rate if rate > 0 else math.inf
         eta_s = "?" if not math.isfinite(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
@@ -285,7 +287,7 @@ def _train(cfg, out, progress, textures) -> TrainResult:
                 (out / "snapshots").mkdir(exist_ok=True)
                 save(out / "snapshots" / f"model_{k:09d}.npz")
             if bar:
-                bar(k, trainer.mae())
+                bar(k, trainer.mae)
         save(ckpt_path, keep_previous=True)
         if not interrupted:
             save(out / "model.npz")
@@ -295,7 +297,7 @@ def _train(cfg, out, progress, textures) -> TrainResult:
         for sig, handler in old.items():
             signal.signal(sig, handler)
     if bar:
-        bar(trainer.iteration, trainer.mae(), force=True)
+        bar(trainer.iteration, trainer.mae, force=True)
     mae = trainer.mae()
     if interrupted:
         print(f"interrupted at iteration {trainer.iteration:,}; run the same command to resume",
