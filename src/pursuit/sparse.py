@@ -14,6 +14,14 @@ Two implementations of matching pursuit sit side by side:
 * :func:`matching_pursuit`: all patches at once on the correlations, using
   the Gram matrix ``G = D D^T`` (``c = D x``; then ``k = argmax |c|``,
   ``alpha_k += c_k``, ``c -= G[k] c_k``), compiled with numba.
+
+and two of the basis step:
+
+* :func:`learn_reference`: the dense step ``D += eta coef^T E / n``,
+  renormalisation and a recomputed ``G`` (for tests).
+* :func:`learn_step`: only the picked atoms move, and ``G`` follows by an exact
+  low-rank update (:func:`_learn_kernel`); :class:`SparseCoder` recomputes it
+  from scratch every ``gram_refresh`` steps to bound rounding drift.
 """
 
 from __future__ import annotations
