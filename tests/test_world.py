@@ -135,3 +135,12 @@ def test_same_seed_same_schedule(texture):
         a.advance([1.0, 1.0]), b.advance([1.0, 1.0])
     np.testing.assert_array_equal(a.obj, b.obj)
     np.testing.assert_array_equal(a.window(72), b.window(72))
+
+
+def test_object_placed_at_the_gaze_is_seen_at_the_image_centre():
+    cfg = Config().override(["world.background=0.0"])
+    world = _world(cfg, _blob_texture())
+    world.eye[:] = [12.0, -7.0]
+    world.obj[:] = gaze_angles(*world.eye)
+    x, y = _centroid(world.frame())
+    assert (x, y) == (pytest.approx(160.0, abs=0.05), pytest.approx(120.0, abs=0.05))
