@@ -120,6 +120,8 @@ def _test(args) -> int:
 
     if args.sequences < 1:
         raise ConfigError(f"--sequences = {args.sequences} must be >= 1")
+    if args.seed < 0:
+        raise ConfigError(f"--seed = {args.seed} must be >= 0")
     textures = load_set(args.textures)
 
     def test(path):
