@@ -125,7 +125,9 @@ def _test(args) -> int:
     textures = load_set(args.textures)
 
     def test(path):
-        return evaluate(Controller.load(path), args.sequences, args.seed, textures).summary()
+        ctrl = Controller.load(path)
+        print(f"testing {path} ({args.sequences} sequences)...", file=sys.stderr, flush=True)
+        return evaluate(ctrl, args.sequences, args.seed, textures).summary()
 
     res = {"trained": test(args.run)}
     run_dir = args.run if args.run.is_dir() else args.run.parent
