@@ -69,6 +69,8 @@ def test_resume_falls_back_to_the_previous_checkpoint(small_cfg, texture, tmp_pa
     (b / "checkpoint.npz").write_bytes(b"garbage")      # the newest checkpoint is damaged
     res = train(full, b, progress=False, textures=[texture])
     assert res.resumed_from == 200                       # the one it replaced
+    assert (b / "checkpoint.damaged.npz").read_bytes() == b"garbage"   # set aside, not deleted
+    assert checkpoint.load(checkpoint.previous(b / "checkpoint.npz"))["iteration"] == 200  # still the good one
     sa, sb = checkpoint.load(tmp_path / "a" / "model.npz"), checkpoint.load(b / "model.npz")
     np.testing.assert_array_equal(sa["agent"]["ac"]["W_pan"], sb["agent"]["ac"]["W_pan"])
     np.testing.assert_array_equal(sa["agent"]["coders"]["fine"]["D"], sb["agent"]["coders"]["fine"]["D"])

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import signal
 import sys
 import time
@@ -213,6 +214,10 @@ def _resume_state(out: Path) -> dict | None:
             print(f"warning: {exc}; trying the previous checkpoint", file=sys.stderr)
             continue
         if p != path:
+            # set the damaged file aside (kept for inspection), so that the next checkpoint does
+            # not push it over the good previous one
+            if path.exists():
+                os.replace(path, path.with_name("checkpoint.damaged.npz"))
             print(f"resuming from {p}", file=sys.stderr)
         return state
     if errors:
@@ -266,9 +271,21 @@ def _train(cfg, out, progress, textures) -> TrainResult:
     handled = (signal.SIGTERM, signal.SIGINT)
     old = {sig: signal.signal(sig, on_signal) for sig in handled} if _main_thread() else {}
 
-    def save(path: Path, keep_previous: bool = False) -> None:
+    saved_at = trainer.iteration if state is not None else -1   # iteration of checkpoint.npz
+
+    def save(checkpoint_due: bool, others: list[Path]) -> None:
+        """Check and build the state once; write the checkpoint (keeping the one it replaces)
+        and every other file from it."""
+        nonlocal saved_at
+        if not (checkpoint_due or others):
+            return
         check_finite(trainer)
-        checkpoint.save(path, trainer.state_dict(), keep_previous)
+        state = trainer.state_dict()
+        if checkpoint_due:
+            checkpoint.save(ckpt_path, state, keep_previous=True)
+            saved_at = trainer.iteration
+        for path in others:
+            checkpoint.save(path, state)
 
     t0 = time.perf_counter()
     t_row, k_row = t0, trainer.iteration
@@ -281,16 +298,16 @@ def _train(cfg, out, progress, textures) -> TrainResult:
                 rows.append(trainer.metrics_row((k - k_row) / max(now - t_row, 1e-9)))
                 t_row, k_row = now, k
                 _write_metrics(metrics_path, rows)
-            if k % tr.checkpoint_every == 0:
-                save(ckpt_path, keep_previous=True)
+            snapshots = []
             if tr.snapshot_every and k % tr.snapshot_every == 0:
                 (out / "snapshots").mkdir(exist_ok=True)
-                save(out / "snapshots" / f"model_{k:09d}.npz")
+                snapshots.append(out / "snapshots" / f"model_{k:09d}.npz")
+            save(k % tr.checkpoint_every == 0, snapshots)
             if bar:
                 bar(k, trainer.mae)
-        save(ckpt_path, keep_previous=True)
-        if not interrupted:
-            save(out / "model.npz")
+        # the final state; a checkpoint the loop has just written is not written again, which
+        # would replace the previous good one with a copy of itself
+        save(trainer.iteration != saved_at, [] if interrupted else [out / "model.npz"])
     except NumericalError as exc:
         raise NumericalError(f"{exc}; training stopped, the last good checkpoint in {out} is kept") from None
     finally:
