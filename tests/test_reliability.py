@@ -91,14 +91,14 @@ def test_non_finite_values_stop_training_and_keep_the_last_checkpoint(small_cfg,
     good = checkpoint.load(tmp_path / "checkpoint.npz")
     from pursuit import sparse
 
-    real = sparse.SparseCoder.learn
+    real = sparse.SparseCoder._stepped   # runs after every learning step
 
-    def poisoned(self, code):
-        real(self, code)
+    def poisoned(self):
+        real(self)
         if self.cfg.window == 72:
             self.D[0, 0] = np.nan
 
-    monkeypatch.setattr(sparse.SparseCoder, "learn", poisoned)
+    monkeypatch.setattr(sparse.SparseCoder, "_stepped", poisoned)
     with pytest.raises(NumericalError, match=r"fine scale at iteration 10\d"):
         train(cfg.override(["training.iterations=200"]), tmp_path, progress=False, textures=[texture])
     assert checkpoint.load(tmp_path / "checkpoint.npz")["iteration"] == good["iteration"] == 100

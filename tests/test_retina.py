@@ -66,4 +66,4 @@ def test_agent_builds_eq1_patches_from_successive_frames(texture):
     for name, sc in agent.scales.items():
         expected = retina.spatiotemporal(retina.scale_patches_reference(w0, sc),
                                          retina.scale_patches_reference(w1, sc))
-        np.testing.assert_allclose(agent.X[name], expected, atol=1e-12)
+        np.testing.assert_allclose(agent.X[name], expected, atol=1e-6)   # float32 coders

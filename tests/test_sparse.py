@@ -36,6 +36,61 @@ def test_fast_matching_pursuit_equals_reference(dictionary):
     np.testing.assert_allclose(fast.corr, fast.residual @ D.T, atol=1e-12)
 
 
+def test_float32_kernels_agree_with_the_float64_reference(dictionary):
+    """Matching pursuit and the basis step in float32: the same atoms, values to float32 precision."""
+    D, G = dictionary
+    X = _batch(np.random.default_rng(12))
+    D32, G32, X32 = D.astype(np.float32), G.astype(np.float32), X.astype(np.float32)
+    fast = sp.matching_pursuit(X32, D32, G32, 10)
+    ref = sp.matching_pursuit_reference(X, D, 10)
+    np.testing.assert_array_equal(fast.index, ref.index)
+    np.testing.assert_allclose(fast.value, ref.value, atol=2e-6)
+    np.testing.assert_allclose(fast.residual, ref.residual, atol=2e-6)
+    f, e = sp.summarise(X32, fast, sp.Workspace(81, 288, 128, 10, np.float32))
+    np.testing.assert_allclose(f, sp.pooled_features(ref), rtol=1e-5, atol=1e-9)
+    assert e == pytest.approx(sp.reconstruction_error(X, ref), rel=1e-5)
+    D_ref, G_ref = sp.learn_reference(D, ref, eta=0.5)
+    sp.learn_step(D32, G32, fast, 0.5 / X.shape[0], sp.Workspace(81, 288, 128, 10, np.float32))
+    np.testing.assert_allclose(D32, D_ref, atol=1e-6)
+    np.testing.assert_allclose(G32, G_ref, atol=1e-6)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_one_call_step_equals_the_separate_calls(dtype):
+    """SparseCoder.step (one kernel) and encode + summarise + learn give identical bits."""
+    from pursuit.config import ScaleConfig
+
+    cfg = ScaleConfig()
+    a = sp.SparseCoder(cfg, np.random.default_rng(13), gram_refresh=7, dtype=dtype)
+    b = sp.SparseCoder(cfg, np.random.default_rng(13), gram_refresh=7, dtype=dtype)
+    rng = np.random.default_rng(14)
+    for _ in range(20):
+        X = _batch(rng).astype(dtype)
+        f, e = a.step(X, learn=True)
+        code = b.encode(X)
+        f2, e2 = b.summarise(X, code)
+        b.learn(code)
+        np.testing.assert_array_equal(f, f2)
+        assert e == e2
+    np.testing.assert_array_equal(a.D, b.D)
+    np.testing.assert_array_equal(a.G, b.G)
+    assert a.steps == b.steps == 20
+    f, e = a.step(X, learn=False)          # a test-mode step changes nothing
+    np.testing.assert_array_equal(a.D, b.D)
+
+
+def test_non_finite_input_is_not_learned():
+    from pursuit.config import ScaleConfig
+
+    coder = sp.SparseCoder(ScaleConfig(), np.random.default_rng(15), dtype=np.float32)
+    coder.D[0, 0] = np.nan
+    D = coder.D.copy()
+    f, e = coder.step(_batch(np.random.default_rng(16)).astype(np.float32), learn=True)
+    assert not (np.isfinite(e) and np.all(np.isfinite(f)))
+    assert coder.steps == 0
+    np.testing.assert_array_equal(coder.D, D)
+
+
 def test_brute_force_first_pick(dictionary):
     """Step one is the atom of largest |<x, Phi>|, found by brute force."""
     D, G = dictionary
@@ -79,15 +134,18 @@ def test_flat_patches_give_zero_code_and_no_nan(dictionary):
     assert np.all(sp.pooled_features(code) == 0)
 
 
-def test_argmax_key_matches_numpy_including_ties():
+@pytest.mark.parametrize("dtype, view", [(np.float64, np.int64), (np.float32, np.int32)])
+def test_argmax_key_matches_numpy_including_ties(dtype, view):
     rng = np.random.default_rng(5)
-    low = sp.index_bits(288)
+    keys = sp.argmax_keys(dtype, 288)
     for _ in range(200):
-        c = rng.standard_normal(288)
-        assert sp._argmax_abs(c.view(np.int64), low) == np.argmax(np.abs(c))
-    c = np.zeros(288)
+        c = rng.standard_normal(288).astype(dtype)
+        assert sp._argmax_abs(c.view(view), *keys) == np.argmax(np.abs(c))
+    c = np.zeros(288, dtype)
     c[[7, 50]] = [-2.0, 2.0]  # a tie: the first index wins, as in np.argmax
-    assert sp._argmax_abs(c.view(np.int64), low) == 7
+    assert sp._argmax_abs(c.view(view), *keys) == 7
+    c[287] = -2.5
+    assert sp._argmax_abs(c.view(view), *keys) == 287
 
 
 def test_pooled_features_and_error(dictionary):

@@ -74,11 +74,16 @@ def test_two_threads_give_the_same_run(small_cfg, texture):
         np.testing.assert_array_equal(x, y, err_msg=k)
 
 
-def test_fast_path_matches_the_plain_numpy_reference(small_cfg, texture):
-    """A short training with the compiled kernels learns the same weights as the plain reference."""
-    a = Trainer(small_cfg, [texture])
+@pytest.mark.parametrize("precision, tol", [("float64", 1e-8), ("float32", 1e-2)])
+def test_fast_path_matches_the_plain_numpy_reference(small_cfg, texture, precision, tol):
+    """A short training with the compiled kernels takes the same actions and learns the same
+    weights as the plain (float64) reference: to rounding in float64; in float32 to a
+    fraction ``tol`` of each array's scale (the running z-score of the features amplifies
+    float32's rounding early on, when the feature variances are small)."""
+    a = Trainer(small_cfg.override([f"coding.precision={precision}"]), [texture])
     b = Trainer(small_cfg, [texture], reference=True)
     for _ in range(60):
         a.step(), b.step()
+        np.testing.assert_array_equal(a.world.eye_velocity, b.world.eye_velocity)
     for (k, x), (_, y) in zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()):
-        np.testing.assert_allclose(x, y, atol=1e-8, err_msg=k)
+        assert np.abs(x - y).max() <= tol * max(np.abs(y).max(), 1e-12), k

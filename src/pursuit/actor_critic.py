@@ -27,9 +27,60 @@ def softmax(z: np.ndarray) -> np.ndarray:
     return e / e.sum()
 
 
+@numba.njit(cache=True, nogil=True)
+def _softmax_kernel(W, x, T):
+    """Eq. (8): ``softmax(W x / T)``, a new array."""
+    A, n = W.shape
+    z = np.empty(A)
+    for b in range(A):
+        s = 0.0
+        for j in range(n):
+            s += W[b, j] * x[j]
+        z[b] = s / T
+    zmax = z.max()
+    total = 0.0
+    for b in range(A):
+        z[b] = np.exp(z[b] - zmax)
+        total += z[b]
+    for b in range(A):
+        z[b] /= total
+    return z
+
+
+@numba.njit(cache=True, nogil=True)
+def _inverse_cdf(pi, u):
+    """The first index whose cumulative probability exceeds ``u * sum(pi)``."""
+    target = u * pi.sum()
+    acc = 0.0
+    for b in range(pi.shape[0]):
+        acc += pi[b]
+        if acc > target:
+            return b
+    return pi.shape[0] - 1
+
+
 def sample(pi: np.ndarray, rng: np.random.Generator) -> int:
     """Draw an action index from the probabilities ``pi`` (inverse CDF, one uniform draw)."""
-    return min(int(np.searchsorted(np.cumsum(pi), rng.random() * pi.sum(), side="right")), len(pi) - 1)
+    return int(_inverse_cdf(pi, rng.random()))
+
+
+def sample_reference(pi: np.ndarray, u: float) -> int:
+    """Plain NumPy :func:`sample` for a given uniform ``u`` (for tests)."""
+    return min(int(np.searchsorted(np.cumsum(pi), u * pi.sum(), side="right")), len(pi) - 1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _critic_update(v, x, x_next, r, J, xi_J, gamma, alpha_v):
+    """Average reward, TD error and critic step of Algorithm 3; returns ``(J, delta)``."""
+    J = (1.0 - xi_J) * J + xi_J * r
+    vx, vxn = 0.0, 0.0
+    for j in range(x.shape[0]):
+        vx += v[j] * x[j]
+        vxn += v[j] * x_next[j]
+    delta = r - J + gamma * vxn - vx
+    for j in range(x.shape[0]):
+        v[j] += alpha_v * delta * x[j]
+    return J, delta
 
 
 @numba.njit(cache=True, nogil=True)
@@ -75,7 +126,7 @@ class SoftmaxPolicy:
 
     def probabilities(self, x: np.ndarray) -> np.ndarray:
         """Eq. (8)."""
-        return softmax(self.W @ x / self.T)
+        return _softmax_kernel(self.W, x, self.T)
 
     def greedy(self, x: np.ndarray) -> int:
         """``argmax_a z_a`` (eq. 7): the test-time action."""
@@ -102,9 +153,7 @@ class NaturalActorCritic:
     def update(self, x: np.ndarray, actions, probs, r: float, x_next: np.ndarray) -> float:
         """One step of Algorithm 3 on the transition ``(x, a, r, x')``; returns the TD error."""
         c = self.cfg
-        self.J = (1.0 - c.xi_J) * self.J + c.xi_J * r
-        delta = r - self.J + c.gamma * self.value(x_next) - self.value(x)
-        self.v += c.alpha_v * delta * x
+        self.J, delta = _critic_update(self.v, x, x_next, float(r), self.J, c.xi_J, c.gamma, c.alpha_v)
         for policy, a, pi in zip(self.policies, actions, probs):
             policy.update(x, a, pi, delta, c)
         return delta

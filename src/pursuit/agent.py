@@ -38,53 +38,90 @@ from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from . import retina
 from .actor_critic import NaturalActorCritic, sample
 from .config import Config
-from .sparse import SparseCoder, pooled_features, reconstruction_error
+from .sparse import SparseCoder
 
 
 class NumericalError(RuntimeError):
     """A non-finite value in the model (the message names the quantity and the iteration)."""
 
 
-class FeatureNormaliser:
-    """Running z-score of the features, scaled to unit expected norm."""
+@numba.njit(cache=True, nogil=True)
+def _zscore(m1, m2, f, rate, update, corr, scale, out):
+    """Optionally move the running moments towards ``f``; then ``out = (f - mean) scale / sd``."""
+    for j in range(f.shape[0]):
+        if update:
+            m1[j] += rate * (f[j] - m1[j])
+            m2[j] += rate * (f[j] * f[j] - m2[j])
+        mean = m1[j] / corr
+        var = max(m2[j] / corr - mean * mean, 0.0)
+        out[j] = (f[j] - mean) * (scale / np.sqrt(var + 1e-12))
 
-    def __init__(self, n: int, rate: float, enabled: bool):
+
+class FeatureNormaliser:
+    """Running z-score of the features, scaled to unit expected norm.
+
+    Two sets of running moments see the same features: the fast ones (``rate``,
+    a memory of ~1/rate iterations) normalise; the slow ones (``prior_rate``)
+    are never used in training and are the scene-independent state that
+    :meth:`restore_prior` installs, so that a controller starts every new scene
+    from the average of many textures rather than from the last one it trained on.
+    """
+
+    def __init__(self, n: int, rate: float, enabled: bool, prior_rate: float = 1e-4):
         self.enabled = enabled
         self.rate = rate
+        self.prior_rate = prior_rate
         self.scale = 1.0 / np.sqrt(n)
         self.t = 0
         self.m1 = np.zeros(n)   # running E[f]   (bias-corrected at use)
         self.m2 = np.zeros(n)   # running E[f^2]
+        self.prior = {"t": 0, "m1": np.zeros(n), "m2": np.zeros(n)}   # the same at prior_rate
+        self.out = np.empty(n)
 
-    def update(self, f: np.ndarray) -> None:
-        if not self.enabled:
-            return
-        self.t += 1
-        self.m1 += self.rate * (f - self.m1)
-        self.m2 += self.rate * (f * f - self.m2)
-
-    def __call__(self, f: np.ndarray) -> np.ndarray:
+    def normalise(self, f: np.ndarray, update: bool, track_prior: bool = False) -> np.ndarray:
+        """``x`` for the features ``f`` (a buffer reused by the next call), after updating
+        the running moments with ``f`` if ``update`` (and the prior's if ``track_prior``)."""
         if not self.enabled:
             return f
+        if track_prior:
+            p = self.prior
+            p["t"] += 1
+            _zscore(p["m1"], p["m2"], f, self.prior_rate, True, 1.0, 0.0, self.out)
+        if update:
+            self.t += 1
         if self.t == 0:
-            return np.zeros_like(f)
+            self.out[:] = 0.0
+            return self.out
         corr = 1.0 - (1.0 - self.rate) ** self.t
-        mean = self.m1 / corr
-        var = np.maximum(self.m2 / corr - mean * mean, 0.0)
-        return (f - mean) * (self.scale / np.sqrt(var + 1e-12))
+        _zscore(self.m1, self.m2, f, self.rate, update, corr, self.scale, self.out)
+        return self.out
+
+    def restore_prior(self) -> None:
+        """Make the slow moments the current ones (a no-op before any were tracked)."""
+        p = self.prior
+        if p["t"] == 0:
+            return
+        corr = 1.0 - (1.0 - self.prior_rate) ** p["t"]
+        self.m1, self.m2 = p["m1"] / corr, p["m2"] / corr
+        self.t = 10**9                  # moments already unbiased: the correction is 1
 
     def state_dict(self) -> dict:
-        return {"t": self.t, "m1": self.m1.copy(), "m2": self.m2.copy()}
+        return {"t": self.t, "m1": self.m1.copy(), "m2": self.m2.copy(),
+                "prior": {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.prior.items()}}
 
     def load_state_dict(self, s: dict) -> None:
         self.t = int(s["t"])
         self.m1 = np.array(s["m1"], float)
         self.m2 = np.array(s["m2"], float)
+        n = self.m1.shape[0]
+        p = s.get("prior", {"t": 0, "m1": np.zeros(n), "m2": np.zeros(n)})   # older checkpoints
+        self.prior = {"t": int(p["t"]), "m1": np.array(p["m1"], float), "m2": np.array(p["m2"], float)}
 
 
 @dataclass
@@ -119,10 +156,13 @@ class Agent:
         gens = [np.random.default_rng(s) for s in seed.spawn(4)]
         self.scales = {name: getattr(cfg.coding, name) for name in cfg.coding.active}
         scale_gen = {"coarse": gens[0], "fine": gens[1]}
-        self.coders = {name: SparseCoder(sc, scale_gen[name], cfg.coding.gram_refresh, reference) for name, sc in self.scales.items()}
+        self.coders = {name: SparseCoder(sc, scale_gen[name], cfg.coding.gram_refresh, reference,
+                                         np.dtype(cfg.coding.precision))
+                       for name, sc in self.scales.items()}
         n_features = sum(sc.n_bases for sc in self.scales.values())
         self.normaliser = FeatureNormaliser(n_features, cfg.actor_critic.feature_norm_rate,
-                                            cfg.actor_critic.feature_norm == "zscore")
+                                            cfg.actor_critic.feature_norm == "zscore",
+                                            cfg.actor_critic.feature_prior_rate)
         self.ac = NaturalActorCritic(n_features, cfg.actor_critic, gens[2])
         self.explore = gens[3]
         self.limits = np.array([cfg.eye.max_pan_velocity, cfg.eye.max_tilt_velocity])
@@ -135,7 +175,8 @@ class Agent:
     def reset(self) -> None:
         """Forget the previous frame, the pending transitions and the velocity history."""
         # per scale, the spatio-temporal patches x = [p(k-1) | p(k)] of eq. (1)
-        self.X = {name: np.zeros((sc.n_patches, sc.dim)) for name, sc in self.scales.items()}
+        self.X = {name: np.zeros((sc.n_patches, sc.dim), self.coders[name].dtype)
+                  for name, sc in self.scales.items()}
         self.primed = False                        # is p(k-1) there yet?
         self.history = np.zeros((2, 2))            # rows: v(k-1), v(k), deg/s
         self.pending = deque(maxlen=2)             # (x, actions, probs) of steps k-2, k-1
@@ -148,18 +189,23 @@ class Agent:
         retina.scale_patches(window, self.scales[name], out=X[:, half:])
 
     def _code(self, name: str, learn: bool) -> tuple[np.ndarray, float]:
-        """Encode one scale: pooled features (eq. 4) and error (eq. 3); the bases learn."""
+        """Encode one scale: pooled features (eq. 4) and error (eq. 3); the bases learn.
+
+        With a stage timer the parts run as separate calls so that each can be
+        timed; otherwise as one (:meth:`SparseCoder.step`): the same arithmetic.
+        """
         coder, X, timer = self.coders[name], self.X[name], self.timer
-        code = coder.encode(X)
-        f, e = pooled_features(code), reconstruction_error(X, code)
-        if not (np.isfinite(e) and np.all(np.isfinite(f))):   # before the bases learn from it
-            raise NumericalError(f"non-finite features or reconstruction error of the {name} scale")
-        if timer:
+        if timer is None:
+            f, e = coder.step(X, learn)
+        else:
+            code = coder.encode(X)
+            f, e = coder.summarise(X, code)
             timer.lap("encode")
-        if learn:
+        if not (np.isfinite(e) and np.all(np.isfinite(f))):   # the bases have not learned from it
+            raise NumericalError(f"non-finite features or reconstruction error of the {name} scale")
+        if timer is not None and learn:
             coder.learn(code)
-            if timer:
-                timer.lap("learn bases")
+            timer.lap("learn bases")
         return f, e
 
     def step(self, window: np.ndarray, learn: bool = True) -> tuple[np.ndarray, StepInfo]:
@@ -185,12 +231,10 @@ class Agent:
             results[0] = other.result()
         else:
             results = [self._code(n, learn) for n in names]
-        f = np.concatenate([r[0] for r in results])
+        f = np.concatenate([r[0] for r in results])   # a copy: summarise reuses its buffer
         errors = {n: r[1] for n, r in zip(names, results)}
         reward = -sum(errors.values())
-        if learn or self.cfg.actor_critic.adapt_at_test:
-            self.normaliser.update(f)
-        x = self.normaliser(f)
+        x = self.normaliser.normalise(f, learn or self.cfg.actor_critic.adapt_at_test, learn).copy()
 
         if learn and len(self.pending) == 2:
             x_old, a_old, pi_old = self.pending[0]
@@ -209,11 +253,14 @@ class Agent:
 
     def _command(self, actions) -> np.ndarray:
         """Eq. (9): ``v(k+1) = v(k-1) + a(k)``, clipped; shifts the velocity history."""
-        v = self.history[0].copy()
-        if actions is not None:
-            v += [p.actions[a] for p, a in zip(self.ac.policies, actions)]
-        v = np.clip(v, -self.limits, self.limits)
-        self.history = np.stack([self.history[1], v])
+        h = self.history
+        v = h[0].copy()
+        for axis in range(2):
+            if actions is not None:
+                v[axis] += self.ac.policies[axis].actions[actions[axis]]
+            v[axis] = min(max(v[axis], -self.limits[axis]), self.limits[axis])
+        h[0] = h[1]
+        h[1] = v
         return v
 
     # ------------------------------------------------------------ checkpoint
@@ -232,7 +279,7 @@ class Agent:
         self.ac.load_state_dict(s["ac"])
         self.explore.bit_generator.state = s["explore"]
         self.history = np.array(s["history"], float)
-        self.X = {n: np.array(s["X"][n], float) for n in self.scales}
+        self.X = {n: np.array(s["X"][n], self.coders[n].dtype) for n in self.scales}
         self.primed = bool(s["primed"])
         self.pending = deque(((np.array(x), tuple(int(v) for v in a), [np.array(p) for p in pi])
                               for x, a, pi in s["pending"]), maxlen=2)

@@ -117,6 +117,8 @@ class CodingConfig:
     fine: ScaleConfig = field(default_factory=_fine)
     scales: str = _f("coarse+fine", "scales used", choices=("coarse+fine", "coarse", "fine"))
     gram_refresh: int = _f(1000, "iterations between exact recomputations of the Gram matrix", 1, 10**9)
+    precision: str = _f("float32", "arithmetic of the sparse coders (float32: twice as fast; "
+                        "float64: as the plain reference)", choices=("float32", "float64"))
 
     @property
     def active(self) -> tuple[str, ...]:
@@ -140,6 +142,8 @@ class ActorCriticConfig:
     critic_init: float = _f(0.05, "critic weights start uniform in +-this", 0.0, 100.0)
     feature_norm: str = _f("zscore", "feature scaling before the actor-critic", choices=("zscore", "none"))
     feature_norm_rate: float = _f(1e-2, "rate of the running mean and variance of the features", 0.0, 1.0, True)
+    feature_prior_rate: float = _f(1e-4, "rate of the slow feature moments a controller restarts from "
+                                   "at reset (never used in training)", 0.0, 1.0, True)
     adapt_at_test: bool = _f(True, "the feature normaliser keeps adapting in test mode (bases, weights frozen)")
 
 

@@ -11,8 +11,10 @@
 eye should hold between the next frame and the one after (eq. 9, Fig. 4). It is
 greedy and deterministic and learns nothing: the bases and the weights are
 frozen; only the feature normaliser keeps adapting to what it sees
-(``actor_critic.adapt_at_test``), from the trained state that ``reset``
-restores. After ``reset`` the controller assumes the eye is at rest.
+(``actor_critic.adapt_at_test``), from the state that ``reset`` restores: the
+long-memory average over the training textures (its slow moments), so that a
+new scene starts from the same state whichever texture training ended on.
+After ``reset`` the controller assumes the eye is at rest.
 """
 
 from __future__ import annotations
@@ -65,9 +67,10 @@ class Controller:
 
     def reset(self) -> None:
         """Forget the previous frame, the velocity history (the eye is taken to be at rest)
-        and any adaptation of the feature normaliser since loading."""
+        and any adaptation of the feature normaliser: it restarts from its slow moments."""
         self.agent.reset()
         self.agent.normaliser.load_state_dict(self._normaliser)
+        self.agent.normaliser.restore_prior()
 
     def step(self, frame) -> tuple[float, float]:
         """The command ``(v_pan, v_tilt)`` in deg/s for the frame after this one."""

@@ -30,6 +30,8 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+import scipy.linalg.cython_blas  # noqa: F401  numba's np.dot calls this BLAS: load it now, so that
+                                 # threadpool_limits (training) sees and limits it too
 
 from .config import ScaleConfig
 
@@ -57,40 +59,47 @@ class Code:
     corr: np.ndarray | None = None
 
 
-def index_bits(N: int) -> int:
-    """Bits that hold an atom index in the argmax keys of :func:`_argmax_abs`."""
-    return max(1, int(N).bit_length())
+def argmax_keys(dtype, N: int) -> tuple[int, int, int]:
+    """``(mask, shift, top)`` of the argmax keys of :func:`_argmax_abs` for ``N`` values of ``dtype``.
 
-
-@numba.njit(cache=True, fastmath=True, nogil=True)
-def _argmax_abs(bits, low):
-    """Index of ``max |c|`` where ``bits`` is a float64 vector ``c`` viewed as int64.
-
-    Non-negative IEEE doubles order like their bit patterns read as integers.
-    The key of element ``j`` is ``|c_j|``'s bits with the ``low`` lowest mantissa
-    bits replaced by ``2**low - 1 - j``, so one vectorised integer max-reduction
-    finds the value and its first index at once. Two values that agree to
-    ``2**(low - 52)`` (about 1e-13 for 288 bases) count as tied, and the lower
-    index wins, as in ``np.argmax``.
+    float64: the key is ``|c_j|``'s bits with the lowest ``b`` mantissa bits
+    (``b`` = the bits of an index) replaced by ``top - j``: values that agree to
+    ``2**(b - 52)`` (about 1e-13 for 288 bases) count as tied. float32: the 31
+    bits of ``|c_j|`` go above a 32-bit ``top - j``, so the key is exact.
     """
-    top = (np.int64(1) << low) - 1
-    hi = np.int64(0x7FFFFFFFFFFFFFFF) ^ top
+    if np.dtype(dtype) == np.float32:
+        return 0x7FFFFFFF, 32, 0xFFFFFFFF
+    top = (1 << max(1, int(N).bit_length())) - 1
+    return 0x7FFFFFFFFFFFFFFF ^ top, 0, top
+
+
+@numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
+def _argmax_abs(bits, mask, shift, top):
+    """Index of ``max |c|`` where ``bits`` is the vector ``c`` viewed as integers of its width.
+
+    Non-negative IEEE floats order like their bit patterns read as integers, so
+    one vectorised integer max-reduction over the keys
+    ``((bits_j & mask) << shift) | (top - j)`` (:func:`argmax_keys`) finds the
+    value and its first index at once: on a tie the lower index wins, as in
+    ``np.argmax``.
+    """
     best = np.int64(-1)
     for j in range(bits.shape[0]):
-        best = max(best, (bits[j] & hi) | (top - j))
+        best = max(best, ((np.int64(bits[j]) & mask) << shift) | (top - j))
     return top - (best & top)
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
-def _mp_gram_kernel(corr, bits, low, gram, n_coef, coef, index, value):
+@numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
+def _mp_gram_kernel(corr, bits, keys, gram, n_coef, coef, index, value):
     """Matching pursuit of every row on its correlations ``corr`` (modified in place)."""
+    mask, shift, top = keys
     n, N = corr.shape
     for i in range(n):
         c, cb, ci = corr[i], bits[i], coef[i]
         for j in range(N):
             ci[j] = 0.0
         for s in range(n_coef):
-            k = _argmax_abs(cb, low)
+            k = _argmax_abs(cb, mask, shift, top)
             ck = c[k]
             ci[k] += ck
             index[i, s] = k
@@ -100,7 +109,7 @@ def _mp_gram_kernel(corr, bits, low, gram, n_coef, coef, index, value):
                 c[j] -= g[j] * ck
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
+@numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
 def _residual_kernel(X, D, index, value, out):
     n, dim = X.shape
     n_coef = index.shape[1]
@@ -114,22 +123,41 @@ def _residual_kernel(X, D, index, value, out):
                 o[d] -= v * Dk[d]
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True)
-def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, TT, inv, slot, atoms):
+@numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
+def _summary_kernel(X, coef, residual, f):
+    """Pooled features (eq. 4) into ``f`` (float64) and the energies ``(sum ||x||^2, sum ||r||^2)``."""
+    n, N = coef.shape
+    f[:] = 0.0
+    energy, err = 0.0, 0.0
+    for i in range(n):
+        c = coef[i]
+        for j in range(N):
+            f[j] += np.float64(c[j]) * np.float64(c[j])
+        x, r = X[i], residual[i]
+        for d in range(x.shape[0]):
+            energy += np.float64(x[d]) * np.float64(x[d])
+            err += np.float64(r[d]) * np.float64(r[d])
+    for j in range(N):
+        f[j] /= n
+    return energy, err
+
+
+@numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
+def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, Y, inv, slot, atoms):
     """Sparse gradient step on the bases and the exact low-rank update of their Gram matrix.
 
     Only the atoms picked by matching pursuit (the set ``S``, ``m`` of them) move:
     ``Delta = rate * coef^T E``. Then
     ``G_raw = (D + Delta)(D + Delta)^T = G + U + U^T`` with
-    ``U = Delta D^T + Delta Delta^T / 2``, where
-    ``Delta D^T = rate * coef^T R`` uses the residual correlations ``R = E D^T``
-    that matching pursuit leaves in ``corr``, and
-    ``Delta Delta^T = rate^2 coef^T M coef`` uses ``M = E E^T``; ``U`` is zero
+    ``U = Delta D^T + Delta Delta^T / 2 = rate coef^T Y``, where
+    ``Y = R + rate M coef / 2`` uses the residual correlations ``R = E D^T``
+    that matching pursuit leaves in ``corr`` and ``M = E E^T``; ``U`` is zero
     outside the rows of ``S``. Renormalising the moved bases divides ``G_raw``
     by ``s s^T``, ``s = sqrt(diag G_raw)`` (1 outside ``S``).
 
-    Work arrays (N bases, n patches): ``U`` (N, N); ``T`` (N, n); ``TT`` (n, N);
-    ``inv`` (N,); ``slot`` (N,) int filled with -1 (left so); ``atoms`` (N,) int.
+    Work arrays (N bases, n patches): ``U`` (N, N), zero on entry and left so;
+    ``T`` (N, n); ``Y`` (n, N); ``inv`` (N,); ``slot`` (N,) int filled with -1
+    (left so); ``atoms`` (N,) int.
     """
     n, dim = residual.shape
     N = D.shape[0]
@@ -142,30 +170,34 @@ def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, TT, inv, sl
                 slot[k] = m
                 atoms[m] = k
                 m += 1
-    U[:, :] = 0.0
-    T[:, :] = 0.0
-    for i in range(n):                   # Delta, Delta D^T and T = rate coef^T M, on the rows of S
-        e, c, mm = residual[i], corr[i], M[i]
+    for r in range(m):
+        T[atoms[r], :] = 0.0
+    for i in range(n):                   # Delta and T = rate coef^T M, on the rows of S
+        e, mm = residual[i], M[i]
         for s in range(n_coef):
             k = index[i, s]
             w = rate * value[i, s]
-            Dk, Uk, Tk = D[k], U[k], T[k]
+            Dk, Tk = D[k], T[k]
             for d in range(dim):
                 Dk[d] += w * e[d]
-            for j in range(N):
-                Uk[j] += w * c[j]
             for j in range(n):
                 Tk[j] += w * mm[j]
-    for a in range(N):                   # TT = T^T, (n, N)
+    for i in range(n):                   # Y = R + T^T / 2 (T^T = rate M coef, M symmetric)
+        y, c = Y[i], corr[i]
+        for j in range(N):
+            y[j] = c[j]
+    for r in range(m):
+        a = atoms[r]
+        t = T[a]
         for i in range(n):
-            TT[i, a] = T[a, i]
-    for i in range(n):                   # + Delta Delta^T / 2 = rate coef^T TT / 2
-        t = TT[i]
+            Y[i, a] += 0.5 * t[i]
+    for i in range(n):                   # U = rate coef^T Y
+        y = Y[i]
         for s in range(n_coef):
-            w = 0.5 * rate * value[i, s]
+            w = rate * value[i, s]
             Uk = U[index[i, s]]
             for j in range(N):
-                Uk[j] += w * t[j]
+                Uk[j] += w * y[j]
     for a in range(N):
         inv[a] = 1.0
     for r in range(m):
@@ -186,23 +218,63 @@ def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, TT, inv, sl
         f = inv[a]
         for d in range(dim):
             Da[d] *= f
+        U[a, :] = 0.0
         slot[a] = -1
 
 
-class Workspace:
-    """Preallocated buffers of one coder's kernels (no allocation per step)."""
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _all_finite(features, energy, err):
+    """Strict IEEE (no fastmath, which may assume away NaN)."""
+    if not (np.isfinite(energy) and np.isfinite(err)):
+        return False
+    for j in range(features.shape[0]):
+        if not np.isfinite(features[j]):
+            return False
+    return True
 
-    def __init__(self, n: int, N: int, dim: int, n_coef: int):
-        dtype = np.float64
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _encode_kernel(X, D, G, n_coef, corr, bits, keys, coef, index, value, residual, features):
+    """Matching pursuit on the correlations ``corr = X D^T`` already computed, the residual,
+    the pooled features and the energies, in one call (no GIL between the parts).
+    Returns ``(energy, error energy, all finite)``."""
+    _mp_gram_kernel(corr, bits, keys, G, n_coef, coef, index, value)
+    _residual_kernel(X, D, index, value, residual)
+    energy, err = _summary_kernel(X, coef, residual, features)
+    return energy, err, _all_finite(features, energy, err)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _code_kernel(X, D, G, n_coef, learn, rate, corr, bits, keys, coef, index, value, residual,
+                 features, M, U, T, Y, inv, slot, atoms):
+    """One scale's whole iteration in one call, so that two scales in two threads never wait
+    for the GIL: correlations, :func:`_encode_kernel`, then, if ``learn`` and everything is
+    finite, the basis step. Returns ``(energy, error energy, learned)``."""
+    np.dot(X, D.T, corr)
+    energy, err, finite = _encode_kernel(X, D, G, n_coef, corr, bits, keys, coef, index, value,
+                                         residual, features)
+    if not (learn and finite):
+        return energy, err, False
+    np.dot(residual, residual.T, M)
+    _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, Y, inv, slot, atoms)
+    return energy, err, True
+
+
+class Workspace:
+    """Preallocated buffers of one coder's kernels (no allocation per step), in ``dtype``."""
+
+    def __init__(self, n: int, N: int, dim: int, n_coef: int, dtype=np.float64):
+        self.dtype = dtype = np.dtype(dtype)
         self.corr = np.empty((n, N), dtype)
-        self.bits = self.corr.view(np.int64)
-        self.low = index_bits(N)
+        self.bits = self.corr.view(np.int64 if dtype == np.float64 else np.int32)
+        self.keys = argmax_keys(dtype, N)
         self.coef = np.empty((n, N), dtype)
         self.index = np.empty((n, n_coef), np.int64)
         self.value = np.empty((n, n_coef), dtype)
         self.residual = np.empty((n, dim), dtype)
+        self.features = np.empty(N)
         self.M = np.empty((n, n), dtype)
-        self.learn = (np.empty((N, N), dtype), np.empty((N, n), dtype), np.empty((n, N), dtype),
+        self.learn = (np.zeros((N, N), dtype), np.empty((N, n), dtype), np.empty((n, N), dtype),
                       np.empty(N, dtype), np.full(N, -1, np.int64), np.empty(N, np.int64))
 
 
@@ -210,14 +282,14 @@ def matching_pursuit(X: np.ndarray, D: np.ndarray, G: np.ndarray, n_coef: int,
                      work: Workspace | None = None) -> Code:
     """Greedy matching pursuit of every row of ``X`` (``(n, dim)``) over the rows of ``D``.
 
-    ``G`` must be ``D @ D.T``; all arrays float64, C-contiguous. With a
+    ``G`` must be ``D @ D.T``; all arrays C-contiguous, of one float dtype. With a
     ``work`` space the returned arrays are its buffers, valid until its next use.
     Unvalidated: the hot path.
     """
     if work is None:
-        work = Workspace(X.shape[0], D.shape[0], D.shape[1], n_coef)
+        work = Workspace(X.shape[0], D.shape[0], D.shape[1], n_coef, D.dtype)
     np.matmul(X, D.T, out=work.corr)
-    _mp_gram_kernel(work.corr, work.bits, work.low, G, n_coef, work.coef, work.index, work.value)
+    _mp_gram_kernel(work.corr, work.bits, work.keys, G, n_coef, work.coef, work.index, work.value)
     _residual_kernel(X, D, work.index, work.value, work.residual)
     return Code(work.coef, work.index, work.value, work.residual, work.corr)
 
@@ -226,7 +298,14 @@ def learn_step(D: np.ndarray, G: np.ndarray, code: Code, rate: float, work: Work
     """In place: ``D += rate coef^T E``, renormalised, and ``G`` kept equal to ``D D^T``."""
     np.matmul(code.residual, code.residual.T, out=work.M)
     _learn_kernel(D, G, code.corr, code.residual, work.M, code.index, code.value,
-                  float(rate), *work.learn)
+                  D.dtype.type(rate), *work.learn)
+
+
+def summarise(X: np.ndarray, code: Code, work: Workspace) -> tuple[np.ndarray, float]:
+    """:func:`pooled_features` (into ``work.features``, float64) and :func:`reconstruction_error`
+    in one compiled pass."""
+    energy, err = _summary_kernel(X, code.coef, code.residual, work.features)
+    return work.features, (err / energy if energy > 1e-12 else 1.0)
 
 
 def matching_pursuit_reference(X: np.ndarray, D: np.ndarray, n_coef: int) -> Code:
@@ -287,25 +366,59 @@ class SparseCoder:
         Learning steps between exact recomputations of ``G``.
     reference : bool
         Use the plain NumPy implementations (:func:`matching_pursuit_reference`,
-        :func:`learn_reference`) instead of the compiled kernels.
+        :func:`learn_reference`, float64) instead of the compiled kernels.
+    dtype : float32 or float64
+        Arithmetic of the compiled kernels (the reference is always float64).
+        ``G`` is recomputed in float64 from the stored bases and rounded.
     """
 
     def __init__(self, cfg: ScaleConfig, rng: np.random.Generator, gram_refresh: int = 1000,
-                 reference: bool = False):
+                 reference: bool = False, dtype=np.float64):
         self.cfg = cfg
         self.gram_refresh = gram_refresh
         self.reference = reference
-        self.D = random_dictionary(cfg.n_bases, cfg.dim, rng)  # (N, dim), rows Phi_n
-        self.G = self.D @ self.D.T                              # (N, N) Gram matrix
-        self.steps = 0                                          # learning steps taken
-        self.work = Workspace(cfg.n_patches, cfg.n_bases, cfg.dim, cfg.n_coefficients)
+        self.dtype = np.dtype(np.float64 if reference else dtype)
+        self.D = random_dictionary(cfg.n_bases, cfg.dim, rng).astype(self.dtype)  # (N, dim), rows Phi_n
+        self.G = self._gram()                                                     # (N, N) Gram matrix
+        self.steps = 0                                                            # learning steps taken
+        self.work = Workspace(cfg.n_patches, cfg.n_bases, cfg.dim, cfg.n_coefficients, self.dtype)
+
+    def _gram(self) -> np.ndarray:
+        D = self.D.astype(np.float64, copy=False)
+        return (D @ D.T).astype(self.dtype, copy=False)
 
     def encode(self, X: np.ndarray) -> Code:
         """Matching pursuit of the ``(n, dim)`` patches ``X``; the code lives until the next call."""
         if self.reference:
             return matching_pursuit_reference(X, self.D, self.cfg.n_coefficients)
-        return matching_pursuit(np.ascontiguousarray(X, np.float64), self.D, self.G,
+        return matching_pursuit(np.ascontiguousarray(X, self.dtype), self.D, self.G,
                                 self.cfg.n_coefficients, self.work)
+
+    def summarise(self, X: np.ndarray, code: Code) -> tuple[np.ndarray, float]:
+        """Pooled features ``f`` (eq. 4, float64) and the normalised error ``e`` (eq. 3) of a code."""
+        if self.reference:
+            return pooled_features(code), reconstruction_error(X, code)
+        return summarise(np.ascontiguousarray(X, self.dtype), code, self.work)
+
+    def step(self, X: np.ndarray, learn: bool) -> tuple[np.ndarray, float]:
+        """:meth:`encode`, :meth:`summarise` and (if ``learn``) :meth:`learn` in one go:
+        ``(f, e)``; ``f`` is a buffer reused by the next call. The compiled path is one
+        kernel call (:func:`_code_kernel`), the same arithmetic as the three methods;
+        the bases learn only from finite features and error (the caller checks and stops)."""
+        if self.reference:
+            code = self.encode(X)
+            f, e = self.summarise(X, code)
+            if learn and np.isfinite(e) and np.all(np.isfinite(f)):
+                self.learn(code)
+            return f, e
+        w = self.work
+        energy, err, learned = _code_kernel(
+            np.ascontiguousarray(X, self.dtype), self.D, self.G, self.cfg.n_coefficients, learn,
+            self.dtype.type(self.cfg.eta / self.cfg.n_patches), w.corr, w.bits, w.keys, w.coef,
+            w.index, w.value, w.residual, w.features, w.M, *w.learn)
+        if learned:
+            self._stepped()
+        return w.features, (err / energy if energy > 1e-12 else 1.0)
 
     def learn(self, code: Code) -> None:
         """One gradient step on eq. (3): ``D += eta coef^T E / n``, then renormalise every basis."""
@@ -313,21 +426,27 @@ class SparseCoder:
             self.D, self.G = learn_reference(self.D, code, self.cfg.eta)
             return
         learn_step(self.D, self.G, code, self.cfg.eta / code.coef.shape[0], self.work)
+        self._stepped()
+
+    def _stepped(self) -> None:
         self.steps += 1
         if self.steps % self.gram_refresh == 0:
             self.refresh()
 
     def refresh(self) -> None:
         """Renormalise the bases exactly and recompute the Gram matrix."""
-        self.D /= np.linalg.norm(self.D, axis=1, keepdims=True)
-        self.G = self.D @ self.D.T
+        D = self.D.astype(np.float64)
+        self.D = (D / np.linalg.norm(D, axis=1, keepdims=True)).astype(self.dtype)
+        self.G = self._gram()
 
     def state_dict(self) -> dict:
         return {"D": self.D.copy(), "G": self.G.copy(), "steps": self.steps}
 
     def load_state_dict(self, s: dict) -> None:
-        self.D = np.array(s["D"], np.float64)
-        self.G = np.array(s["G"], np.float64)
+        stored = np.asarray(s["D"])
+        self.D = np.array(stored, self.dtype)
+        # a model stored in another precision: the Gram matrix of the rounded bases
+        self.G = np.array(s["G"], self.dtype) if stored.dtype == self.dtype else self._gram()
         self.steps = int(s["steps"])
 
 
