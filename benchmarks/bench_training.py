@@ -3,7 +3,8 @@
     python benchmarks/bench_training.py [--iterations 3000] [--reference-iterations 200]
 
 Prints it/s of the full training iteration (default configuration, bundled
-training textures), the time per stage, the same for the plain reference
+training textures; with the two scales in two threads, the default, and in
+one), the time per stage (one thread), the same for the plain reference
 implementation (NumPy renderer, textbook matching pursuit, dense basis step
 with a recomputed Gram matrix), their ratio, the flops of one iteration
 against the GEMM rate measured in the same run, and the peak memory.
@@ -44,9 +45,9 @@ def stages(trainer: Trainer, n: int) -> dict:
     return out
 
 
-def gemm_rate(seconds: float = 1.0) -> float:
-    """Single-thread float64 GEMM rate (flop/s) on a 288x128x288 product, the Gram's shape."""
-    a = np.random.default_rng(0).random((288, 128))
+def gemm_rate(dtype, seconds: float = 1.0) -> float:
+    """Single-thread GEMM rate (flop/s) on a 288x128x288 product, the Gram's shape."""
+    a = np.random.default_rng(0).random((288, 128)).astype(dtype)
     b = a.T.copy()
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
@@ -87,21 +88,23 @@ def main() -> None:
         ref_trainer = Trainer(cfg1, textures, reference=True)
         ref = rate(ref_trainer, args.reference_iterations, 5)
         ref_stages = stages(ref_trainer, args.reference_iterations)
-        gemm = gemm_rate()
+        gemm = gemm_rate(np.dtype(cfg1.coding.precision))
     flops = flops_per_iteration(cfg1)
 
     print(f"training iteration, default configuration ({args.iterations} iterations fast, "
-          f"{args.reference_iterations} reference); BLAS single-threaded")
+          f"{args.reference_iterations} reference); sparse coders in {cfg1.coding.precision}, "
+          f"reference in float64; BLAS single-threaded")
     print(f"{'stage':<16}{'fast us':>10}{'reference us':>14}")
     for stage in ref_stages:
         print(f"{stage:<16}{fast_stages.get(stage, 0) * 1e6:>10.1f}{ref_stages[stage] * 1e6:>14.1f}")
     print(f"{'total':<16}{sum(fast_stages.values()) * 1e6:>10.1f}{sum(ref_stages.values()) * 1e6:>14.1f}")
-    print(f"fast, 1 thread (default):  {fast1:8.0f} it/s")
-    print(f"fast, 2 threads:           {fast2:8.0f} it/s")
+    print(f"fast, 2 threads (default): {fast2:8.0f} it/s   (the scales in parallel)")
+    print(f"fast, 1 thread:            {fast1:8.0f} it/s   (the stages above)")
     print(f"plain NumPy reference:     {ref:8.0f} it/s")
     print(f"speed-up over reference:   {fast1 / ref:8.1f} x (1 thread), {fast2 / ref:.1f} x (2 threads)")
-    print(f"floor: {flops / 1e6:.1f} Mflop per iteration (dense equivalent) at the measured GEMM rate of "
-          f"{gemm / 1e9:.1f} Gflop/s = {gemm / flops:.0f} it/s on one core")
+    print(f"floor: {flops / 1e6:.1f} Mflop per iteration (dense equivalent) at the measured "
+          f"{cfg1.coding.precision} GEMM rate of {gemm / 1e9:.1f} Gflop/s = {gemm / flops:.0f} it/s on one core; "
+          f"the fast path runs at {fast1 * flops / gemm:.0%} of it (1 thread)")
     print(f"peak memory (max RSS): {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
 
 

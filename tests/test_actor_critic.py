@@ -94,3 +94,17 @@ def test_sample_follows_the_probabilities():
     counts = np.bincount([sample(pi, rng) for _ in range(20000)], minlength=4) / 20000
     np.testing.assert_allclose(counts, pi, atol=0.015)
     assert counts[1] == 0
+
+
+def test_compiled_softmax_and_sampling_equal_the_numpy_versions():
+    from pursuit.actor_critic import _inverse_cdf, _softmax_kernel, sample_reference
+
+    rng = np.random.default_rng(6)
+    for _ in range(50):
+        W, x, T = rng.normal(size=(9, 576)), rng.normal(size=576) / 24, float(rng.uniform(0.2, 3))
+        np.testing.assert_allclose(_softmax_kernel(W, x, T), softmax(W @ x / T), rtol=1e-12)
+        pi = _softmax_kernel(W, x, T)
+        for u in (0.0, 0.999999, *rng.random(20)):
+            assert _inverse_cdf(pi, u) == sample_reference(pi, u)
+    pi = np.array([0.0, 0.5, 0.0, 0.5])
+    assert [_inverse_cdf(pi, u) for u in (0.0, 0.49, 0.5, 0.99)] == [1, 1, 3, 3]

@@ -4,6 +4,7 @@ import pytest
 from pursuit import Controller
 from pursuit.checkpoint import CheckpointError
 from pursuit.evaluation import evaluate
+from pursuit.textures import load_set
 from pursuit.training import train
 
 
@@ -89,3 +90,31 @@ def test_controller_learns_nothing(run_dir):
     assert not np.array_equal(agent.normaliser.m1, m1)   # adapting (actor_critic.adapt_at_test)
     ctrl.reset()
     np.testing.assert_array_equal(agent.normaliser.m1, m1)
+
+
+def test_reset_each_sequence_resets_the_controller(run_dir, monkeypatch):
+    ctrl = Controller.load(run_dir)
+    tex = load_set("test")[:2]
+    calls = []
+    real = ctrl.reset
+    monkeypatch.setattr(ctrl, "reset", lambda: (calls.append(1), real())[1])
+    res = evaluate(ctrl, sequences=3, seed=0, textures=tex, reset_each_sequence=True)
+    assert len(calls) == 3 and res.summary()["reset_each_sequence"] is True
+    calls.clear()
+    evaluate(ctrl, sequences=3, seed=0, textures=tex)
+    assert len(calls) == 1
+
+
+def test_reset_starts_from_the_slow_moments(run_dir):
+    """Whatever texture training ended on, a reset controller starts from the long-memory moments."""
+    ctrl = Controller.load(run_dir)
+    norm = ctrl.agent.normaliser
+    p = norm.prior
+    assert p["t"] > 0
+    corr = 1.0 - (1.0 - norm.prior_rate) ** p["t"]
+    np.testing.assert_array_equal(norm.m1, p["m1"] / corr)
+    ctrl.step(np.random.default_rng(0).random((240, 320)))
+    ctrl.step(np.random.default_rng(1).random((240, 320)))
+    assert not np.array_equal(norm.m1, p["m1"] / corr)
+    ctrl.reset()
+    np.testing.assert_array_equal(norm.m1, p["m1"] / corr)

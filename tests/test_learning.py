@@ -1,7 +1,7 @@
 """End to end: the model learns to pursue, with no calibration.
 
-The paper's model with the default configuration, trained for 30,000
-iterations (about a minute on 2 cores) on the bundled training photographs,
+The paper's model with the default configuration, trained for 80,000
+iterations (about a minute and a half on 2 cores) on the bundled training photographs,
 then tested with the paper's protocol on the held-out photographs. The
 tolerances come from measured runs (see the assertions); the behaviour is the
 paper's: the velocity error falls with training, during training and on the
@@ -18,7 +18,8 @@ from pursuit.evaluation import evaluate
 from pursuit.textures import load_set
 from pursuit.training import train
 
-SHORT = ["training.iterations=30000", "training.snapshot_every=0", "training.checkpoint_every=10000"]
+SHORT = ["training.iterations=80000", "training.snapshot_every=0", "training.checkpoint_every=20000",
+         "training.threads=2"]
 
 
 @pytest.mark.slow

@@ -45,9 +45,21 @@ def test_spatiotemporal_stacks_previous_over_current():
     assert np.all(x[:, :64] == 1) and np.all(x[:, 64:] == 0)
 
 
+def test_contrast_floor_is_a_divisive_normalisation():
+    rng = np.random.default_rng(3)
+    raw = rng.standard_normal((4, 64)) * np.array([[1.0], [0.1], [0.001], [0.0]])
+    p = retina.normalise(raw, sigma=0.1)
+    centred = raw - raw.mean(axis=1, keepdims=True)
+    n = np.linalg.norm(centred, axis=1)
+    np.testing.assert_allclose(np.linalg.norm(p, axis=1)[:3], n[:3] / np.sqrt(n[:3] ** 2 + 0.01))
+    assert np.linalg.norm(p[0]) > 0.99 and np.linalg.norm(p[2]) < 0.1 and np.all(p[3] == 0)
+    np.testing.assert_allclose(p[1] / np.linalg.norm(p[1]), centred[1] / n[1])   # direction kept
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.1])
 @pytest.mark.parametrize("scale", ["coarse", "fine"])
-def test_fused_patch_kernel_equals_reference(texture, scale):
-    sc = getattr(Config().coding, scale)
+def test_fused_patch_kernel_equals_reference(texture, scale, sigma):
+    sc = getattr(Config().override([f"coding.{scale}.contrast_floor={sigma}"]).coding, scale)
     window = texture[50:146, 20:116].copy()
     window[:20, :40] = 0.3   # some flat patches too
     np.testing.assert_allclose(retina.scale_patches(window, sc), retina.scale_patches_reference(window, sc),

@@ -159,6 +159,20 @@ def test_pooled_features_and_error(dictionary):
     assert 0 < e < 1
 
 
+def test_energy_pooling(dictionary):
+    """Pooling by energy is eq. (4) for unit-norm patch pairs, and invariant to the window's contrast."""
+    D, G = dictionary
+    X = _batch(np.random.default_rng(17), n=9) * np.sqrt(2.0)          # unit-norm halves: |x|^2 = 2
+    code = sp.matching_pursuit(X, D, G, 10)
+    np.testing.assert_allclose(sp.pooled_features(code, X), sp.pooled_features(code))
+    low = sp.matching_pursuit(0.1 * X, D, G, 10)
+    np.testing.assert_allclose(sp.pooled_features(low, 0.1 * X), sp.pooled_features(code, X), rtol=1e-9)
+    f, e = sp.summarise(0.1 * X, low, sp.Workspace(9, 288, 128, 10), "energy")
+    np.testing.assert_allclose(f, sp.pooled_features(low, 0.1 * X), rtol=1e-12)
+    zero = sp.matching_pursuit(np.zeros((3, 128)), D, G, 10)
+    assert np.all(sp.pooled_features(zero, np.zeros((3, 128))) == 0)
+
+
 def test_learning_step_equals_reference(dictionary):
     """Sparse update of D and incremental update of G equal the plain dense step."""
     D, G = dictionary

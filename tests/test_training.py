@@ -67,7 +67,7 @@ def test_resume_with_another_model_config_is_refused(small_cfg, texture, tmp_pat
 def test_two_threads_give_the_same_run(small_cfg, texture):
     a = Trainer(small_cfg.override(["training.threads=1"]), [texture])
     b = Trainer(small_cfg.override(["training.threads=2"]), [texture])
-    assert a.agent.pool is None and b.agent.pool is not None
+    assert not a.agent.parallel and b.agent.parallel
     for _ in range(80):
         a.step(), b.step()
     for (k, x), (_, y) in zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()):

@@ -35,7 +35,6 @@ the reward as well was measured to slow learning down and is not offered.
 from __future__ import annotations
 
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numba
@@ -44,7 +43,7 @@ import numpy as np
 from . import retina
 from .actor_critic import NaturalActorCritic, sample
 from .config import Config
-from .sparse import SparseCoder
+from .sparse import SparseCoder, step_pair
 
 
 class NumericalError(RuntimeError):
@@ -145,7 +144,8 @@ class Agent:
     reference : bool
         Plain NumPy sparse coding instead of the compiled kernels (tests, benchmarks).
     threads : int
-        2 runs the two scales in parallel threads (same results as 1).
+        2 codes the two scales in parallel threads (:func:`sparse.step_pair`; the
+        same results as 1).
     """
 
     def __init__(self, cfg: Config, seed: np.random.SeedSequence | int, reference: bool = False,
@@ -168,7 +168,8 @@ class Agent:
         self.limits = np.array([cfg.eye.max_pan_velocity, cfg.eye.max_tilt_velocity])
         self.window = cfg.max_window
         self.timer = None                          # a StageTimer, for benchmarks
-        self.pool = ThreadPoolExecutor(1) if threads > 1 and len(self.scales) > 1 else None
+        # two scales in two threads: compiled coders only (the reference stays plain)
+        self.parallel = threads > 1 and len(self.scales) == 2 and not reference
         self.reset()
 
     # ----------------------------------------------------------------- state
@@ -201,12 +202,16 @@ class Agent:
             code = coder.encode(X)
             f, e = coder.summarise(X, code)
             timer.lap("encode")
-        if not (np.isfinite(e) and np.all(np.isfinite(f))):   # the bases have not learned from it
-            raise NumericalError(f"non-finite features or reconstruction error of the {name} scale")
+        self._check(name, f, e)
         if timer is not None and learn:
             coder.learn(code)
             timer.lap("learn bases")
         return f, e
+
+    @staticmethod
+    def _check(name: str, f: np.ndarray, e: float) -> None:
+        if not (np.isfinite(e) and np.all(np.isfinite(f))):   # the bases have not learned from it
+            raise NumericalError(f"non-finite features or reconstruction error of the {name} scale")
 
     def step(self, window: np.ndarray, learn: bool = True) -> tuple[np.ndarray, StepInfo]:
         """One iteration on the central window of frame ``k``; returns ``(v(k+1), info)``.
@@ -224,11 +229,11 @@ class Agent:
             return self._command(None), StepInfo({}, None, None)
 
         names = list(self.scales)
-        if self.pool is not None and timer is None:
-            # the scales are independent until their features meet: one runs in a second thread
-            other = self.pool.submit(self._code, names[0], learn)
-            results = [None] + [self._code(n, learn) for n in names[1:]]
-            results[0] = other.result()
+        if self.parallel and timer is None:
+            # the scales are independent until their features meet
+            results = step_pair([self.coders[n] for n in names], [self.X[n] for n in names], learn)
+            for n, (f, e) in zip(names, results):
+                self._check(n, f, e)
         else:
             results = [self._code(n, learn) for n in names]
         f = np.concatenate([r[0] for r in results])   # a copy: summarise reuses its buffer

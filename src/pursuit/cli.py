@@ -74,6 +74,8 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--sequences", type=int, default=200, help="test sequences (default 200)")
     e.add_argument("--seed", type=int, default=0, help="seed of the test velocities and textures (default 0)")
     e.add_argument("--textures", default="test", help="'test' (default, held out), 'train' or a folder")
+    e.add_argument("--reset-each-sequence", action="store_true",
+                   help="reset the controller before every sequence (each sequence a new scene) instead of once")
     e.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     e.add_argument("--snapshots", action="store_true",
                    help="test every snapshot of the run too: the learning curve (written to test_curve.csv)")
@@ -127,7 +129,7 @@ def _test(args) -> int:
     def test(path):
         ctrl = Controller.load(path)
         print(f"testing {path} ({args.sequences} sequences)...", file=sys.stderr, flush=True)
-        return evaluate(ctrl, args.sequences, args.seed, textures).summary()
+        return evaluate(ctrl, args.sequences, args.seed, textures, args.reset_each_sequence).summary()
 
     res = {"trained": test(args.run)}
     run_dir = args.run if args.run.is_dir() else args.run.parent
@@ -153,7 +155,9 @@ def _test(args) -> int:
                 out[key] = res[key]
         print(json.dumps(out))
     else:
-        print(f"test of {args.run}: {args.sequences} sequences, seed {args.seed}, textures {args.textures}")
+        reset = "before every sequence" if args.reset_each_sequence else "once"
+        print(f"test of {args.run}: {args.sequences} sequences, seed {args.seed}, textures {args.textures}, "
+              f"controller reset {reset}")
         print(f"{'model':<10}{'MAE pan':>10}{'SD pan':>10}{'MAE tilt':>10}{'SD tilt':>10}   (deg/s)")
         for name in ("initial", "trained"):
             if name in res:

@@ -80,6 +80,11 @@ class ScaleConfig:
     n_bases: int = _f(288, "dictionary size N", 1, 100000)
     n_coefficients: int = _f(10, "non-zero coefficients per patch (matching pursuit steps)", 1, 1000)
     eta: float = _f(0.5, "learning rate of the bases (design.md §3)", 0.0, 100.0)
+    contrast_floor: float = _f(0.0, "sigma of the patch normalisation p / sqrt(|p|^2 + sigma^2); 0: unit "
+                               "norm as in the paper; > 0 keeps low-contrast patches (noise) small", 0.0, 100.0)
+    pooling: str = _f("mean", "pooled features: 'mean' over patches (eq. 4) or 'energy': the sum divided "
+                      "by the patch energy / 2 (the same for unit-norm patches; weights patches by contrast)",
+                      choices=("mean", "energy"))
 
     @property
     def reduced(self) -> int:
@@ -157,7 +162,8 @@ class TrainingConfig:
     snapshot_every: int = _f(50_000, "iterations between kept model snapshots (0 = none)", 0, 10**10)
     metrics_every: int = _f(1000, "iterations between rows of metrics.csv", 1, 10**9)
     mae_window: int = _f(1000, "measurements per MAE window (paper: 1000)", 1, 10**9)
-    threads: int = _f(1, "threads of one training: 2 codes the two scales in parallel (same results)", 1, 2)
+    threads: int = _f(2, "threads of one training: 2 codes the two scales in parallel (same results; "
+                        "use 1 when several trainings share the cores)", 1, 2)
 
 
 @dataclass

@@ -5,7 +5,10 @@ each draws a new texture and object velocity, lasts 20 iterations and reverses
 the velocity at iteration 10. The error ``|v_eye - v_obj|`` per axis is measured
 at the last iteration before each velocity change (iterations 10 and 20 of a
 sequence): 400 measurements. The eye carries its state from one sequence to the
-next, as in training; it starts at rest, looking straight ahead.
+next, as in training; it starts at rest, looking straight ahead. With
+``reset_each_sequence`` the controller is reset before every sequence instead
+(as a driver that treats each sequence as a new scene would do); the eye
+itself is left where it is.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ class TestResult:
     errors: np.ndarray
     sequences: int
     seed: int
+    reset_each_sequence: bool = False
 
     @property
     def mae(self) -> np.ndarray:
@@ -42,7 +46,8 @@ class TestResult:
     def summary(self) -> dict:
         return {"mae_pan": float(self.mae[0]), "mae_tilt": float(self.mae[1]),
                 "sd_pan": float(self.sd[0]), "sd_tilt": float(self.sd[1]),
-                "measurements": int(len(self.errors)), "sequences": self.sequences, "seed": self.seed}
+                "measurements": int(len(self.errors)), "sequences": self.sequences, "seed": self.seed,
+                "reset_each_sequence": self.reset_each_sequence}
 
 
 def test_world(cfg: Config, textures: list[np.ndarray], seed: int) -> World:
@@ -53,15 +58,17 @@ def test_world(cfg: Config, textures: list[np.ndarray], seed: int) -> World:
 
 
 def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
-             textures: list[np.ndarray] | None = None) -> TestResult:
+             textures: list[np.ndarray] | None = None, reset_each_sequence: bool = False) -> TestResult:
     """Run the test protocol with the held-out textures (or the given ones)."""
     cfg = controller.config
     world = test_world(cfg, textures if textures is not None else load_set("test"), seed)
     controller.reset()
     errors = []
-    for _ in range(sequences * SEQUENCE):
+    for i in range(sequences * SEQUENCE):
+        if reset_each_sequence and i % SEQUENCE == 0 and i > 0:
+            controller.reset()
         v = controller.step(world.frame())
         if world.measuring:
             errors.append(world.error.copy())
         world.advance(v)
-    return TestResult(np.array(errors), sequences, seed)
+    return TestResult(np.array(errors), sequences, seed, reset_each_sequence)

@@ -3,7 +3,10 @@
 Fine scale: the central 72x72 pixels, 81 non-overlapping 8x8 patches. Coarse
 scale: the central 96x96 pixels reduced by 4 with two ``cv2.pyrDown`` steps to
 24x24, 81 overlapping 8x8 patches at stride 2. Each patch is made zero-mean and
-unit-norm; a flat patch (no contrast) becomes the zero vector.
+unit-norm; a flat patch (no contrast) becomes the zero vector. With a contrast
+floor ``sigma > 0`` (``ScaleConfig.contrast_floor``) a patch is divided by
+``sqrt(|p|^2 + sigma^2)`` instead: a divisive normalisation that leaves textured
+patches near unit norm and keeps the amplified sensor noise of plain areas small.
 """
 
 from __future__ import annotations
@@ -39,17 +42,19 @@ def extract_patches(image: np.ndarray, patch: int, stride: int) -> np.ndarray:
     return view.reshape(-1, patch * patch)
 
 
-def normalise(patches: np.ndarray) -> np.ndarray:
-    """Zero mean and unit L2 norm per row; flat rows become zero (no NaN)."""
+def normalise(patches: np.ndarray, sigma: float = 0.0) -> np.ndarray:
+    """Zero mean and unit L2 norm per row (``/ sqrt(norm^2 + sigma^2)`` with a contrast
+    floor); flat rows become zero (no NaN)."""
     p = patches.astype(np.float64)
     p = p - p.mean(axis=1, keepdims=True)
-    norm = np.sqrt(np.einsum("ij,ij->i", p, p))
-    scale = np.where(norm > FLAT, 1.0 / np.maximum(norm, FLAT), 0.0)
+    ss = np.einsum("ij,ij->i", p, p)
+    norm = np.sqrt(ss)
+    scale = np.where(norm > FLAT, 1.0 / np.sqrt(np.maximum(ss, FLAT * FLAT) + sigma * sigma), 0.0)
     return p * scale[:, None]
 
 
 @numba.njit(cache=True, nogil=True)
-def _patches_kernel(img, patch, stride, out):
+def _patches_kernel(img, patch, stride, sigma, out):
     """Fused :func:`extract_patches` + :func:`normalise` into ``out`` (n, patch**2)."""
     g = (img.shape[0] - patch) // stride + 1
     m = patch * patch
@@ -69,7 +74,7 @@ def _patches_kernel(img, patch, stride, out):
                 o[q] -= mean
                 ss += o[q] * o[q]
             norm = np.sqrt(ss)
-            f = 1.0 / norm if norm > FLAT else 0.0
+            f = 1.0 / np.sqrt(ss + sigma * sigma) if norm > FLAT else 0.0
             for q in range(m):
                 o[q] *= f
 
@@ -82,14 +87,14 @@ def scale_patches(window: np.ndarray, scale: ScaleConfig, out: np.ndarray | None
     img = reduce(central(window, scale.window), scale.pyramid_levels)
     if out is None:
         out = np.empty((scale.n_patches, scale.patch ** 2))
-    _patches_kernel(img, scale.patch, scale.stride, out)
+    _patches_kernel(img, scale.patch, scale.stride, float(scale.contrast_floor), out)
     return out
 
 
 def scale_patches_reference(window: np.ndarray, scale: ScaleConfig) -> np.ndarray:
     """Plain NumPy version of :func:`scale_patches` (for tests)."""
     img = reduce(central(window, scale.window), scale.pyramid_levels)
-    return normalise(extract_patches(img, scale.patch, scale.stride))
+    return normalise(extract_patches(img, scale.patch, scale.stride), scale.contrast_floor)
 
 
 def spatiotemporal(previous: np.ndarray, current: np.ndarray) -> np.ndarray:

@@ -30,6 +30,8 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 import scipy.linalg.cython_blas  # noqa: F401  numba's np.dot calls this BLAS: load it now, so that
                                  # threadpool_limits (training) sees and limits it too
 
@@ -89,24 +91,49 @@ def _argmax_abs(bits, mask, shift, top):
     return top - (best & top)
 
 
+@intrinsic
+def _float_bits(typingctx, x):
+    """The IEEE bit pattern of a float32 (float64) scalar as an int32 (int64)."""
+    if x == types.float32:
+        rt = types.int32
+    elif x == types.float64:
+        rt = types.int64
+    else:
+        return None
+
+    def codegen(context, builder, sig, args):
+        return builder.bitcast(args[0], context.get_value_type(sig.return_type))
+
+    return rt(x), codegen
+
+
 @numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
 def _mp_gram_kernel(corr, bits, keys, gram, n_coef, coef, index, value):
-    """Matching pursuit of every row on its correlations ``corr`` (modified in place)."""
-    mask, shift, top = keys
+    """Matching pursuit of every row on its correlations ``corr`` (modified in place).
+
+    The pass that subtracts the picked atom's Gram row also finds the next
+    argmax (the keys of :func:`_argmax_abs`, ``keys = [mask, shift, top]``), so
+    each step reads ``c`` once.
+    """
+    mask, shift, top = keys[0], keys[1], keys[2]
     n, N = corr.shape
     for i in range(n):
-        c, cb, ci = corr[i], bits[i], coef[i]
+        c, ci = corr[i], coef[i]
         for j in range(N):
             ci[j] = 0.0
+        k = _argmax_abs(bits[i], mask, shift, top)
         for s in range(n_coef):
-            k = _argmax_abs(cb, mask, shift, top)
             ck = c[k]
             ci[k] += ck
             index[i, s] = k
             value[i, s] = ck
             g = gram[k]
+            best = np.int64(-1)
             for j in range(N):
-                c[j] -= g[j] * ck
+                v = c[j] - g[j] * ck
+                c[j] = v
+                best = max(best, ((np.int64(_float_bits(v)) & mask) << shift) | (top - j))
+            k = top - (best & top)
 
 
 @numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
@@ -124,8 +151,9 @@ def _residual_kernel(X, D, index, value, out):
 
 
 @numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
-def _summary_kernel(X, coef, residual, f):
-    """Pooled features (eq. 4) into ``f`` (float64) and the energies ``(sum ||x||^2, sum ||r||^2)``."""
+def _summary_kernel(X, coef, residual, f, energy_pooling):
+    """Pooled features (eq. 4, or by energy: :func:`pooled_features`) into ``f`` (float64) and
+    the energies ``(sum ||x||^2, sum ||r||^2)``."""
     n, N = coef.shape
     f[:] = 0.0
     energy, err = 0.0, 0.0
@@ -137,8 +165,9 @@ def _summary_kernel(X, coef, residual, f):
         for d in range(x.shape[0]):
             energy += np.float64(x[d]) * np.float64(x[d])
             err += np.float64(r[d]) * np.float64(r[d])
+    norm = n if not energy_pooling else (0.5 * energy if energy > 1e-12 else np.inf)
     for j in range(N):
-        f[j] /= n
+        f[j] /= norm
     return energy, err
 
 
@@ -234,30 +263,46 @@ def _all_finite(features, energy, err):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _encode_kernel(X, D, G, n_coef, corr, bits, keys, coef, index, value, residual, features):
+def _encode_kernel(X, D, G, n_coef, corr, bits, keys, coef, index, value, residual, features,
+                   energy_pooling):
     """Matching pursuit on the correlations ``corr = X D^T`` already computed, the residual,
     the pooled features and the energies, in one call (no GIL between the parts).
     Returns ``(energy, error energy, all finite)``."""
     _mp_gram_kernel(corr, bits, keys, G, n_coef, coef, index, value)
     _residual_kernel(X, D, index, value, residual)
-    energy, err = _summary_kernel(X, coef, residual, features)
+    energy, err = _summary_kernel(X, coef, residual, features, energy_pooling)
     return energy, err, _all_finite(features, energy, err)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _code_kernel(X, D, G, n_coef, learn, rate, corr, bits, keys, coef, index, value, residual,
-                 features, M, U, T, Y, inv, slot, atoms):
+def _code_kernel(X, D, G, n_coef, energy_pooling, learn, rate, corr, bits, keys, coef, index, value,
+                 residual, features, M, U, T, Y, inv, slot, atoms):
     """One scale's whole iteration in one call, so that two scales in two threads never wait
     for the GIL: correlations, :func:`_encode_kernel`, then, if ``learn`` and everything is
     finite, the basis step. Returns ``(energy, error energy, learned)``."""
     np.dot(X, D.T, corr)
     energy, err, finite = _encode_kernel(X, D, G, n_coef, corr, bits, keys, coef, index, value,
-                                         residual, features)
+                                         residual, features, energy_pooling)
     if not (learn and finite):
         return energy, err, False
     np.dot(residual, residual.T, M)
     _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, Y, inv, slot, atoms)
     return energy, err, True
+
+
+@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
+def _code_pair_kernel(args0, args1, out):
+    """:func:`_code_kernel` of two scales at once, one per thread; ``out[s]`` gets scale
+    ``s``'s ``(energy, error energy, learned)``. Numba's thread pool (OpenMP where
+    available) wakes its worker faster than a Python thread would."""
+    for s in numba.prange(2):
+        if s == 0:
+            r = _code_kernel(*args0)
+        else:
+            r = _code_kernel(*args1)
+        out[s, 0] = r[0]
+        out[s, 1] = r[1]
+        out[s, 2] = 1.0 if r[2] else 0.0
 
 
 class Workspace:
@@ -267,7 +312,7 @@ class Workspace:
         self.dtype = dtype = np.dtype(dtype)
         self.corr = np.empty((n, N), dtype)
         self.bits = self.corr.view(np.int64 if dtype == np.float64 else np.int32)
-        self.keys = argmax_keys(dtype, N)
+        self.keys = np.array(argmax_keys(dtype, N), np.int64)
         self.coef = np.empty((n, N), dtype)
         self.index = np.empty((n, n_coef), np.int64)
         self.value = np.empty((n, n_coef), dtype)
@@ -301,10 +346,10 @@ def learn_step(D: np.ndarray, G: np.ndarray, code: Code, rate: float, work: Work
                   D.dtype.type(rate), *work.learn)
 
 
-def summarise(X: np.ndarray, code: Code, work: Workspace) -> tuple[np.ndarray, float]:
+def summarise(X: np.ndarray, code: Code, work: Workspace, pooling: str = "mean") -> tuple[np.ndarray, float]:
     """:func:`pooled_features` (into ``work.features``, float64) and :func:`reconstruction_error`
     in one compiled pass."""
-    energy, err = _summary_kernel(X, code.coef, code.residual, work.features)
+    energy, err = _summary_kernel(X, code.coef, code.residual, work.features, pooling == "energy")
     return work.features, (err / energy if energy > 1e-12 else 1.0)
 
 
@@ -345,9 +390,20 @@ def reconstruction_error(X: np.ndarray, code: Code) -> float:
     return float(np.einsum("ij,ij->", code.residual, code.residual)) / energy
 
 
-def pooled_features(code: Code) -> np.ndarray:
-    """Eq. (4): mean over patches of the squared coefficients, ``(N,)``."""
-    return np.einsum("ij,ij->j", code.coef, code.coef) / code.coef.shape[0]
+def pooled_features(code: Code, X: np.ndarray | None = None) -> np.ndarray:
+    """Eq. (4): mean over patches of the squared coefficients, ``(N,)``.
+
+    Given the patches ``X``, pooled by energy instead: the sum divided by half the
+    patches' energy ``sum ||x_i||^2 / 2`` (``ScaleConfig.pooling = "energy"``). For
+    unit-norm patch pairs that is the number of patches, eq. (4) itself; with a
+    contrast floor it weights each patch by its contrast and makes the features
+    invariant to the window's overall contrast. No energy: zero features.
+    """
+    total = np.einsum("ij,ij->j", code.coef, code.coef)
+    if X is None:
+        return total / code.coef.shape[0]
+    energy = float(np.einsum("ij,ij->", X, X))
+    return total / (0.5 * energy) if energy > 1e-12 else np.zeros_like(total)
 
 
 class SparseCoder:
@@ -397,8 +453,9 @@ class SparseCoder:
     def summarise(self, X: np.ndarray, code: Code) -> tuple[np.ndarray, float]:
         """Pooled features ``f`` (eq. 4, float64) and the normalised error ``e`` (eq. 3) of a code."""
         if self.reference:
-            return pooled_features(code), reconstruction_error(X, code)
-        return summarise(np.ascontiguousarray(X, self.dtype), code, self.work)
+            return (pooled_features(code, X if self.cfg.pooling == "energy" else None),
+                    reconstruction_error(X, code))
+        return summarise(np.ascontiguousarray(X, self.dtype), code, self.work, self.cfg.pooling)
 
     def step(self, X: np.ndarray, learn: bool) -> tuple[np.ndarray, float]:
         """:meth:`encode`, :meth:`summarise` and (if ``learn``) :meth:`learn` in one go:
@@ -411,14 +468,20 @@ class SparseCoder:
             if learn and np.isfinite(e) and np.all(np.isfinite(f)):
                 self.learn(code)
             return f, e
+        energy, err, learned = _code_kernel(*self._kernel_args(X, learn))
+        return self._finish(energy, err, learned)
+
+    def _kernel_args(self, X: np.ndarray, learn: bool) -> tuple:
         w = self.work
-        energy, err, learned = _code_kernel(
-            np.ascontiguousarray(X, self.dtype), self.D, self.G, self.cfg.n_coefficients, learn,
-            self.dtype.type(self.cfg.eta / self.cfg.n_patches), w.corr, w.bits, w.keys, w.coef,
-            w.index, w.value, w.residual, w.features, w.M, *w.learn)
+        return (np.ascontiguousarray(X, self.dtype), self.D, self.G, self.cfg.n_coefficients,
+                self.cfg.pooling == "energy", learn,
+                self.dtype.type(self.cfg.eta / self.cfg.n_patches), w.corr, w.bits, w.keys, w.coef,
+                w.index, w.value, w.residual, w.features, w.M, *w.learn)
+
+    def _finish(self, energy: float, err: float, learned: bool) -> tuple[np.ndarray, float]:
         if learned:
             self._stepped()
-        return w.features, (err / energy if energy > 1e-12 else 1.0)
+        return self.work.features, (err / energy if energy > 1e-12 else 1.0)
 
     def learn(self, code: Code) -> None:
         """One gradient step on eq. (3): ``D += eta coef^T E / n``, then renormalise every basis."""
@@ -448,6 +511,14 @@ class SparseCoder:
         # a model stored in another precision: the Gram matrix of the rounded bases
         self.G = np.array(s["G"], self.dtype) if stored.dtype == self.dtype else self._gram()
         self.steps = int(s["steps"])
+
+
+def step_pair(coders: list[SparseCoder], Xs: list[np.ndarray], learn: bool) -> list[tuple[np.ndarray, float]]:
+    """:meth:`SparseCoder.step` of two compiled coders in parallel threads (same results)."""
+    a, b = coders
+    out = np.empty((2, 3))
+    _code_pair_kernel(a._kernel_args(Xs[0], learn), b._kernel_args(Xs[1], learn), out)
+    return [c._finish(float(o[0]), float(o[1]), bool(o[2])) for c, o in zip(coders, out)]
 
 
 def learn_reference(D: np.ndarray, code: Code, eta: float) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,68 @@
+import numpy as np
+import pytest
+
+from pursuit.agent import FeatureNormaliser
+
+
+def _numpy_zscore(f_stream, rate, scale):
+    m1 = np.zeros(f_stream.shape[1])
+    m2 = np.zeros(f_stream.shape[1])
+    for t, f in enumerate(f_stream, 1):
+        m1 += rate * (f - m1)
+        m2 += rate * (f * f - m2)
+    corr = 1.0 - (1.0 - rate) ** t
+    mean = m1 / corr
+    var = np.maximum(m2 / corr - mean * mean, 0.0)
+    return (f - mean) * (scale / np.sqrt(var + 1e-12)), m1, m2
+
+
+def test_normaliser_equals_the_numpy_formula():
+    rng = np.random.default_rng(0)
+    stream = rng.random((300, 12)) * np.linspace(0.01, 1.0, 12)
+    norm = FeatureNormaliser(12, 0.01, True)
+    for f in stream:
+        x = norm.normalise(f, update=True)
+    ref, m1, m2 = _numpy_zscore(stream, 0.01, 1 / np.sqrt(12))
+    np.testing.assert_array_equal(x, ref)      # same operations in the same order: same bits
+    np.testing.assert_array_equal(norm.m1, m1)
+    np.testing.assert_array_equal(norm.m2, m2)
+    before = norm.m1.copy()
+    norm.normalise(stream[0], update=False)    # test mode without adaptation
+    np.testing.assert_array_equal(norm.m1, before)
+
+
+def test_first_call_and_disabled_normaliser():
+    norm = FeatureNormaliser(3, 0.01, True)
+    assert np.all(norm.normalise(np.ones(3), update=False) == 0)   # nothing seen yet
+    off = FeatureNormaliser(3, 0.01, False)
+    f = np.array([1.0, 2.0, 3.0])
+    assert off.normalise(f, update=True, track_prior=True) is f
+
+
+def test_prior_is_the_long_memory_and_reset_restores_it():
+    """The slow moments average many scenes; restore_prior makes them current, whatever
+    scene the fast moments last adapted to."""
+    rng = np.random.default_rng(1)
+    norm = FeatureNormaliser(4, 0.05, True, prior_rate=1e-3)
+    scenes = [np.array([1.0, 2.0, 3.0, 4.0]), np.array([3.0, 2.0, 1.0, 0.0])]
+    for k in range(20000):
+        f = scenes[(k // 200) % 2] + 0.1 * rng.standard_normal(4)
+        norm.normalise(f, update=True, track_prior=True)
+    np.testing.assert_allclose(norm.m1 / (1 - 0.95 ** norm.t), scenes[1], atol=0.05)   # fast: the last scene
+    norm.restore_prior()
+    np.testing.assert_allclose(norm.m1, [2.0, 2.0, 2.0, 2.0], atol=0.25)              # slow: both scenes
+    x = norm.normalise(scenes[0], update=False)
+    assert np.all(np.isfinite(x))
+    s = norm.state_dict()
+    other = FeatureNormaliser(4, 0.05, True, prior_rate=1e-3)
+    other.load_state_dict(s)
+    np.testing.assert_array_equal(other.normalise(scenes[0], update=False), x)
+
+
+def test_old_checkpoints_without_prior_load():
+    norm = FeatureNormaliser(2, 0.01, True)
+    norm.load_state_dict({"t": 5, "m1": [0.1, 0.2], "m2": [0.02, 0.05]})
+    m1 = norm.m1.copy()
+    norm.restore_prior()                        # nothing tracked: keeps the trained moments
+    np.testing.assert_array_equal(norm.m1, m1)
+    assert norm.t == 5
