@@ -27,11 +27,12 @@ def test_error_falls_with_training(tmp_path):
     train(Config().override(SHORT), tmp_path, progress=False)
     rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
     first, last = rows[0], rows[-1]
-    # measured, seed 0: pan 22.7 -> 15.2, tilt 15.0 -> 11.3 deg/s (exploring policy)
-    assert float(last["mae_pan"]) < 0.8 * float(first["mae_pan"])
-    assert float(last["mae_tilt"]) < 0.9 * float(first["mae_tilt"])
+    # measured, seed 0: pan 22.0 -> 7.7, tilt 15.4 -> 5.6 deg/s (exploring policy; ratios 0.35, 0.36)
+    assert float(last["mae_pan"]) < 0.6 * float(first["mae_pan"])
+    assert float(last["mae_tilt"]) < 0.6 * float(first["mae_tilt"])
 
     textures = load_set("test")
     initial = evaluate(Controller.load(tmp_path / "initial.npz"), 30, 0, textures).mae
     trained = evaluate(Controller.load(tmp_path), 30, 0, textures).mae
-    assert trained[0] < 0.7 * initial[0] and trained[1] < 0.7 * initial[1], (initial, trained)
+    # measured, seed 0: 24.6 -> 6.7 pan, 17.8 -> 5.5 tilt deg/s (ratios 0.27, 0.31)
+    assert trained[0] < 0.5 * initial[0] and trained[1] < 0.5 * initial[1], (initial, trained)

@@ -22,6 +22,11 @@ and two of the basis step:
 * :func:`learn_step`: only the picked atoms move, and ``G`` follows by an exact
   low-rank update (:func:`_learn_kernel`); :class:`SparseCoder` recomputes it
   from scratch every ``gram_refresh`` steps to bound rounding drift.
+
+The compiled kernels run in float32 or float64 (``coding.precision``); the
+references are float64. :meth:`SparseCoder.step` does a scale's whole
+iteration (correlations, pursuit, features, error, basis step) in one compiled
+call, :func:`step_pair` two scales at once in two threads.
 """
 
 from __future__ import annotations
