@@ -21,6 +21,16 @@ def test_train_test_plot(tmp_path, capsys):
     assert "initial" in table and "trained" in table and "paper" in table
     assert main(["plot", str(out)]) == 0
     assert (out / "training.png").stat().st_size > 1000
+    capsys.readouterr()
+    assert main(["test", str(out), "--sequences", "6", "--per-texture", "--reset-each-sequence", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    per = res["per_texture"]
+    assert set(per) <= {"chelsea", "coffee", "grace_hopper", "motorcycle_left", "rocket"}
+    assert sum(r["measurements"] for r in per.values()) == 12 and res["reset_each_sequence"] is True
+    mean_pan = sum(r["mae_pan"] * r["measurements"] for r in per.values()) / 12
+    assert mean_pan == pytest.approx(res["mae_pan"])
+    assert main(["test", str(out), "--sequences", "2", "--per-texture"]) == 0
+    assert "per texture" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -76,6 +76,7 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--textures", default="test", help="'test' (default, held out), 'train' or a folder")
     e.add_argument("--reset-each-sequence", action="store_true",
                    help="reset the controller before every sequence (each sequence a new scene) instead of once")
+    e.add_argument("--per-texture", action="store_true", help="also the MAE on each test texture")
     e.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     e.add_argument("--snapshots", action="store_true",
                    help="test every snapshot of the run too: the learning curve (written to test_curve.csv)")
@@ -118,20 +119,22 @@ def _test(args) -> int:
     from . import checkpoint
     from .controller import Controller, resolve
     from .evaluation import evaluate
-    from .textures import load_set
+    from .textures import load_set, set_names
 
     if args.sequences < 1:
         raise ConfigError(f"--sequences = {args.sequences} must be >= 1")
     if args.seed < 0:
         raise ConfigError(f"--seed = {args.seed} must be >= 0")
     textures = load_set(args.textures)
+    names = set_names(args.textures)
 
-    def test(path):
+    def test(path, per_texture=False):
         ctrl = Controller.load(path)
         print(f"testing {path} ({args.sequences} sequences)...", file=sys.stderr, flush=True)
-        return evaluate(ctrl, args.sequences, args.seed, textures, args.reset_each_sequence).summary()
+        r = evaluate(ctrl, args.sequences, args.seed, textures, args.reset_each_sequence)
+        return {**r.summary(), **({"per_texture": r.per_texture(names)} if per_texture else {})}
 
-    res = {"trained": test(args.run)}
+    res = {"trained": test(args.run, args.per_texture)}
     run_dir = args.run if args.run.is_dir() else args.run.parent
     if run_dir.name == "snapshots":
         run_dir = run_dir.parent
@@ -164,6 +167,11 @@ def _test(args) -> int:
                 r = res[name]
                 print(f"{name:<10}{r['mae_pan']:>10.2f}{r['sd_pan']:>10.2f}{r['mae_tilt']:>10.2f}{r['sd_tilt']:>10.2f}")
         print(f"{'paper':<10}{2.6:>10.2f}{2.4:>10.2f}{2.2:>10.2f}{1.7:>10.2f}   (after 1M iterations)")
+        if args.per_texture:
+            print(f"\ntrained model per texture:")
+            print(f"{'texture':<24}{'MAE pan':>10}{'MAE tilt':>10}{'n':>6}")
+            for name, r in res["trained"]["per_texture"].items():
+                print(f"{name:<24}{r['mae_pan']:>10.2f}{r['mae_tilt']:>10.2f}{r['measurements']:>6}")
         if "curve" in res:
             print(f"\nlearning curve ({run_dir / 'test_curve.csv'}):")
             print(f"{'iteration':>10}{'MAE pan':>10}{'MAE tilt':>10}")

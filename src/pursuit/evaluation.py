@@ -34,6 +34,7 @@ class TestResult:
     sequences: int
     seed: int
     reset_each_sequence: bool = False
+    texture: np.ndarray | None = None     # index of the texture seen at each measurement
 
     @property
     def mae(self) -> np.ndarray:
@@ -49,6 +50,17 @@ class TestResult:
                 "measurements": int(len(self.errors)), "sequences": self.sequences, "seed": self.seed,
                 "reset_each_sequence": self.reset_each_sequence}
 
+    def per_texture(self, names: list[str]) -> dict:
+        """MAE, SD and the number of measurements per texture (``names`` in the set's order)."""
+        out = {}
+        for i, name in enumerate(names):
+            e = np.abs(self.errors[self.texture == i])
+            if len(e):
+                out[name] = {"mae_pan": float(e[:, 0].mean()), "mae_tilt": float(e[:, 1].mean()),
+                             "sd_pan": float(e[:, 0].std()), "sd_tilt": float(e[:, 1].std()),
+                             "measurements": int(len(e))}
+        return out
+
 
 def test_world(cfg: Config, textures: list[np.ndarray], seed: int) -> World:
     """A world on the test schedule: a new texture and velocity every sequence."""
@@ -63,12 +75,13 @@ def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
     cfg = controller.config
     world = test_world(cfg, textures if textures is not None else load_set("test"), seed)
     controller.reset()
-    errors = []
+    errors, seen = [], []
     for i in range(sequences * SEQUENCE):
         if reset_each_sequence and i % SEQUENCE == 0 and i > 0:
             controller.reset()
         v = controller.step(world.frame())
         if world.measuring:
             errors.append(world.error.copy())
+            seen.append(world.texture_index)
         world.advance(v)
-    return TestResult(np.array(errors), sequences, seed, reset_each_sequence)
+    return TestResult(np.array(errors), sequences, seed, reset_each_sequence, np.array(seen))

@@ -109,6 +109,15 @@ def read_image(path: str | Path) -> np.ndarray:
     return check_texture(to_grey(data, str(path)), str(path))
 
 
+def set_names(which: str) -> list[str]:
+    """The names of a set's textures, in :func:`load_set`'s order (file names for a folder)."""
+    if which == "train":
+        return list(TRAIN)
+    if which == "test":
+        return list(TEST)
+    return [p.name for p in sorted(Path(which).iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES]
+
+
 def load_set(which: str) -> list[np.ndarray]:
     """The textures of a set: 'train', 'test', or a folder of image files."""
     if which == "train":
