@@ -122,7 +122,7 @@ class CodingConfig:
     fine: ScaleConfig = field(default_factory=_fine)
     scales: str = _f("coarse+fine", "scales used", choices=("coarse+fine", "coarse", "fine"))
     gram_refresh: int = _f(1000, "iterations between exact recomputations of the Gram matrix", 1, 10**9)
-    precision: str = _f("float32", "arithmetic of the sparse coders (float32: twice as fast; "
+    precision: str = _f("float32", "arithmetic of the sparse coders (float32: faster; "
                         "float64: as the plain reference)", choices=("float32", "float64"))
 
     @property
