@@ -56,17 +56,24 @@ def gemm_rate(dtype, seconds: float = 1.0) -> float:
     return n * 2 * 288 * 128 * 288 / (time.perf_counter() - t0)
 
 
-def flops_per_iteration(cfg: Config) -> int:
-    """Dense-equivalent flops of the model's arithmetic per iteration: correlations,
-    matching pursuit updates, reconstruction, basis step and Gram matrix, per scale."""
+def flops_per_iteration(cfg: Config, dense_gram: bool = False) -> int:
+    """Flops of the fast path's arithmetic per iteration, per scale: correlations ``X D^T``,
+    the Gram updates of matching pursuit, the reconstruction, ``M = E E^T``, the sparse basis
+    step and the low-rank Gram update (``dense_gram``: recomputing ``D D^T`` instead, as the
+    plain reference does)."""
     total = 0
     for name in cfg.coding.active:
         s = getattr(cfg.coding, name)
         n, N, d, k = s.n_patches, s.n_bases, s.dim, s.n_coefficients
-        total += 2 * n * d * N          # correlations D x
+        total += 2 * n * d * N          # correlations X D^T
         total += 2 * n * k * N          # Gram updates of the correlations
-        total += 2 * n * k * d * 2      # reconstruction and basis step
-        total += 2 * N * N * d          # Gram matrix
+        total += 2 * n * k * d          # reconstruction
+        total += 2 * n * n * d          # M = E E^T
+        total += 2 * n * k * (d + n)    # basis step and T = rate coef^T M
+        total += 2 * n * k * N          # U = rate coef^T Y
+        total += 3 * N * N              # G = (G + U + U^T) / (s s^T)
+        if dense_gram:
+            total += 2 * N * N * d
     return total
 
 
@@ -102,9 +109,11 @@ def main() -> None:
     print(f"fast, 1 thread:            {fast1:8.0f} it/s   (the stages above)")
     print(f"plain NumPy reference:     {ref:8.0f} it/s")
     print(f"speed-up over reference:   {fast1 / ref:8.1f} x (1 thread), {fast2 / ref:.1f} x (2 threads)")
-    print(f"floor: {flops / 1e6:.1f} Mflop per iteration (dense equivalent) at the measured "
-          f"{cfg1.coding.precision} GEMM rate of {gemm / 1e9:.1f} Gflop/s = {gemm / flops:.0f} it/s on one core; "
-          f"the fast path runs at {fast1 * flops / gemm:.0%} of it (1 thread)")
+    print(f"floor: {flops / 1e6:.1f} Mflop per iteration ({flops_per_iteration(cfg1, True) / 1e6:.1f} with the "
+          f"Gram matrix recomputed) at the measured {cfg1.coding.precision} GEMM rate of {gemm / 1e9:.1f} Gflop/s "
+          f"= {gemm / flops:.0f} it/s on one core, {2 * gemm / flops:.0f} on two; the fast path runs at "
+          f"{fast1 * flops / gemm:.0%} of the one-core floor (1 thread), {fast2 * flops / (2 * gemm):.0%} of the "
+          f"two-core floor (2 threads)")
     print(f"peak memory (max RSS): {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
 
 
