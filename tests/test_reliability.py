@@ -130,8 +130,12 @@ def test_user_texture_folder(tmp_path):
     rng = np.random.default_rng(1)
     for i in range(2):
         cv2.imwrite(str(tmp_path / f"t{i}.png"), (rng.random((128, 160, 3)) * 255).astype(np.uint8))
+    (tmp_path / "notes.txt").write_text("not an image")
     textures = load_set(str(tmp_path))
     assert len(textures) == 2 and textures[0].shape == (128, 160) and textures[0].dtype == np.float32
+    from pursuit.textures import set_names
+
+    assert set_names(str(tmp_path)) == ["t0.png", "t1.png"]   # the names --per-texture prints, in order
 
 
 KILL_SCRIPT = """
