@@ -355,7 +355,7 @@ def summarise(X: np.ndarray, code: Code, work: Workspace, pooling: str = "mean")
     """:func:`pooled_features` (into ``work.features``, float64) and :func:`reconstruction_error`
     in one compiled pass."""
     energy, err = _summary_kernel(X, code.coef, code.residual, work.features, pooling == "energy")
-    return work.features, (err / energy if energy > 1e-12 else 1.0)
+    return work.features, normalised_error(energy, err)
 
 
 def matching_pursuit_reference(X: np.ndarray, D: np.ndarray, n_coef: int) -> Code:
@@ -389,10 +389,13 @@ def reconstruction_error(X: np.ndarray, code: Code) -> float:
     encoded: its error is defined as 1, the error of the empty code, so that
     looking away from the object is never rewarded.
     """
-    energy = float(np.einsum("ij,ij->", X, X))
-    if energy <= 1e-12:
-        return 1.0
-    return float(np.einsum("ij,ij->", code.residual, code.residual)) / energy
+    return normalised_error(float(np.einsum("ij,ij->", X, X)),
+                            float(np.einsum("ij,ij->", code.residual, code.residual)))
+
+
+def normalised_error(energy: float, err: float) -> float:
+    """``err / energy``, and 1 for a batch with no energy (see :func:`reconstruction_error`)."""
+    return err / energy if energy > 1e-12 else 1.0
 
 
 def pooled_features(code: Code, X: np.ndarray | None = None) -> np.ndarray:
@@ -486,7 +489,7 @@ class SparseCoder:
     def _finish(self, energy: float, err: float, learned: bool) -> tuple[np.ndarray, float]:
         if learned:
             self._stepped()
-        return self.work.features, (err / energy if energy > 1e-12 else 1.0)
+        return self.work.features, normalised_error(energy, err)
 
     def learn(self, code: Code) -> None:
         """One gradient step on eq. (3): ``D += eta coef^T E / n``, then renormalise every basis."""

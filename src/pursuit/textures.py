@@ -115,7 +115,17 @@ def set_names(which: str) -> list[str]:
         return list(TRAIN)
     if which == "test":
         return list(TEST)
-    return [p.name for p in sorted(Path(which).iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES]
+    return [p.name for p in _image_files(Path(which))]
+
+
+def _image_files(folder: Path) -> list[Path]:
+    """The image files of a folder, sorted (the order of :func:`load_set` and :func:`set_names`)."""
+    if not folder.is_dir():
+        raise TextureError(f"texture folder {folder} does not exist")
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise TextureError(f"texture folder {folder} holds no image files ({', '.join(IMAGE_SUFFIXES)})")
+    return files
 
 
 def load_set(which: str) -> list[np.ndarray]:
@@ -124,10 +134,4 @@ def load_set(which: str) -> list[np.ndarray]:
         return [bundled(n) for n in TRAIN]
     if which == "test":
         return [bundled(n) for n in TEST]
-    folder = Path(which)
-    if not folder.is_dir():
-        raise TextureError(f"texture folder {folder} does not exist")
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-    if not files:
-        raise TextureError(f"texture folder {folder} holds no image files ({', '.join(IMAGE_SUFFIXES)})")
-    return [read_image(p) for p in files]
+    return [read_image(p) for p in _image_files(Path(which))]
