@@ -118,3 +118,32 @@ def test_reset_starts_from_the_slow_moments(run_dir):
     assert not np.array_equal(norm.m1, p["m1"] / corr)
     ctrl.reset()
     np.testing.assert_array_equal(norm.m1, p["m1"] / corr)
+
+
+class _StillEye:
+    """A controller that never moves the eye: its error is minus the object's velocity."""
+
+    def __init__(self, config):
+        self.config = config
+
+    def reset(self):
+        pass
+
+    def step(self, frame):
+        assert frame.shape == (240, 320)
+        return 0.0, 0.0
+
+
+def test_constant_velocity_and_fixed_speed_variants():
+    from pursuit.config import Config
+
+    tex = [np.random.default_rng(2).random((200, 200)).astype(np.float32)]
+    still = _StillEye(Config())
+    res = evaluate(still, sequences=4, seed=1, textures=tex, constant=True)
+    assert res.errors.shape == (4, 2)                 # one measurement, at the end of each sequence
+    both = evaluate(still, sequences=4, seed=1, textures=tex)
+    np.testing.assert_array_equal(res.errors, both.errors[0::2])   # the velocity as first drawn, not reversed
+    fixed = evaluate(still, sequences=20, seed=1, textures=tex, constant=True, speed=12.5)
+    np.testing.assert_array_equal(np.abs(fixed.errors[:, 0]), 12.5)
+    np.testing.assert_array_equal(fixed.errors[:, 1], 0.0)
+    assert len(set(np.sign(fixed.errors[:, 0]))) == 2   # both directions

@@ -87,3 +87,40 @@ def test_fast_path_matches_the_plain_numpy_reference(small_cfg, texture, precisi
         np.testing.assert_array_equal(a.world.eye_velocity, b.world.eye_velocity)
     for (k, x), (_, y) in zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()):
         assert np.abs(x - y).max() <= tol * max(np.abs(y).max(), 1e-12), k
+
+
+def test_branch_continues_another_run_under_a_perturbation(small_cfg, texture, tmp_path):
+    base = small_cfg.override(["training.iterations=200"])
+    train(base, tmp_path / "base", progress=False, textures=[texture])
+    rotated = small_cfg.override(["training.iterations=300", "world.rotation=30"])
+    start = tmp_path / "base" / "model.npz"
+    res = train(rotated, tmp_path / "rot", progress=False, textures=[texture], start_from=start)
+    assert res.resumed_from == 200 and res.iterations == 300
+    assert checkpoint.load(tmp_path / "rot" / "initial.npz")["iteration"] == 200
+    rows = list(csv.DictReader(open(tmp_path / "rot" / "metrics.csv")))
+    parent = list(csv.DictReader(open(tmp_path / "base" / "metrics.csv")))
+    assert [r["iteration"] for r in rows] == ["50", "100", "150", "200", "250", "300"]
+    assert rows[:4] == parent                     # the parent's curve, then the branch's
+    # the same branch again: the same run, bit for bit; and it differs from no perturbation
+    train(rotated, tmp_path / "rot2", progress=False, textures=[texture], start_from=start)
+    plain = small_cfg.override(["training.iterations=300"])
+    train(plain, tmp_path / "plain", progress=False, textures=[texture], start_from=start)
+    a, b, c = (checkpoint.load(tmp_path / d / "model.npz") for d in ("rot", "rot2", "plain"))
+    for (k, x), (_, y) in zip(_agent_arrays(a).items(), _agent_arrays(b).items()):
+        np.testing.assert_array_equal(x, y, err_msg=k)
+    assert not np.array_equal(a["agent"]["ac"]["W_pan"], c["agent"]["ac"]["W_pan"])
+    # and a plain branch equals the uninterrupted run
+    train(plain, tmp_path / "straight", progress=False, textures=[texture])
+    d = checkpoint.load(tmp_path / "straight" / "model.npz")
+    for (k, x), (_, y) in zip(_agent_arrays(c).items(), _agent_arrays(d).items()):
+        np.testing.assert_array_equal(x, y, err_msg=k)
+
+
+def test_branch_from_another_model_is_refused(small_cfg, texture, tmp_path):
+    train(small_cfg.override(["training.iterations=100"]), tmp_path / "base", progress=False, textures=[texture])
+    other = small_cfg.override(["training.iterations=200", "coding.fine.n_bases=16"])
+    with pytest.raises(ConfigError, match=r"its \[coding\] differs"):
+        train(other, tmp_path / "b", progress=False, textures=[texture], start_from=tmp_path / "base" / "model.npz")
+    short = small_cfg.override(["training.iterations=50"])
+    with pytest.raises(ConfigError, match="beyond training.iterations"):
+        train(short, tmp_path / "c", progress=False, textures=[texture], start_from=tmp_path / "base" / "model.npz")

@@ -1,4 +1,4 @@
-"""Command line: ``pursuit train``, ``pursuit test`` and ``pursuit plot``."""
+"""Command line: ``pursuit train``, ``pursuit test``, ``pursuit reproduce`` and ``pursuit plot``."""
 
 from __future__ import annotations
 
@@ -41,6 +41,21 @@ examples:
 """
 
 
+REPRODUCE_HELP = """\
+Regenerate every result of the paper: train the runs it needs (the two-scale
+model over several trials, fine-only and coarse-only models, 30 and 90 degree
+rotations of the images introduced after the nominal training), test them,
+fit Gabor functions to the bases, and write Figs. 5-11 (PNG and PDF, in
+OUT/figures) and a report (OUT/report.md and OUT/report.html) that checks each
+of the paper's claims by a stated rule. Runs already in OUT are reused; an
+interrupted reproduction, started again, continues where it stopped.
+
+examples:
+  pursuit reproduce                       # preset quick, into runs/reproduce-quick
+  pursuit reproduce --preset paper --out runs/paper-figures
+"""
+
+
 def _parameters() -> str:
     """Every configuration key with its default and help (for --set and TOML files)."""
     from .config import describe
@@ -80,6 +95,13 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     e.add_argument("--snapshots", action="store_true",
                    help="test every snapshot of the run too: the learning curve (written to test_curve.csv)")
+    r = sub.add_parser("reproduce", help="regenerate the paper's figures and check its claims",
+                       description=REPRODUCE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    r.add_argument("--preset", default="quick", choices=("smoke", "quick", "paper"),
+                   help="lengths: quick (default, ~15 min on 2 cores), paper (1M iterations, 4 trials "
+                        "to 1.5M: hours), smoke (seconds, a pipeline check)")
+    r.add_argument("--out", type=Path, help="output directory (default runs/reproduce-PRESET)")
+    r.add_argument("--workers", type=int, help="runs trained at once, one process each (default: the CPU count, at most 4)")
     g = sub.add_parser("plot", help="draw a run's learning curves into DIR/training.png",
                        description="Draw the training MAE, the reconstruction errors and (after "
                        "'pursuit test DIR --snapshots') the test learning curve into DIR/training.png.")
@@ -94,6 +116,21 @@ def _plot(args) -> int:
         print(training_figure(args.run))
     except (FileNotFoundError, ValueError) as exc:
         raise ConfigError(f"cannot plot {args.run}: {exc}") from None
+    return 0
+
+
+def _reproduce(args) -> int:
+    from .reproduce import Interrupted, RunFailed, reproduce
+
+    try:
+        report = reproduce(args.preset, args.out, args.workers)
+    except Interrupted as exc:
+        print(f"pursuit reproduce: {exc}", file=sys.stderr)
+        return 130
+    except RunFailed as exc:
+        print(f"pursuit reproduce: error: {exc}", file=sys.stderr)
+        return 1
+    print(f"report: {report} (and {report.with_suffix('.html')})")
     return 0
 
 
@@ -183,7 +220,7 @@ def _test(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"train": _train, "test": _test, "plot": _plot}[args.command](args)
+        return {"train": _train, "test": _test, "plot": _plot, "reproduce": _reproduce}[args.command](args)
     except (ConfigError, TextureError, CheckpointError) as exc:
         print(f"pursuit {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -9,6 +9,11 @@ next, as in training; it starts at rest, looking straight ahead. With
 ``reset_each_sequence`` the controller is reset before every sequence instead
 (as a driver that treats each sequence as a new scene would do); the eye
 itself is left where it is.
+
+Two variants serve the paper's Figs. 7 and 8 ("testing sequences of constant
+object velocity"): ``constant=True`` keeps each sequence's velocity for all 20
+iterations and measures once, at its end; ``speed=s`` gives every sequence the
+object velocity ``(+-s, 0)`` deg/s (the sign drawn), the pan axis of Fig. 7.
 """
 
 from __future__ import annotations
@@ -62,23 +67,32 @@ class TestResult:
         return out
 
 
-def test_world(cfg: Config, textures: list[np.ndarray], seed: int) -> World:
-    """A world on the test schedule: a new texture and velocity every sequence."""
+def test_world(cfg: Config, textures: list[np.ndarray], seed: int, constant: bool = False) -> World:
+    """A world on the test schedule: a new texture and velocity every sequence, reversed
+    half-way (or, if ``constant``, kept for the whole sequence)."""
     w = dataclasses.replace(cfg.world, texture_interval=SEQUENCE, velocity_interval=SEQUENCE,
-                            reversal_interval=SEQUENCE // 2)
+                            reversal_interval=SEQUENCE if constant else SEQUENCE // 2)
     return World(dataclasses.replace(cfg, world=w), textures, np.random.default_rng(seed))
 
 
 def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
-             textures: list[np.ndarray] | None = None, reset_each_sequence: bool = False) -> TestResult:
-    """Run the test protocol with the held-out textures (or the given ones)."""
+             textures: list[np.ndarray] | None = None, reset_each_sequence: bool = False,
+             constant: bool = False, speed: float | None = None) -> TestResult:
+    """Run the test protocol with the held-out textures (or the given ones).
+
+    ``constant`` and ``speed`` select the variants of Figs. 7-8 (module docstring).
+    """
     cfg = controller.config
-    world = test_world(cfg, textures if textures is not None else load_set("test"), seed)
+    world = test_world(cfg, textures if textures is not None else load_set("test"), seed, constant)
+    signs = np.random.default_rng([seed, 7])          # the sign of a fixed speed, apart from the world's draws
     controller.reset()
     errors, seen = [], []
     for i in range(sequences * SEQUENCE):
-        if reset_each_sequence and i % SEQUENCE == 0 and i > 0:
-            controller.reset()
+        if i % SEQUENCE == 0:
+            if speed is not None:
+                world.obj_velocity = np.array([speed * (1.0 if signs.random() < 0.5 else -1.0), 0.0])
+            if reset_each_sequence and i > 0:
+                controller.reset()
         v = controller.step(world.frame())
         if world.measuring:
             errors.append(world.error.copy())

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-PAPER = {"mae_pan": 2.6, "mae_tilt": 2.2}
+PAPER = {"mae_pan": 2.6, "sd_pan": 2.4, "mae_tilt": 2.2, "sd_tilt": 1.7}   # paper §3.2.1, 1M iterations
 
 
 def _read(path: Path) -> dict[str, np.ndarray]:
@@ -100,3 +100,148 @@ def overview_figure(frames: tuple[np.ndarray, np.ndarray], cfg, out: str | Path)
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return Path(out)
+
+
+# --------------------------------------------------------------- the paper's figures (pursuit reproduce)
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, out: Path, name: str) -> Path:
+    """Write a figure as PNG and PDF; returns the PNG."""
+    fig.tight_layout()
+    png = out / f"{name}.png"
+    fig.savefig(png, dpi=110)
+    fig.savefig(out / f"{name}.pdf")
+    _pyplot().close(fig)
+    return png
+
+
+def fig5_histograms(r: dict, out: Path) -> Path:
+    """Fig. 5: distribution of the test velocity errors, initial (a) and trained (b) model."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(9, 5.5), sharex=True)
+    bins = np.arange(-40.5, 41.5, 1.0)
+    for row, (key, label) in enumerate((("errors_initial", "initial"), ("errors_trained", "trained"))):
+        e = np.array(r[key])
+        for col, axis in enumerate(("pan", "tilt")):
+            ax = axes[row, col]
+            ax.hist(e[:, col], bins, color="C0" if row else "C7")
+            mae, sd = np.abs(e[:, col]).mean(), np.abs(e[:, col]).std()
+            paper = f"; paper {PAPER[f'mae_{axis}']}" if row else ""
+            ax.set_title(f"{label}, {axis}: MAE {mae:.2f} (SD {sd:.2f}){paper} deg/s", fontsize=9)
+            ax.set_ylabel("measurements")
+    for ax in axes[1]:
+        ax.set_xlabel("v_eye - v_obj (deg/s)")
+    return _save(fig, out, "fig5_errors")
+
+
+def fig6_examples(r: list, frames: dict, out: Path) -> Path:
+    """Fig. 6: anaglyphs of frames k-1, k at the start and the end of a constant-velocity
+    period, and the object and eye pan velocities, for two textures."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, len(r), figsize=(4.6 * len(r), 9))
+    for n, case in enumerate(r):
+        for row, key in enumerate((f"start{n}", f"end{n}")):
+            prev, cur = frames[key]
+            h, w = cur.shape
+            crop = (slice(h // 2 - 60, h // 2 + 60), slice(w // 2 - 80, w // 2 + 80))
+            axes[row, n].imshow(anaglyph(prev[crop], cur[crop]))
+            axes[row, n].set_title(f"({'ab'[n]}{row + 1}) {case['texture']}: "
+                                   f"{'first' if row == 0 else 'last'} frames", fontsize=9)
+            axes[row, n].axis("off")
+        ax = axes[2, n]
+        k = np.arange(len(case["eye"]))
+        ax.plot(k, [v[0] for v in case["object"]], "o", color="r", label="object")
+        ax.plot(k, [v[0] for v in case["eye"]], "x", color="b", label="eye")
+        ax.set(xlabel="iteration", ylabel="pan velocity (deg/s)")
+        ax.legend(fontsize=8)
+    return _save(fig, out, "fig6_examples")
+
+
+def fig7_speed(rows: list, out: Path) -> Path:
+    """Fig. 7: pan MAE against the object speed, SD over the test sequences."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    s = [r["speed"] for r in rows]
+    ax.errorbar(s, [r["mae"] for r in rows], [r["sd"] for r in rows], fmt="o-", capsize=3)
+    ax.axvline(20, color="k", ls="--", lw=0.8, label="paper: degrades from ~20 deg/s")
+    ax.set(xlabel="object speed (deg/s)", ylabel="pan MAE (deg/s)", title="constant-velocity test sequences")
+    ax.legend(fontsize=8)
+    return _save(fig, out, "fig7_speed")
+
+
+def fig8_scales(r: dict, out: Path) -> Path:
+    """Fig. 8: test pan MAE along training for fine-only, coarse-only and two-scale models
+    (error bars: half the SD over sequences, as in the paper)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for model, color in (("fine", "C0"), ("coarse", "C2"), ("two_scale", "C3")):
+        rows = r[model]
+        ax.errorbar([q["iteration"] for q in rows], [q["mae_pan"] for q in rows],
+                    [q["sd_pan"] / 2 for q in rows], fmt="o-", color=color, capsize=3,
+                    label=model.replace("_", "-"))
+    ax.set(xlabel="training iterations", ylabel="pan MAE (deg/s)", title="one or two scales")
+    ax.legend(fontsize=8)
+    return _save(fig, out, "fig8_scales")
+
+
+def fig9_weights(r: dict, out: Path) -> Path:
+    """Fig. 9: the norm of each pan action's weight vector over coarse and fine features
+    (mean over trials, error bars: SD)."""
+    plt = _pyplot()
+    d = r["pan"]
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
+    x = np.arange(len(d["actions"]))
+    for ax, scale in zip(axes, ("coarse", "fine")):
+        w = np.array([t[scale] for t in d["trials"]])
+        ax.bar(x, w.mean(0), yerr=w.std(0) if len(w) > 1 else None, color="C2" if scale == "coarse" else "C0")
+        ax.set_xticks(x, [f"{a:g}" for a in d["actions"]])
+        ax.set(xlabel="pan action (deg/s)", title=f"{scale} scale")
+    axes[0].set_ylabel("||theta_a||")
+    return _save(fig, out, "fig9_weights")
+
+
+def fig10_perturbation(r: dict, preset, out: Path) -> Path:
+    """Fig. 10: mean pan training MAE with a rotation introduced at the end of the nominal
+    training, SD over trials."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(r), figsize=(5 * len(r), 3.6), sharey=True)
+    for ax, (angle, c) in zip(np.atleast_1d(axes), r.items()):
+        k, m, s = (np.array(c[key]) for key in ("iteration", "mean", "sd"))
+        shown = k > preset.iterations - (preset.perturbed_iterations - preset.iterations)
+        ax.plot(k[shown], m[shown], color="C0")
+        ax.fill_between(k[shown], (m - s)[shown], (m + s)[shown], color="C0", alpha=0.3)
+        ax.axvline(preset.iterations, color="k", ls="--", lw=0.8)
+        ax.set(xlabel="training iterations", title=f"{angle} deg rotation ({len(c['pre'])} trials)")
+    np.atleast_1d(axes)[0].set_ylabel("pan MAE (deg/s)")
+    return _save(fig, out, "fig10_perturbation")
+
+
+def fig11_orientations(r: dict, out: Path) -> Path:
+    """Fig. 11: pan weight norm of each basis against its Gabor orientation; the red curve is
+    the mean over 30 degree bins, the grey bars the density of bases per 10 degrees."""
+    plt = _pyplot()
+    models = r["models"]
+    fig, axes = plt.subplots(1, len(models), figsize=(4.6 * len(models), 3.8), sharey=True)
+    for ax, (name, m) in zip(axes, models.items()):
+        o, w = np.array(m["orientation"]), np.array(m["norm"])
+        density = np.histogram(o, np.arange(-90, 91, 10))[0]
+        for i, d in enumerate(density):
+            ax.axvspan(-90 + 10 * i, -80 + 10 * i, color=str(1 - d / max(density.max(), 1)), alpha=0.5, lw=0)
+        ax.scatter(o, w, s=10, facecolors="none", edgecolors=["C2" if s == "coarse" else "C0" for s in m["scale"]])
+        edges = np.arange(-90, 91, 30)
+        idx = np.clip(np.digitize(o, edges) - 1, 0, len(edges) - 2)
+        means = [w[idx == i].mean() if np.any(idx == i) else np.nan for i in range(len(edges) - 1)]
+        ax.plot(edges[:-1] + 15, means, "r-", lw=2)
+        title = "nominal" if name == "nominal" else f"after {name} deg rotation"
+        if name != "nominal":
+            title += f" (shift {r['shifts'][name]['weights']:+.0f})"
+        ax.set(xlabel="orientation (deg)", title=title, xlim=(-90, 90))
+    axes[0].set_ylabel("pan weight norm (scaled to [0, 1])")
+    return _save(fig, out, "fig11_orientations")

@@ -191,14 +191,21 @@ def _same_model(saved: dict, cfg: Config) -> bool:
 
 
 def train(cfg: Config, out: str | Path, progress: bool = True,
-          textures: list[np.ndarray] | None = None) -> TrainResult:
+          textures: list[np.ndarray] | None = None, start_from: str | Path | None = None) -> TrainResult:
     """Train (or resume) the run in ``out`` up to ``cfg.training.iterations`` iterations.
+
+    ``start_from`` (a checkpoint file) branches a new run from another run's full
+    training state, under a configuration that may differ from it (the perturbations
+    of paper §3.2.3: ``world.rotation`` switched on after 1M iterations, training
+    continued). The branch's ``initial.npz`` is that state, and its ``metrics.csv``
+    starts with the parent's rows up to it, so its curves show before and after.
+    A directory that already holds a checkpoint resumes it and ignores ``start_from``.
 
     BLAS runs single-threaded: the matrices are small, and a second BLAS thread
     spinning between calls halves the speed of the compiled kernels on 2 cores.
     """
     with threadpool_limits(1):
-        return _train(cfg, out, progress, textures)
+        return _train(cfg, out, progress, textures, start_from)
 
 
 def _resume_state(out: Path) -> dict | None:
@@ -240,7 +247,20 @@ def check_finite(trainer: Trainer) -> None:
             raise NumericalError(f"non-finite {axis} actor weights at iteration {k:,}")
 
 
-def _train(cfg, out, progress, textures) -> TrainResult:
+def _branch_state(start_from: Path, cfg: Config) -> dict:
+    """The training state to branch from, with the new configuration's model checked compatible."""
+    state = checkpoint.load(start_from)
+    parent = Config.from_dict(state["config"])
+    for section in ("camera", "coding", "actor_critic"):
+        if getattr(parent, section) != getattr(cfg, section):
+            raise ConfigError(f"cannot branch from {start_from}: its [{section}] differs from this configuration's")
+    if state["iteration"] > cfg.training.iterations:
+        raise ConfigError(f"cannot branch from {start_from}: it is at iteration {state['iteration']:,}, "
+                          f"beyond training.iterations = {cfg.training.iterations:,}")
+    return state
+
+
+def _train(cfg, out, progress, textures, start_from=None) -> TrainResult:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file, not a run directory")
@@ -255,10 +275,21 @@ def _train(cfg, out, progress, textures) -> TrainResult:
                               f"use another --out or the same config (see {out / 'config.toml'})")
         trainer.load_state_dict(state)
         resumed_from = trainer.iteration
+        rows = _read_metrics(metrics_path, resumed_from)
+    elif start_from is not None:
+        start_from = Path(start_from)
+        branch = _branch_state(start_from, cfg)
+        trainer.load_state_dict(branch)
+        resumed_from = trainer.iteration
+        branch["config"] = cfg.to_dict()
+        checkpoint.save(out / "initial.npz", branch)
+        parent_dir = start_from.parent.parent if start_from.parent.name == "snapshots" else start_from.parent
+        rows = _read_metrics(parent_dir / "metrics.csv", resumed_from)
+        _write_metrics(metrics_path, rows)
     else:
         checkpoint.save(out / "initial.npz", trainer.state_dict())
+        rows = []
     (out / "config.toml").write_text(cfg.to_toml())
-    rows = _read_metrics(metrics_path, resumed_from)
 
     total, tr = cfg.training.iterations, cfg.training
     bar = Progress(total, resumed_from) if progress else None
