@@ -242,11 +242,18 @@ class Lab:
     """The tests and fits of a reproduction, each cached in ``DIR/results/`` under a key
     (the model's iteration and the preset's lengths), so that a rerun reuses them."""
 
-    def __init__(self, out: Path, preset: Preset, log=print):
+    def __init__(self, out: Path, preset: Preset, log=print, workers: int = 1):
         self.out, self.preset, self.log = out, preset, log
         self.results = out / "results"
         self.results.mkdir(parents=True, exist_ok=True)
         self._textures = None
+        self.workers = workers
+        self._pool = None
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
     @property
     def textures(self) -> list[np.ndarray]:
@@ -256,16 +263,26 @@ class Lab:
             self._textures = load_set("test")
         return self._textures
 
-    def cached(self, name: str, key, compute):
+    def _saved(self, name: str, key):
         path = self.results / f"{name}.json"
-        key = json.loads(json.dumps(key))
         if path.exists():
             try:
                 saved = json.loads(path.read_text())
-                if saved.get("key") == key:
-                    return saved["value"]
+                if saved.get("key") == json.loads(json.dumps(key)):
+                    return saved
             except (OSError, ValueError):
                 pass                                  # recompute a damaged or partial file
+        return None
+
+    def is_cached(self, name: str, key) -> bool:
+        return self._saved(name, key) is not None
+
+    def cached(self, name: str, key, compute):
+        saved = self._saved(name, key)
+        if saved is not None:
+            return saved["value"]
+        path = self.results / f"{name}.json"
+        key = json.loads(json.dumps(key))
         self.log(f"  {name}...")
         value = compute()
         tmp = path.with_name(path.name + ".tmp")
@@ -281,15 +298,43 @@ class Lab:
 
         return Controller.load(path)
 
-    def test(self, path: Path, **kw):
-        from .evaluation import evaluate
+    def map(self, fn, *args) -> list:
+        """``[fn(*a) for a in zip(*args)]``, in ``workers`` processes when there are several
+        calls (each test and each fit is independent and deterministic)."""
+        if self.workers <= 1 or len(args[0]) <= 1:
+            return [fn(*a) for a in zip(*args)]
+        if self._pool is None:
+            from concurrent.futures import ProcessPoolExecutor
 
-        kw.setdefault("sequences", self.preset.sequences)
-        return evaluate(self.controller(path), textures=self.textures, seed=0, **kw)
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"))
+        return list(self._pool.map(fn, *args))
+
+    def tests(self, jobs: list[tuple[Path, dict]]) -> list:
+        """Test protocols ``(model, evaluate keywords)``, with the preset's sequences."""
+        return self.map(_test_job, [str(p) for p, _ in jobs],
+                        [{"sequences": self.preset.sequences, **kw} for _, kw in jobs])
 
     def key(self, *paths: Path, **extra) -> dict:
         return {"models": [[str(p.relative_to(self.out)), _model_iteration(p)] for p in paths],
                 "sequences": self.preset.sequences, **extra}
+
+
+_TEST_TEXTURES: list = []
+
+
+def _test_job(path: str, kw: dict):
+    """One test protocol on one model, on the held-out textures (loaded once per process)."""
+    from threadpoolctl import threadpool_limits
+
+    from .controller import Controller
+    from .evaluation import evaluate
+
+    if not _TEST_TEXTURES:
+        from .textures import load_set
+
+        _TEST_TEXTURES.extend(load_set("test"))
+    with threadpool_limits(1):
+        return evaluate(Controller.load(path), textures=_TEST_TEXTURES, seed=0, **kw)
 
 
 def fig5_accuracy(lab: Lab) -> dict:
@@ -300,8 +345,7 @@ def fig5_accuracy(lab: Lab) -> dict:
     def compute():
         from .textures import TEST
 
-        first = lab.test(initial)
-        trials = [lab.test(p) for p in paths]
+        first, *trials = lab.tests([(p, {}) for p in (initial, *paths)])
         return {"initial": first.summary(), "errors_initial": first.errors.tolist(),
                 "trials": [t.summary() for t in trials], "errors_trained": trials[0].errors.tolist(),
                 "per_texture": trials[0].per_texture(list(TEST))}
@@ -348,9 +392,10 @@ def fig7_speed(lab: Lab) -> dict:
     path = lab.model("two_scale/seed0")
 
     def compute():
+        res = lab.tests([(path, {"constant": True, "speed": float(s)}) for s in lab.preset.speeds])
         rows = []
-        for s in lab.preset.speeds:
-            e = np.abs(lab.test(path, constant=True, speed=float(s)).errors[:, 0])
+        for s, r in zip(lab.preset.speeds, res):
+            e = np.abs(r.errors[:, 0])
             rows.append({"speed": float(s), "mae": float(e.mean()), "sd": float(e.std())})
         return rows
 
@@ -365,14 +410,13 @@ def fig8_scales(lab: Lab) -> dict:
         paths = [d / "initial.npz", *sorted((d / "snapshots").glob("model_*.npz")), d / "model.npz"]
 
         def compute(paths=paths):
-            rows = {}
+            unique = {}
             for p in paths:
-                k = _model_iteration(p)
-                if k in rows:
-                    continue
-                r = lab.test(p, constant=True).summary()
-                rows[k] = {"iteration": k, **{m: r[m] for m in ("mae_pan", "sd_pan", "mae_tilt", "sd_tilt")}}
-            return [rows[k] for k in sorted(rows)]
+                unique.setdefault(_model_iteration(p), p)
+            ks = sorted(unique)
+            res = lab.tests([(unique[k], {"constant": True}) for k in ks])
+            return [{"iteration": k, **{m: r.summary()[m] for m in ("mae_pan", "sd_pan", "mae_tilt", "sd_tilt")}}
+                    for k, r in zip(ks, res)]
 
         out[model] = lab.cached(f"fig8_{model}", lab.key(*paths), compute)
     return out
@@ -447,7 +491,7 @@ def fig10_perturbation(lab: Lab) -> dict:
             pre = mae[:, _window(k, p.iterations - span, p.iterations, last=True)].mean(axis=1)
             peak = mae[:, _window(k, p.iterations, p.iterations + 2 * span)].max(axis=1)
             final = mae[:, _window(k, p.perturbed_iterations - span, p.perturbed_iterations, last=True)].mean(axis=1)
-            tests = [lab.test(q).summary() for q in paths]
+            tests = [t.summary() for t in lab.tests([(q, {}) for q in paths])]
             return {"iteration": k.tolist(), "mean": mae.mean(0).tolist(), "sd": mae.std(0).tolist(),
                     "pre": pre.tolist(), "peak": peak.tolist(), "final": final.tolist(), "tests": tests}
 
@@ -455,7 +499,7 @@ def fig10_perturbation(lab: Lab) -> dict:
     return out
 
 
-def _orientations(lab: Lab, path: Path) -> dict:
+def _orientations(path: Path) -> dict:
     from .gabor import fit_bases
 
     w = _policy_weights(path)
@@ -495,7 +539,9 @@ def fig11_orientations(lab: Lab) -> dict:
     """Gabor orientation of every basis against its pan weight norm, nominal and after
     each perturbation (Fig. 11), and the shift of the distributions."""
     models = {"nominal": lab.model("two_scale/seed0"), **{str(a): lab.model(f"rot{a}/seed0") for a in ANGLES}}
-    value = {name: lab.cached(f"fig11_{name}", lab.key(p), lambda p=p: _orientations(lab, p))
+    missing = [n for n, p in models.items() if not lab.is_cached(f"fig11_{n}", lab.key(p))]
+    fitted = dict(zip(missing, lab.map(_orientations, [models[n] for n in missing])))
+    value = {name: lab.cached(f"fig11_{name}", lab.key(p), lambda name=name: fitted[name])
              for name, p in models.items()}
     shifts = {str(a): {"weights": orientation_shift(value["nominal"], value[str(a)], True),
                        "density": orientation_shift(value["nominal"], value[str(a)], False)}
@@ -772,10 +818,13 @@ def reproduce(preset_name: str = "quick", out: str | Path | None = None, workers
     try:
         train_runs(out, preset, workers, log, state["training_s"])
         log("analysing")
-        lab = Lab(out, preset, log)
-        r = {"fig5": fig5_accuracy(lab), "fig6": fig6_examples(lab), "fig7": fig7_speed(lab),
-             "fig8": fig8_scales(lab), "fig9": fig9_weights(lab), "fig10": fig10_perturbation(lab),
-             "fig11": fig11_orientations(lab)}
+        lab = Lab(out, preset, log, workers)
+        try:
+            r = {"fig5": fig5_accuracy(lab), "fig6": fig6_examples(lab), "fig7": fig7_speed(lab),
+                 "fig8": fig8_scales(lab), "fig9": fig9_weights(lab), "fig10": fig10_perturbation(lab),
+                 "fig11": fig11_orientations(lab)}
+        finally:
+            lab.close()
     finally:
         save_state()
     fig_dir = out / "figures"
