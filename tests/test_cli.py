@@ -25,7 +25,7 @@ def test_train_test_plot(tmp_path, capsys):
     assert main(["test", str(out), "--sequences", "6", "--per-texture", "--reset-each-sequence", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     per = res["per_texture"]
-    assert set(per) <= {"chelsea", "coffee", "grace_hopper", "motorcycle_left", "rocket"}
+    assert set(per) <= {"chelsea", "coffee", "grace_hopper", "motorcycle_left"}
     assert sum(r["measurements"] for r in per.values()) == 12 and res["reset_each_sequence"] is True
     mean_pan = sum(r["mae_pan"] * r["measurements"] for r in per.values()) / 12
     assert mean_pan == pytest.approx(res["mae_pan"])

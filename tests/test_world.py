@@ -144,3 +144,15 @@ def test_object_placed_at_the_gaze_is_seen_at_the_image_centre():
     world.obj[:] = gaze_angles(*world.eye)
     x, y = _centroid(world.frame())
     assert (x, y) == (pytest.approx(160.0, abs=0.05), pytest.approx(120.0, abs=0.05))
+
+
+def test_test_photographs_are_textured_and_the_probe_is_not():
+    """The stated criterion of the split (textures.py): test photographs are textured at the
+    fovea's scale; the low-texture probe is not; the sets are disjoint."""
+    from pursuit.textures import LOW_TEXTURE, MIN_TEST_CONTRAST, TEST, TRAIN, bundled, median_patch_contrast
+
+    assert not set(TEST) & set(TRAIN) and not set(LOW_TEXTURE) & (set(TEST) | set(TRAIN))
+    for name in TEST:
+        assert median_patch_contrast(bundled(name)) >= MIN_TEST_CONTRAST, name
+    for name in LOW_TEXTURE:
+        assert median_patch_contrast(bundled(name)) < MIN_TEST_CONTRAST / 2, name

@@ -88,7 +88,8 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("run", type=Path, help="run directory (or a checkpoint file)")
     e.add_argument("--sequences", type=int, default=200, help="test sequences (default 200)")
     e.add_argument("--seed", type=int, default=0, help="seed of the test velocities and textures (default 0)")
-    e.add_argument("--textures", default="test", help="'test' (default, held out), 'train' or a folder")
+    e.add_argument("--textures", default="test", help="'test' (default, held out), 'low_texture' (the held-out "
+                   "low-texture probe, rocket), 'train' or a folder")
     e.add_argument("--reset-each-sequence", action="store_true",
                    help="reset the controller before every sequence (each sequence a new scene) instead of once")
     e.add_argument("--per-texture", action="store_true", help="also the MAE on each test texture")

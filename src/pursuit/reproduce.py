@@ -315,26 +315,30 @@ class Lab:
                         [{"sequences": self.preset.sequences, **kw} for _, kw in jobs])
 
     def key(self, *paths: Path, **extra) -> dict:
+        from .textures import SETS
+
         return {"models": [[str(p.relative_to(self.out)), _model_iteration(p)] for p in paths],
-                "sequences": self.preset.sequences, **extra}
+                "sequences": self.preset.sequences, "sets": SETS, **extra}
 
 
-_TEST_TEXTURES: list = []
+_TEXTURES: dict = {}
 
 
 def _test_job(path: str, kw: dict):
-    """One test protocol on one model, on the held-out textures (loaded once per process)."""
+    """One test protocol on one model, on the held-out textures (``kw["set"]``, default
+    'test'; each set loaded once per process)."""
     from threadpoolctl import threadpool_limits
 
     from .controller import Controller
     from .evaluation import evaluate
+    from .textures import load_set
 
-    if not _TEST_TEXTURES:
-        from .textures import load_set
-
-        _TEST_TEXTURES.extend(load_set("test"))
+    kw = dict(kw)
+    which = kw.pop("set", "test")
+    if which not in _TEXTURES:
+        _TEXTURES[which] = load_set(which)
     with threadpool_limits(1):
-        return evaluate(Controller.load(path), textures=_TEST_TEXTURES, seed=0, **kw)
+        return evaluate(Controller.load(path), textures=_TEXTURES[which], seed=0, **kw)
 
 
 def fig5_accuracy(lab: Lab) -> dict:
@@ -345,10 +349,13 @@ def fig5_accuracy(lab: Lab) -> dict:
     def compute():
         from .textures import TEST
 
-        first, *trials = lab.tests([(p, {}) for p in (initial, *paths)])
+        n = len(paths)
+        first, *rest = lab.tests([(p, {}) for p in (initial, *paths)] + [(p, {"set": "low_texture"}) for p in paths])
+        trials, probe = rest[:n], rest[n:]
         return {"initial": first.summary(), "errors_initial": first.errors.tolist(),
                 "trials": [t.summary() for t in trials], "errors_trained": trials[0].errors.tolist(),
-                "per_texture": trials[0].per_texture(list(TEST))}
+                "per_texture": trials[0].per_texture(list(TEST)),
+                "low_texture": [t.summary() for t in probe]}
 
     return lab.cached("fig5_accuracy", lab.key(initial, *paths), compute)
 
@@ -718,8 +725,11 @@ def write_report(out: Path, preset: Preset, r: dict, figs: dict, state: dict) ->
              for s, t in enumerate(f5["trials"])]
     rows += [["paper", *(_f2(PAPER[k]) for k in ("mae_pan", "sd_pan", "mae_tilt", "sd_tilt"))]]
     rep.table(["model", "MAE pan", "SD pan", "MAE tilt", "SD tilt"], rows)
-    rep.p("Per held-out photograph (seed 0): " + "; ".join(
-        f"{n} {v['mae_pan']:.2f}/{v['mae_tilt']:.2f}" for n, v in f5["per_texture"].items()) + " deg/s.")
+    rep.p("Per held-out photograph (seed 0), pan/tilt MAE: " + "; ".join(
+        f"{n} {v['mae_pan']:.2f}/{v['mae_tilt']:.2f}" for n, v in f5["per_texture"].items()) + " deg/s. "
+        "The low-texture probe (rocket: a plain night sky and one thin rocket, outside the paper's "
+        "premise of textured objects; not in the test set), same protocol, per trial: " + ", ".join(
+        f"{t['mae_pan']:.2f}/{t['mae_tilt']:.2f}" for t in f5["low_texture"]) + " deg/s.")
     rep.figure(figs["fig5"], "Fig. 5: distribution of the test velocity errors, initial and trained model (seed 0).")
 
     rep.h(2, "Fig. 6: two constant-velocity test sequences")
