@@ -95,3 +95,20 @@ def test_smoke_preset_end_to_end_interrupted_and_continued(tmp_path):
 
     with pytest.raises(Exception, match="holds a reproduction with preset 'smoke'"):
         reproduce("quick", out)
+
+
+def test_a_run_is_trained_by_one_process_at_a_time(tmp_path):
+    import os
+
+    from pursuit.config import ConfigError
+    from pursuit.reproduce import _RunLock
+
+    d = tmp_path / "run"
+    with _RunLock(d):
+        assert (d / ".lock").read_text() == str(os.getpid())
+        with pytest.raises(ConfigError, match="is being trained by process"):
+            _RunLock(d).__enter__()
+    assert not (d / ".lock").exists()
+    (d / ".lock").write_text("999999999")            # a process that is gone: taken over
+    with _RunLock(d):
+        assert (d / ".lock").read_text() == str(os.getpid())

@@ -121,14 +121,48 @@ def _train_child(out: str, spec: RunSpec, preset: Preset, threads: int) -> None:
     from .training import train
 
     out = Path(out)
+    d = run_dir(out, spec.name)
     try:
-        cfg = spec.config(preset, threads)
-        start = run_dir(out, spec.parent) / "model.npz" if spec.parent else None
-        res = train(cfg, run_dir(out, spec.name), progress=False, start_from=start)
+        with _RunLock(d):
+            cfg = spec.config(preset, threads)
+            start = run_dir(out, spec.parent) / "model.npz" if spec.parent else None
+            res = train(cfg, d, progress=False, start_from=start)
     except (ConfigError, TextureError, checkpoint.CheckpointError, NumericalError) as exc:
         print(f"pursuit reproduce: run {spec.name}: {exc}", file=sys.stderr)
         sys.exit(2)
     sys.exit(0 if res.iterations >= spec.iterations else 4)
+
+
+class _RunLock:
+    """``DIR/.lock`` holding the training process's pid, so that a second reproduction of
+    the same directory (the first one's orphans, say) cannot train the same run at once.
+    A lock whose process is gone is taken over."""
+
+    def __init__(self, d: Path):
+        self.path = d / ".lock"
+
+    def __enter__(self):
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                try:
+                    pid = int(self.path.read_text() or 0)
+                    os.kill(pid, 0)
+                except (ValueError, ProcessLookupError, FileNotFoundError):
+                    self.path.unlink(missing_ok=True)        # stale: its process is gone
+                    continue
+                except PermissionError:
+                    pass
+                raise ConfigError(f"{self.path.parent} is being trained by process {pid}") from None
+            os.write(fd, str(os.getpid()).encode())
+            os.close(fd)
+            return self
+        raise ConfigError(f"cannot lock {self.path.parent}")
+
+    def __exit__(self, *exc):
+        self.path.unlink(missing_ok=True)
 
 
 def _start(spec: RunSpec, runs: list[RunSpec]) -> int:
@@ -188,7 +222,7 @@ def train_runs(out: Path, preset: Preset, workers: int, log=print, timing: dict 
                 os.kill(proc.pid, signal.SIGTERM)
 
     old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    t0, last = time.perf_counter(), 0.0
+    t0 = last = time.perf_counter()
     start_done = trained()
     try:
         while (todo or running) and not (stop and not running):
@@ -217,8 +251,8 @@ def train_runs(out: Path, preset: Preset, workers: int, log=print, timing: dict 
                         os.kill(p.pid, signal.SIGTERM)
                     for p, _, _ in running.values():
                         p.join()
-                    raise RunFailed(f"training {name} failed (exit code {proc.exitcode}); "
-                                       f"see its messages above; {run_dir(out, name)} keeps its last checkpoint")
+                    raise RunFailed(f"training {name} failed (exit code {proc.exitcode}); see its "
+                                    f"messages above; {run_dir(out, name)} keeps its last checkpoint")
             now = time.perf_counter()
             if now - last >= 30.0 and running:
                 last = now
