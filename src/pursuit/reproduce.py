@@ -779,9 +779,10 @@ def write_report(out: Path, preset: Preset, r: dict, figs: dict, state: dict) ->
                "error bars one SD.")
 
     rep.h(2, "Fig. 8: one or two scales")
+    by_k = {m: {q["iteration"]: q["mae_pan"] for q in rows} for m, rows in r["fig8"].items()}
+    ks = sorted(set().union(*by_k.values()))
     rep.table(["iteration", *(m.replace("_", "-") for m in r["fig8"])],
-              [[f"{row['iteration']:,}", *(_f2(r["fig8"][m][i]["mae_pan"]) for m in r["fig8"])]
-               for i, row in enumerate(r["fig8"]["two_scale"]) if all(i < len(v) for v in r["fig8"].values())])
+              [[f"{k:,}", *(_f2(by_k[m][k]) if k in by_k[m] else "" for m in r["fig8"])] for k in ks])
     rep.figure(figs["fig8"], "Fig. 8: pan test MAE along training; error bars half the SD over sequences.")
 
     rep.h(2, "Fig. 9: weights of each action over the coarse and the fine features")
