@@ -60,7 +60,7 @@ PRESETS = {
     "smoke": Preset("smoke", 2_000, 3_000, 2, 6, 1_000, (0, 20, 40), 1_000,
                     "a smoke test of the whole pipeline (seconds of training; numbers meaningless)"),
     "quick": Preset("quick", 120_000, 180_000, 2, 60, 20_000, checkpoint_every=20_000,
-                    description="every figure in about 15 minutes on 2 cores; short trainings, "
+                    description="every figure in about 8 minutes on 2 cores; short trainings, "
                                 "so the errors stay well above the paper's"),
     "paper": Preset("paper", 1_000_000, 1_500_000, 4, 200, 100_000,
                     description="the paper's lengths: 1M iterations, 4 trials to 1.5M, 200 test sequences"),
@@ -398,15 +398,20 @@ def fig6_examples(lab: Lab) -> dict:
     """Two constant-velocity test sequences (Fig. 6): anaglyphs at the start and the end, velocities."""
     from .evaluation import SEQUENCE, test_world
     from .textures import TEST
+    from .world import gaze_angles
 
     path = lab.model("two_scale/seed0")
-    cases = ((0, (15.0, 6.0)), (1, (-20.0, -8.0)))   # (test texture, object velocity deg/s)
+    # (test texture, object velocity deg/s, starting gaze deg): the gaze starts where the 20
+    # iterations of pursuit will not reach an eye reset (25 deg pan, 15 tilt), as in the paper's figure
+    cases = ((0, (15.0, 6.0), (-14.0, -5.0)), (1, (-20.0, -8.0), (18.0, 7.0)))
 
     def compute():
         ctrl = lab.controller(path)
         value, images = [], {}
-        for n, (tex, velocity) in enumerate(cases):
+        for n, (tex, velocity, gaze) in enumerate(cases):
             world = test_world(ctrl.config, [lab.textures[tex]], 0, constant=True)
+            world.eye[:] = gaze
+            world.obj[:] = gaze_angles(*world.eye)         # the object where the eye looks
             world.obj_velocity = np.array(velocity)
             ctrl.reset()
             frames, eye, obj = [], [], []
