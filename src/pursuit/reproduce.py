@@ -778,6 +778,10 @@ def write_report(out: Path, preset: Preset, r: dict, figs: dict, state: dict) ->
                "constant object velocity; object (red dots) and eye (blue crosses) pan velocity.")
 
     rep.h(2, "Fig. 7: error against object speed")
+    rep.p("The paper sees the error grow from about 20 deg/s: 2 deg of shift between frames 100 ms apart, "
+          "more than the 1.8 deg a fine-scale patch covers. Mind that 20 iterations at a constant 12.5 deg/s "
+          "or more carry the eye past its 25 deg reset, whose frame pair cannot be encoded, so the curve "
+          "measures the resets as well.")
     rep.table(["speed (deg/s)", *(f"{q['speed']:g}" for q in r["fig7"])],
               [["pan MAE", *(_f2(q["mae"]) for q in r["fig7"])], ["SD", *(_f2(q["sd"]) for q in r["fig7"])]])
     rep.figure(figs["fig7"], "Fig. 7: pan MAE of constant-velocity test sequences against the object speed; "
