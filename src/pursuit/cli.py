@@ -128,6 +128,9 @@ def _reproduce(args) -> int:
     except Interrupted as exc:
         print(f"pursuit reproduce: {exc}", file=sys.stderr)
         return 130
+    except KeyboardInterrupt:        # during the analyses: what is finished is kept in OUT/results
+        print("pursuit reproduce: interrupted; run the same command to continue where it stopped", file=sys.stderr)
+        return 130
     except RunFailed as exc:
         print(f"pursuit reproduce: error: {exc}", file=sys.stderr)
         return 1
