@@ -39,6 +39,7 @@ def test_train_test_plot(tmp_path, capsys):
     (["train", "--config", "/no/such.toml"], "does not exist"),
     (["train", "--textures", "/no/such/folder"], "world.textures"),
     (["test", "/no/such/run"], "does not exist"),
+    (["reproduce", "--workers", "0"], "--workers = 0 must be >= 1"),
 ])
 def test_errors_are_one_line(argv, message, capsys, tmp_path):
     assert main(argv + (["--out", str(tmp_path / "x")] if argv[0] == "train" else [])) == 2

@@ -99,7 +99,7 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="regenerate the paper's figures and check its claims",
                        description=REPRODUCE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("--preset", default="quick", choices=("smoke", "quick", "paper"),
-                   help="lengths: quick (default, ~15 min on 2 cores), paper (1M iterations, 4 trials "
+                   help="lengths: quick (default, ~8 min on 2 cores), paper (1M iterations, 4 trials "
                         "to 1.5M: hours), smoke (seconds, a pipeline check)")
     r.add_argument("--out", type=Path, help="output directory (default runs/reproduce-PRESET)")
     r.add_argument("--workers", type=int, help="runs trained at once, one process each (default: the CPU count, at most 4)")

@@ -842,7 +842,8 @@ def reproduce(preset_name: str = "quick", out: str | Path | None = None, workers
     out = Path(out or f"runs/reproduce-{preset_name}")
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file, not a directory")
-    workers = workers or max(1, min(os.cpu_count() or 1, 4))
+    if workers is None:
+        workers = max(1, min(os.cpu_count() or 1, 4))
     if workers < 1:
         raise ConfigError(f"--workers = {workers} must be >= 1")
     out.mkdir(parents=True, exist_ok=True)
