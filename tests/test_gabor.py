@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from pursuit.gabor import circular_mean, fit_basis, fit_bases, gabor, wrap
+from pursuit.gabor import fit_basis, fit_bases, gabor, wrap
 
 
 def test_wrap_folds_orientations():
@@ -42,8 +42,3 @@ def test_fit_bases_takes_rows_and_survives_noise():
     assert fit.orientation.shape == (5,) and np.all(np.isfinite(fit.orientation))
     assert np.all((fit.explained >= 0) & (fit.explained <= 1)) and fit.explained[2] == 0
 
-
-def test_circular_mean_has_period_180():
-    assert abs(wrap(circular_mean(np.array([85.0, -85.0])) - 90)) < 1e-9
-    assert abs(circular_mean(np.array([10.0, 20.0])) - 15) < 1e-9
-    assert abs(circular_mean(np.array([0.0, 60.0]), np.array([1.0, 0.0]))) < 1e-9

@@ -247,9 +247,11 @@ class Config:
             acts = getattr(ac, key)
             if len(acts) < 2 or not all(isinstance(a, (int, float)) and math.isfinite(a) for a in acts):
                 raise ConfigError(f"actor_critic.{key} must be a list of at least 2 finite numbers")
-        if self.world.textures not in ("train", "test", "low_texture") and not Path(self.world.textures).is_dir():
-            raise ConfigError(f"world.textures = {self.world.textures!r} is neither 'train', 'test', "
-                              f"'low_texture' nor a folder")
+        from .textures import SETS
+
+        if self.world.textures not in SETS and not Path(self.world.textures).is_dir():
+            raise ConfigError(f"world.textures = {self.world.textures!r} is neither "
+                              f"{', '.join(repr(k) for k in SETS)} nor a folder")
 
     @property
     def max_window(self) -> int:

@@ -106,9 +106,3 @@ def fit_bases(D: np.ndarray, side: int = 8) -> GaborFit:
     fits = np.array([fit_basis(row, side) for row in np.asarray(D, float)])
     return GaborFit(fits[:, 0], fits[:, 1], fits[:, 2])
 
-
-def circular_mean(orientation_deg: np.ndarray, weights: np.ndarray | None = None) -> float:
-    """The weighted mean of orientations (deg, period 180), by doubling the angles."""
-    w = np.ones_like(orientation_deg) if weights is None else np.asarray(weights, float)
-    z = np.sum(w * np.exp(2j * np.radians(orientation_deg)))
-    return float(wrap(np.degrees(np.angle(z)) / 2.0))

@@ -38,6 +38,7 @@ import numpy as np
 from . import checkpoint
 from .config import Config, ConfigError
 from .figures import PAPER
+
 ANGLES = (30, 90)               # the perturbations of §3.2.3, deg
 
 
@@ -280,7 +281,6 @@ class Lab:
         self.out, self.preset, self.log = out, preset, log
         self.results = out / "results"
         self.results.mkdir(parents=True, exist_ok=True)
-        self._textures = None
         self.workers = workers
         self._pool = None
 
@@ -289,34 +289,27 @@ class Lab:
             self._pool.shutdown()
             self._pool = None
 
-    @property
-    def textures(self) -> list[np.ndarray]:
-        if self._textures is None:
-            from .textures import load_set
-
-            self._textures = load_set("test")
-        return self._textures
-
     def _saved(self, name: str, key):
+        """The saved result under ``key`` (already JSON-normalised), or None."""
         path = self.results / f"{name}.json"
         if path.exists():
             try:
                 saved = json.loads(path.read_text())
-                if saved.get("key") == json.loads(json.dumps(key)):
+                if saved.get("key") == key:
                     return saved
             except (OSError, ValueError):
                 pass                                  # recompute a damaged or partial file
         return None
 
     def is_cached(self, name: str, key) -> bool:
-        return self._saved(name, key) is not None
+        return self._saved(name, json.loads(json.dumps(key))) is not None
 
     def cached(self, name: str, key, compute):
+        key = json.loads(json.dumps(key))             # tuples become lists, as when read back
         saved = self._saved(name, key)
         if saved is not None:
             return saved["value"]
         path = self.results / f"{name}.json"
-        key = json.loads(json.dumps(key))
         self.log(f"  {name}...")
         value = compute()
         tmp = path.with_name(path.name + ".tmp")
@@ -358,21 +351,26 @@ class Lab:
 _TEXTURES: dict = {}
 
 
+def _texture_set(which: str) -> list[np.ndarray]:
+    """A bundled texture set, loaded once per process."""
+    if which not in _TEXTURES:
+        from .textures import load_set
+
+        _TEXTURES[which] = load_set(which)
+    return _TEXTURES[which]
+
+
 def _test_job(path: str, kw: dict):
-    """One test protocol on one model, on the held-out textures (``kw["set"]``, default
-    'test'; each set loaded once per process)."""
+    """One test protocol on one model, on the held-out textures (``kw["set"]``, default 'test')."""
     from threadpoolctl import threadpool_limits
 
     from .controller import Controller
     from .evaluation import evaluate
-    from .textures import load_set
 
     kw = dict(kw)
-    which = kw.pop("set", "test")
-    if which not in _TEXTURES:
-        _TEXTURES[which] = load_set(which)
+    textures = _texture_set(kw.pop("set", "test"))
     with threadpool_limits(1):
-        return evaluate(Controller.load(path), textures=_TEXTURES[which], seed=0, **kw)
+        return evaluate(Controller.load(path), textures=textures, seed=0, **kw)
 
 
 def fig5_accuracy(lab: Lab) -> dict:
@@ -409,7 +407,7 @@ def fig6_examples(lab: Lab) -> dict:
         ctrl = lab.controller(path)
         value, images = [], {}
         for n, (tex, velocity, gaze) in enumerate(cases):
-            world = test_world(ctrl.config, [lab.textures[tex]], 0, constant=True)
+            world = test_world(ctrl.config, [_texture_set("test")[tex]], 0, constant=True)
             world.eye[:] = gaze
             world.obj[:] = gaze_angles(*world.eye)         # the object where the eye looks
             world.obj_velocity = np.array(velocity)
