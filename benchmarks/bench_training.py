@@ -17,11 +17,10 @@ import resource
 import time
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from pursuit.config import Config
 from pursuit.textures import load_set
-from pursuit.timing import StageTimer
+from pursuit.timing import StageTimer, single_threaded_libraries
 from pursuit.training import Trainer
 
 
@@ -87,7 +86,7 @@ def main() -> None:
     textures = load_set("train")
     cfg1 = Config().override(["training.threads=1"])
     cfg2 = Config().override(["training.threads=2"])
-    with threadpool_limits(1):
+    with single_threaded_libraries():
         fast2 = rate(Trainer(cfg2, textures), args.iterations, args.warmup)
         fast1_trainer = Trainer(cfg1, textures)
         fast1 = rate(fast1_trainer, args.iterations, args.warmup)

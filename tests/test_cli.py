@@ -40,6 +40,7 @@ def test_train_test_plot(tmp_path, capsys):
     (["train", "--textures", "/no/such/folder"], "world.textures"),
     (["test", "/no/such/run"], "does not exist"),
     (["reproduce", "--workers", "0"], "--workers = 0 must be >= 1"),
+    (["train", "--seeds", "3-1"], "--seeds '3-1'"),
 ])
 def test_errors_are_one_line(argv, message, capsys, tmp_path):
     assert main(argv + (["--out", str(tmp_path / "x")] if argv[0] == "train" else [])) == 2
@@ -53,3 +54,12 @@ def test_out_must_be_a_directory(tmp_path, capsys):
     assert main(["train", "--iterations", "5", "--out", str(f), *SMALL]) == 2
     assert "is a file" in capsys.readouterr().err
     assert f.read_text() == "precious"
+
+
+def test_train_several_seeds(tmp_path, capsys):
+    assert main(["train", "--iterations", "30", "--seeds", "0-1", "--out", str(tmp_path), *SMALL]) == 0
+    out = capsys.readouterr().out
+    assert out.count("30 iterations") == 2 and "seed0" in out and "seed1" in out
+    assert (tmp_path / "seed0" / "model.npz").exists() and (tmp_path / "seed1" / "model.npz").exists()
+    with pytest.raises(SystemExit):             # --seed and --seeds exclude each other
+        main(["train", "--seed", "0", "--seeds", "0-1", "--out", str(tmp_path)])

@@ -5,7 +5,7 @@ import pytest
 
 from pursuit import checkpoint
 from pursuit.config import ConfigError
-from pursuit.training import Trainer, train
+from pursuit.training import Trainer, parse_seeds, train, train_seeds
 
 
 def _agent_arrays(state):
@@ -124,3 +124,66 @@ def test_branch_from_another_model_is_refused(small_cfg, texture, tmp_path):
     short = small_cfg.override(["training.iterations=50"])
     with pytest.raises(ConfigError, match="beyond training.iterations"):
         train(short, tmp_path / "c", progress=False, textures=[texture], start_from=tmp_path / "base" / "model.npz")
+
+
+def _metrics_without_rate(path):
+    with open(path, newline="") as f:
+        return [{k: v for k, v in r.items() if k != "it_per_s"} for r in csv.DictReader(f)]
+
+
+def test_seeds_in_one_process_equal_each_run_alone(small_cfg, texture, tmp_path):
+    """train_seeds: every seed's run directory holds the run that train gives it alone
+    (two threads per run there, one here), bit for bit, metrics included."""
+    cfg = small_cfg.override(["training.iterations=150"])
+    results = train_seeds(cfg, [0, 3], tmp_path / "multi", workers=2, progress=False, textures=[texture])
+    assert [r.out for r in results] == [tmp_path / "multi" / "seed0", tmp_path / "multi" / "seed3"]
+    for seed in (0, 3):
+        alone = train(cfg.override([f"training.seed={seed}", "training.threads=2"]), tmp_path / f"alone{seed}",
+                      progress=False, textures=[texture])
+        a = checkpoint.load(alone.out / "model.npz")
+        b = checkpoint.load(tmp_path / "multi" / f"seed{seed}" / "model.npz")
+        assert b["iteration"] == 150 and b["config"]["training"]["seed"] == seed
+        for (k, x), (_, y) in zip(_agent_arrays(a).items(), _agent_arrays(b).items()):
+            np.testing.assert_array_equal(x, y, err_msg=k)
+        np.testing.assert_array_equal(a["world"]["eye_velocity"], b["world"]["eye_velocity"])
+        assert _metrics_without_rate(alone.out / "metrics.csv") == \
+            _metrics_without_rate(tmp_path / "multi" / f"seed{seed}" / "metrics.csv")
+    # run again with more iterations: every seed resumes where it stopped
+    more = train_seeds(cfg.override(["training.iterations=200"]), [0, 3], tmp_path / "multi", workers=1,
+                       progress=False, textures=[texture])
+    assert [r.resumed_from for r in more] == [150, 150] and [r.iterations for r in more] == [200, 200]
+
+
+def test_seeds_failure_in_one_run_keeps_the_others(small_cfg, texture, tmp_path, monkeypatch):
+    """A numerical error in one run stops all of them; the healthy ones are saved where they stopped."""
+    from pursuit import sparse
+    from pursuit.agent import NumericalError
+
+    cfg = small_cfg.override(["training.iterations=100"])
+    train_seeds(cfg, [0, 1], tmp_path, workers=2, progress=False, textures=[texture])
+    real = sparse.SparseCoder._stepped
+
+    def poisoned(self):
+        real(self)
+        if self.cfg.window == 72 and self.steps > 120 and self.D[0, 0] > -9:   # one seed only
+            if poisoned.victim is None:
+                poisoned.victim = id(self)
+            if id(self) == poisoned.victim:
+                self.D[0, 0] = np.nan
+
+    poisoned.victim = None
+    monkeypatch.setattr(sparse.SparseCoder, "_stepped", poisoned)
+    with pytest.raises(NumericalError, match="last good checkpoint in .*seed"):
+        train_seeds(cfg.override(["training.iterations=300"]), [0, 1], tmp_path, workers=2, progress=False,
+                    textures=[texture])
+    iterations = sorted(checkpoint.load(tmp_path / f"seed{s}" / "checkpoint.npz")["iteration"] for s in (0, 1))
+    assert iterations[0] == 100 and iterations[1] > 100     # the victim kept its last good one
+
+
+def test_parse_seeds():
+    assert parse_seeds("0-3") == [0, 1, 2, 3]
+    assert parse_seeds("0,2,5-6,2") == [0, 2, 5, 6]
+    assert parse_seeds("7") == [7]
+    for bad in ("", "a", "3-1", "-1", "1-"):
+        with pytest.raises(ConfigError, match="--seeds"):
+            parse_seeds(bad)

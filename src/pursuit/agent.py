@@ -34,6 +34,7 @@ the reward as well was measured to slow learning down and is not offered.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -210,7 +211,9 @@ class Agent:
 
     @staticmethod
     def _check(name: str, f: np.ndarray, e: float) -> None:
-        if not (np.isfinite(e) and np.all(np.isfinite(f))):   # the bases have not learned from it
+        # a sum of finite features is finite (they are squares of unit-scale coefficients, far from
+        # overflow), and NaN or inf carries into it: one reduction instead of a mask (measured 26 us)
+        if not (math.isfinite(e) and math.isfinite(float(f.sum()))):   # the bases have not learned from it
             raise NumericalError(f"non-finite features or reconstruction error of the {name} scale")
 
     def step(self, window: np.ndarray, learn: bool = True) -> tuple[np.ndarray, StepInfo]:

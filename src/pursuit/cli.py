@@ -21,9 +21,13 @@ velocity redrawn every 20 iterations and reversed every 10, a new texture every
 1000 measurements, reward, reconstruction errors), initial.npz, checkpoint.npz
 (every training.checkpoint_every iterations) and model.npz at the end.
 Running the same command on a directory that holds a checkpoint resumes it.
+With --seeds, one run per seed is trained in this one process, in OUT/seed<S>
+(the same runs, bit for bit, as --seed S would give, at about the CPU-bound
+rate of all cores: the progress line counts agent-iterations).
 
 examples:
   pursuit train --out runs/paper                       # the paper's 1M iterations
+  pursuit train --seeds 0-3 --out runs/trials          # 4 trials: runs/trials/seed0 ... seed3
   pursuit train --iterations 20000 --out runs/short    # a quick look
   pursuit train --config my.toml --set actor_critic.temperature=0.5 --out runs/t05
 """
@@ -76,7 +80,9 @@ def _parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_parameters())
     t.add_argument("--config", type=Path, help="TOML file of parameters (see README for every key)")
     t.add_argument("--iterations", type=int, help="training iterations (default 1,000,000)")
-    t.add_argument("--seed", type=int, help="random seed (default 0)")
+    seed = t.add_mutually_exclusive_group()
+    seed.add_argument("--seed", type=int, help="random seed (default 0)")
+    seed.add_argument("--seeds", help="several seeds at once, e.g. 0-3 or 0,2,5: runs in OUT/seed<S>")
     t.add_argument("--out", type=Path, default=Path("runs/default"), help="run directory (default runs/default)")
     t.add_argument("--textures", help="'train' (default), 'test' or a folder of your own images")
     t.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -139,7 +145,7 @@ def _reproduce(args) -> int:
 
 
 def _train(args) -> int:
-    from .training import train
+    from .training import parse_seeds, train, train_seeds
 
     cfg = Config.from_toml(args.config) if args.config else Config()
     sets = list(args.overrides)
@@ -150,9 +156,13 @@ def _train(args) -> int:
     if args.textures is not None:
         sets.append(f"world.textures={json.dumps(str(args.textures))}")
     cfg = cfg.override(sets)
-    res = train(cfg, args.out, progress=not args.quiet)
-    print(f"{res.iterations:,} iterations in {res.seconds:.0f} s; training MAE pan {res.mae_pan:.2f} "
-          f"tilt {res.mae_tilt:.2f} deg/s; run in {res.out}")
+    if args.seeds is not None:
+        results = train_seeds(cfg, parse_seeds(args.seeds), args.out, progress=not args.quiet)
+    else:
+        results = [train(cfg, args.out, progress=not args.quiet)]
+    for res in results:
+        print(f"{res.iterations:,} iterations in {res.seconds:.0f} s; training MAE pan {res.mae_pan:.2f} "
+              f"tilt {res.mae_tilt:.2f} deg/s; run in {res.out}")
     return 0
 
 

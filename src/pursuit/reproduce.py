@@ -362,14 +362,13 @@ def _texture_set(which: str) -> list[np.ndarray]:
 
 def _test_job(path: str, kw: dict):
     """One test protocol on one model, on the held-out textures (``kw["set"]``, default 'test')."""
-    from threadpoolctl import threadpool_limits
-
     from .controller import Controller
     from .evaluation import evaluate
+    from .timing import single_threaded_libraries
 
     kw = dict(kw)
     textures = _texture_set(kw.pop("set", "test"))
-    with threadpool_limits(1):
+    with single_threaded_libraries():
         return evaluate(Controller.load(path), textures=textures, seed=0, **kw)
 
 

@@ -176,8 +176,11 @@ def _summary_kernel(X, coef, residual, f, energy_pooling):
     return energy, err
 
 
-@numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
-def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, Y, inv, slot, atoms):
+# fast-math without reassociation or FMA contraction: LLVM may then transform the loops differently
+# where the kernel is inlined (the one-call step, the two-thread pair) and where it is called alone,
+# and the paths must agree bit for bit; measured as fast as full fast-math here
+@numba.njit(cache=True, fastmath={"nsz", "arcp", "ninf", "nnan"}, nogil=True, error_model="numpy")
+def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, inv, slot, atoms):
     """Sparse gradient step on the bases and the exact low-rank update of their Gram matrix.
 
     Only the atoms picked by matching pursuit (the set ``S``, ``m`` of them) move:
@@ -185,13 +188,13 @@ def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, Y, inv, slo
     ``G_raw = (D + Delta)(D + Delta)^T = G + U + U^T`` with
     ``U = Delta D^T + Delta Delta^T / 2 = rate coef^T Y``, where
     ``Y = R + rate M coef / 2`` uses the residual correlations ``R = E D^T``
-    that matching pursuit leaves in ``corr`` and ``M = E E^T``; ``U`` is zero
-    outside the rows of ``S``. Renormalising the moved bases divides ``G_raw``
-    by ``s s^T``, ``s = sqrt(diag G_raw)`` (1 outside ``S``).
+    that matching pursuit leaves in ``corr`` (``Y`` is built in place there) and
+    ``M = E E^T``; ``U`` is zero outside the rows of ``S``. Renormalising the moved
+    bases divides ``G_raw`` by ``s s^T``, ``s = sqrt(diag G_raw)`` (1 outside ``S``).
 
     Work arrays (N bases, n patches): ``U`` (N, N), zero on entry and left so;
-    ``T`` (N, n); ``Y`` (n, N); ``inv`` (N,); ``slot`` (N,) int filled with -1
-    (left so); ``atoms`` (N,) int.
+    ``T`` (N, n); ``inv`` (N,); ``slot`` (N,) int filled with -1 (left so);
+    ``atoms`` (N,) int.
     """
     n, dim = residual.shape
     N = D.shape[0]
@@ -216,17 +219,16 @@ def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, Y, inv, slo
                 Dk[d] += w * e[d]
             for j in range(n):
                 Tk[j] += w * mm[j]
-    for i in range(n):                   # Y = R + T^T / 2 (T^T = rate M coef, M symmetric)
-        y, c = Y[i], corr[i]
-        for j in range(N):
-            y[j] = c[j]
-    for r in range(m):
-        a = atoms[r]
-        t = T[a]
-        for i in range(n):
-            Y[i, a] += 0.5 * t[i]
+    B = 8                                # Y = R + T^T / 2 (T^T = rate M coef, M symmetric), in
+    for i0 in range(0, n, B):            # place, a few rows at a time so that the column
+        i1 = min(i0 + B, n)              # writes stay in the first-level cache
+        for r in range(m):
+            a = atoms[r]
+            t = T[a]
+            for i in range(i0, i1):
+                corr[i, a] += 0.5 * t[i]
     for i in range(n):                   # U = rate coef^T Y
-        y = Y[i]
+        y = corr[i]
         for s in range(n_coef):
             w = rate * value[i, s]
             Uk = U[index[i, s]]
@@ -237,22 +239,26 @@ def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, Y, inv, slo
     for r in range(m):
         a = atoms[r]
         inv[a] = 1.0 / np.sqrt(G[a, a] + 2.0 * U[a, a])
-    B = 16                               # G = (G + U + U^T) / (s s^T): upper triangle by tiles,
-    for a0 in range(0, N, B):            # mirrored into the lower one
+    B = 16                               # U <- U + U^T, by tiles of the upper triangle
+    for a0 in range(0, N, B):
         for b0 in range(a0, N, B):
             for a in range(a0, min(a0 + B, N)):
-                row, ua, fa = G[a], U[a], inv[a]
+                ua = U[a]
                 for b in range(max(b0, a), min(b0 + B, N)):
-                    v = (row[b] + ua[b] + U[b, a]) * (fa * inv[b])
-                    row[b] = v
-                    G[b, a] = v
+                    v = ua[b] + U[b, a]
+                    ua[b] = v
+                    U[b, a] = v
+    for a in range(N):                   # G = (G + U) / (s s^T), whole rows; U zeroed
+        row, ua, fa = G[a], U[a], inv[a]
+        for b in range(N):
+            row[b] = (row[b] + ua[b]) * (fa * inv[b])
+            ua[b] = 0.0
     for r in range(m):
         a = atoms[r]
         Da = D[a]
         f = inv[a]
         for d in range(dim):
             Da[d] *= f
-        U[a, :] = 0.0
         slot[a] = -1
 
 
@@ -281,7 +287,7 @@ def _encode_kernel(X, D, G, n_coef, corr, bits, keys, coef, index, value, residu
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _code_kernel(X, D, G, n_coef, energy_pooling, learn, rate, corr, bits, keys, coef, index, value,
-                 residual, features, M, U, T, Y, inv, slot, atoms):
+                 residual, features, M, U, T, inv, slot, atoms):
     """One scale's whole iteration in one call, so that two scales in two threads never wait
     for the GIL: correlations, :func:`_encode_kernel`, then, if ``learn`` and everything is
     finite, the basis step. Returns ``(energy, error energy, learned)``."""
@@ -291,7 +297,7 @@ def _code_kernel(X, D, G, n_coef, energy_pooling, learn, rate, corr, bits, keys,
     if not (learn and finite):
         return energy, err, False
     np.dot(residual, residual.T, M)
-    _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, Y, inv, slot, atoms)
+    _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, inv, slot, atoms)
     return energy, err, True
 
 
@@ -324,8 +330,8 @@ class Workspace:
         self.residual = np.empty((n, dim), dtype)
         self.features = np.empty(N)
         self.M = np.empty((n, n), dtype)
-        self.learn = (np.zeros((N, N), dtype), np.empty((N, n), dtype), np.empty((n, N), dtype),
-                      np.empty(N, dtype), np.full(N, -1, np.int64), np.empty(N, np.int64))
+        self.learn = (np.zeros((N, N), dtype), np.empty((N, n), dtype), np.empty(N, dtype),
+                      np.full(N, -1, np.int64), np.empty(N, np.int64))
 
 
 def matching_pursuit(X: np.ndarray, D: np.ndarray, G: np.ndarray, n_coef: int,
@@ -345,7 +351,8 @@ def matching_pursuit(X: np.ndarray, D: np.ndarray, G: np.ndarray, n_coef: int,
 
 
 def learn_step(D: np.ndarray, G: np.ndarray, code: Code, rate: float, work: Workspace) -> None:
-    """In place: ``D += rate coef^T E``, renormalised, and ``G`` kept equal to ``D D^T``."""
+    """In place: ``D += rate coef^T E``, renormalised, and ``G`` kept equal to ``D D^T``.
+    ``code.corr`` is used up (the kernel's work space)."""
     np.matmul(code.residual, code.residual.T, out=work.M)
     _learn_kernel(D, G, code.corr, code.residual, work.M, code.index, code.value,
                   D.dtype.type(rate), *work.learn)

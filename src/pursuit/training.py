@@ -31,12 +31,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
-
 from . import checkpoint
 from .agent import Agent, NumericalError
 from .config import Config, ConfigError
 from .textures import load_set
+from .timing import single_threaded_libraries
 from .world import World
 
 METRICS = ("iteration", "mae_pan", "mae_tilt", "reward", "error_coarse", "error_fine", "it_per_s")
@@ -63,8 +62,8 @@ class TrainResult:
 class Progress:
     """A one-line progress report on stderr: it/s, ETA and the current MAE."""
 
-    def __init__(self, total: int, start: int, stream=None, every: float = 0.5):
-        self.total, self.start = total, start
+    def __init__(self, total: int, start: int, stream=None, every: float = 0.5, unit: str = "it/s"):
+        self.total, self.start, self.unit = total, start, unit
         self.stream = stream or sys.stderr
         self.tty = getattr(self.stream, "isatty", lambda: False)()
         self.every = every if self.tty else 30.0
@@ -85,7 +84,7 @@ class Progress:
         eta = (self.total - k) / rate if rate > 0 else math.inf
         eta_s = "?" if not math.isfinite(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
         line = (f"iter {k:>9,}/{self.total:,} {100 * k / max(self.total, 1):5.1f}% | "
-                f"{rate:7.0f} it/s | ETA {eta_s} | MAE pan {mae[0]:5.2f} tilt {mae[1]:5.2f} deg/s")
+                f"{rate:7.0f} {self.unit} | ETA {eta_s} | MAE pan {mae[0]:5.2f} tilt {mae[1]:5.2f} deg/s")
         self.stream.write(("\r" + line) if self.tty else line + "\n")
         if force and self.tty:
             self.stream.write("\n")
@@ -201,10 +200,9 @@ def train(cfg: Config, out: str | Path, progress: bool = True,
     starts with the parent's rows up to it, so its curves show before and after.
     A directory that already holds a checkpoint resumes it and ignores ``start_from``.
 
-    BLAS runs single-threaded: the matrices are small, and a second BLAS thread
-    spinning between calls halves the speed of the compiled kernels on 2 cores.
+    BLAS and OpenCV run single-threaded (:func:`timing.single_threaded_libraries`).
     """
-    with threadpool_limits(1):
+    with single_threaded_libraries():
         return _train(cfg, out, progress, textures, start_from)
 
 
@@ -260,97 +258,227 @@ def _branch_state(start_from: Path, cfg: Config) -> dict:
     return state
 
 
-def _train(cfg, out, progress, textures, start_from=None) -> TrainResult:
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} is a file, not a run directory")
-    out.mkdir(parents=True, exist_ok=True)
-    trainer = Trainer(cfg, textures)
-    ckpt_path, metrics_path = out / "checkpoint.npz", out / "metrics.csv"
-    resumed_from = 0
-    state = _resume_state(out)
-    if state is not None:
-        if not _same_model(state["config"], cfg):
-            raise ConfigError(f"{out} holds a run with another configuration; "
-                              f"use another --out or the same config (see {out / 'config.toml'})")
-        trainer.load_state_dict(state)
-        resumed_from = trainer.iteration
-        rows = _read_metrics(metrics_path, resumed_from)
-    elif start_from is not None:
-        start_from = Path(start_from)
-        branch = _branch_state(start_from, cfg)
-        trainer.load_state_dict(branch)
-        resumed_from = trainer.iteration
-        branch["config"] = cfg.to_dict()
-        checkpoint.save(out / "initial.npz", branch)
-        parent_dir = start_from.parent.parent if start_from.parent.name == "snapshots" else start_from.parent
-        rows = _read_metrics(parent_dir / "metrics.csv", resumed_from)
-        _write_metrics(metrics_path, rows)
-    else:
-        checkpoint.save(out / "initial.npz", trainer.state_dict())
-        rows = []
-    (out / "config.toml").write_text(cfg.to_toml())
+class Run:
+    """One run directory in training: its :class:`Trainer`, metrics, checkpoints and snapshots.
 
-    total, tr = cfg.training.iterations, cfg.training
-    bar = Progress(total, resumed_from) if progress else None
-    interrupted = False
+    Opening a run sets the directory up: a new run writes ``initial.npz``; a
+    directory that holds a checkpoint resumes it (``start_from`` is then ignored);
+    otherwise ``start_from`` branches from another run's state (:func:`train`).
+    :meth:`step` is one iteration with its bookkeeping; :meth:`finish` writes the
+    final state.
+    """
 
-    def on_signal(signum, frame):  # finish the iteration, save, stop: never save half an update
-        nonlocal interrupted
-        interrupted = True
+    def __init__(self, cfg: Config, out: str | Path, textures: list[np.ndarray] | None = None,
+                 start_from: str | Path | None = None):
+        self.cfg = cfg
+        self.out = out = Path(out)
+        if out.exists() and not out.is_dir():
+            raise ConfigError(f"--out {out} is a file, not a run directory")
+        out.mkdir(parents=True, exist_ok=True)
+        self.trainer = trainer = Trainer(cfg, textures)
+        self.ckpt_path, self.metrics_path = out / "checkpoint.npz", out / "metrics.csv"
+        self.resumed_from = 0
+        state = _resume_state(out)
+        if state is not None:
+            if not _same_model(state["config"], cfg):
+                raise ConfigError(f"{out} holds a run with another configuration; "
+                                  f"use another --out or the same config (see {out / 'config.toml'})")
+            trainer.load_state_dict(state)
+            self.resumed_from = trainer.iteration
+            self.rows = _read_metrics(self.metrics_path, self.resumed_from)
+        elif start_from is not None:
+            start_from = Path(start_from)
+            branch = _branch_state(start_from, cfg)
+            trainer.load_state_dict(branch)
+            self.resumed_from = trainer.iteration
+            branch["config"] = cfg.to_dict()
+            checkpoint.save(out / "initial.npz", branch)
+            parent_dir = start_from.parent.parent if start_from.parent.name == "snapshots" else start_from.parent
+            self.rows = _read_metrics(parent_dir / "metrics.csv", self.resumed_from)
+            _write_metrics(self.metrics_path, self.rows)
+        else:
+            checkpoint.save(out / "initial.npz", trainer.state_dict())
+            self.rows = []
+        (out / "config.toml").write_text(cfg.to_toml())
+        self.total = cfg.training.iterations
+        self.saved_at = trainer.iteration if state is not None else -1   # iteration of checkpoint.npz
+        self.t0 = self.t_row = time.perf_counter()
+        self.k_row = trainer.iteration
 
-    handled = (signal.SIGTERM, signal.SIGINT)
-    old = {sig: signal.signal(sig, on_signal) for sig in handled} if _main_thread() else {}
+    @property
+    def done(self) -> bool:
+        return self.trainer.iteration >= self.total
 
-    saved_at = trainer.iteration if state is not None else -1   # iteration of checkpoint.npz
-
-    def save(checkpoint_due: bool, others: list[Path]) -> None:
+    def _save(self, checkpoint_due: bool, others: list[Path]) -> None:
         """Check and build the state once; write the checkpoint (keeping the one it replaces)
         and every other file from it."""
-        nonlocal saved_at
         if not (checkpoint_due or others):
             return
-        check_finite(trainer)
-        state = trainer.state_dict()
+        check_finite(self.trainer)
+        state = self.trainer.state_dict()
         if checkpoint_due:
-            checkpoint.save(ckpt_path, state, keep_previous=True)
-            saved_at = trainer.iteration
+            checkpoint.save(self.ckpt_path, state, keep_previous=True)
+            self.saved_at = self.trainer.iteration
         for path in others:
             checkpoint.save(path, state)
 
-    t0 = time.perf_counter()
-    t_row, k_row = t0, trainer.iteration
-    try:
-        while trainer.iteration < total and not interrupted:
-            trainer.step()
-            k = trainer.iteration
-            if k % tr.metrics_every == 0:
-                now = time.perf_counter()
-                rows.append(trainer.metrics_row((k - k_row) / max(now - t_row, 1e-9)))
-                t_row, k_row = now, k
-                _write_metrics(metrics_path, rows)
-            snapshots = []
-            if tr.snapshot_every and k % tr.snapshot_every == 0:
-                (out / "snapshots").mkdir(exist_ok=True)
-                snapshots.append(out / "snapshots" / f"model_{k:09d}.npz")
-            save(k % tr.checkpoint_every == 0, snapshots)
-            if bar:
-                bar(k, trainer.mae)
-        # the final state; a checkpoint the loop has just written is not written again, which
-        # would replace the previous good one with a copy of itself
-        save(trainer.iteration != saved_at, [] if interrupted else [out / "model.npz"])
-    except NumericalError as exc:
-        raise NumericalError(f"{exc}; training stopped, the last good checkpoint in {out} is kept") from None
-    finally:
-        for sig, handler in old.items():
+    def step(self) -> None:
+        """One training iteration, then the metrics row, snapshot and checkpoint that fall due."""
+        trainer, tr, out = self.trainer, self.cfg.training, self.out
+        trainer.step()
+        k = trainer.iteration
+        if k % tr.metrics_every == 0:
+            now = time.perf_counter()
+            self.rows.append(trainer.metrics_row((k - self.k_row) / max(now - self.t_row, 1e-9)))
+            self.t_row, self.k_row = now, k
+            _write_metrics(self.metrics_path, self.rows)
+        snapshots = []
+        if tr.snapshot_every and k % tr.snapshot_every == 0:
+            (out / "snapshots").mkdir(exist_ok=True)
+            snapshots.append(out / "snapshots" / f"model_{k:09d}.npz")
+        self._save(k % tr.checkpoint_every == 0, snapshots)
+
+    def finish(self, interrupted: bool) -> TrainResult:
+        """Write the final state: the checkpoint (unless the last step has just written it, which
+        would replace the previous good one with a copy of itself) and, if the run is complete,
+        ``model.npz``."""
+        self._save(self.trainer.iteration != self.saved_at, [] if interrupted else [self.out / "model.npz"])
+        mae = self.trainer.mae()
+        return TrainResult(self.out, self.trainer.iteration, time.perf_counter() - self.t0, mae[0], mae[1],
+                           self.resumed_from)
+
+
+class _StopOnSignal:
+    """SIGINT and SIGTERM set :attr:`stop` (the loops finish the iteration, save and stop: never
+    half an update saved); the previous handlers come back on exit. Outside the main thread
+    signals cannot be caught and nothing is installed."""
+
+    def __enter__(self):
+        self.stop = False
+        self.old = {}
+        if _main_thread():
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                self.old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        self.stop = True
+
+    def __exit__(self, *exc):
+        for sig, handler in self.old.items():
             signal.signal(sig, handler)
+        return False
+
+
+def _numerical(exc: NumericalError, out: Path) -> NumericalError:
+    return NumericalError(f"{exc}; training stopped, the last good checkpoint in {out} is kept")
+
+
+def _train(cfg, out, progress, textures, start_from=None) -> TrainResult:
+    run = Run(cfg, out, textures, start_from)
+    bar = Progress(run.total, run.resumed_from) if progress else None
+    with _StopOnSignal() as signals:
+        try:
+            while not run.done and not signals.stop:
+                run.step()
+                if bar:
+                    bar(run.trainer.iteration, run.trainer.mae)
+            result = run.finish(not run.done)
+        except NumericalError as exc:
+            raise _numerical(exc, run.out) from None
     if bar:
-        bar(trainer.iteration, trainer.mae, force=True)
-    mae = trainer.mae()
-    if interrupted:
-        print(f"interrupted at iteration {trainer.iteration:,}; run the same command to resume",
-              file=sys.stderr)
-    return TrainResult(out, trainer.iteration, time.perf_counter() - t0, mae[0], mae[1], resumed_from)
+        bar(run.trainer.iteration, run.trainer.mae, force=True)
+    if not run.done:
+        print(f"interrupted at iteration {result.iterations:,}; run the same command to resume", file=sys.stderr)
+    return result
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-3"`` -> ``[0, 1, 2, 3]``; ``"0,2,5-6"`` -> ``[0, 2, 5, 6]`` (each seed once, in order)."""
+    import re
+
+    seeds: list[int] = []
+    for part in text.split(","):
+        m = re.fullmatch(r"\s*(\d+)(?:-(\d+))?\s*", part)
+        first, last = (int(m[1]), int(m[2] or m[1])) if m else (0, -1)
+        if last < first:
+            raise ConfigError(f"--seeds {text!r}: expected seeds >= 0 such as 0-3 or 0,2,5")
+        seeds += [s for s in range(first, last + 1) if s not in seeds]
+    return seeds
+
+
+def train_seeds(cfg: Config, seeds: list[int], out: str | Path, workers: int | None = None,
+                progress: bool = True, textures: list[np.ndarray] | None = None) -> list[TrainResult]:
+    """Train (or resume) one run per seed in one process: ``out/seed<S>``, each the same run,
+    bit for bit, as ``train`` with that seed would give.
+
+    ``workers`` threads (default: one per core, at most one per seed) each step their share
+    of the runs in turn, one iteration at a time, with one thread per run inside
+    (``training.threads = 1``): the compiled kernels release the GIL, so the threads run
+    on the cores at once. Progress reports agent-iterations per second over all runs.
+    SIGINT/SIGTERM stop every run after its current iteration, saved and resumable.
+    """
+    if not seeds:
+        raise ConfigError("--seeds: no seed given")
+    workers = min(len(seeds), workers or os.cpu_count() or 1)
+    if workers < 1:
+        raise ConfigError(f"workers = {workers} must be >= 1")
+    out = Path(out)
+    if textures is None:
+        textures = load_set(cfg.world.textures)            # loaded once, shared read-only
+    with single_threaded_libraries():
+        runs = [Run(cfg.override([f"training.seed={s}", "training.threads=1"]), out / f"seed{s}", textures)
+                for s in seeds]
+        return _train_many(runs, workers, progress)
+
+
+def _train_many(runs: list[Run], workers: int, progress: bool) -> list[TrainResult]:
+    import threading
+
+    failures: list[tuple[Run, BaseException]] = []
+    bar = Progress(sum(r.total for r in runs), sum(r.trainer.iteration for r in runs),
+                   unit="agent-it/s") if progress else None
+
+    def count() -> int:
+        return sum(r.trainer.iteration for r in runs)
+
+    def mae() -> tuple[float, float]:
+        """The mean over the runs of their current MAE, per axis."""
+        values = np.array([r.trainer.mae() for r in runs])
+        return tuple(float(np.mean(v[np.isfinite(v)])) if np.isfinite(v).any() else math.nan for v in values.T)
+
+    with _StopOnSignal() as signals:
+        def work(group: list[Run]) -> None:
+            active = [r for r in group if not r.done]
+            while active and not (signals.stop or failures):
+                for r in active:
+                    try:
+                        r.step()
+                    except BaseException as exc:      # the other threads stop after their iteration
+                        failures.append((r, exc))
+                        return
+                active = [r for r in active if not r.done]
+
+        threads = [threading.Thread(target=work, args=(runs[i::workers],), daemon=True) for i in range(workers)]
+        for t in threads:
+            t.start()
+        while any(t.is_alive() for t in threads):
+            time.sleep(0.2)
+            if bar:
+                bar(count(), mae)
+        failed = [r for r, _ in failures]
+        # every healthy run keeps what it has learned; a failed one keeps its last good checkpoint
+        results = [r.finish(not r.done) for r in runs if r not in failed]
+    if failures:
+        run, exc = failures[0]
+        if isinstance(exc, NumericalError):
+            raise _numerical(exc, run.out) from None
+        raise exc
+    if bar:
+        bar(count(), mae, force=True)
+    if not all(r.done for r in runs):
+        print(f"interrupted at {count():,} agent-iterations; run the same command to resume", file=sys.stderr)
+    return results
 
 
 def _main_thread() -> bool:
