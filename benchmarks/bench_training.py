@@ -4,16 +4,20 @@
 
 Prints it/s of the full training iteration (default configuration, bundled
 training textures; with the two scales in two threads, the default, and in
-one), the time per stage (one thread), the same for the plain reference
-implementation (NumPy renderer, textbook matching pursuit, dense basis step
-with a recomputed Gram matrix), their ratio, the flops of one iteration
-against the GEMM rate measured in the same run, and the peak memory.
+one), agent-iterations/s of several seeds trained at once in one process as
+``pursuit train --seeds`` does (one thread per core, each stepping its runs,
+one thread inside each), the time per stage (one thread), the same for the
+plain reference implementation (NumPy renderer, textbook matching pursuit,
+dense basis step with a recomputed Gram matrix), their ratio, the flops of one
+iteration against the GEMM rate measured in the same run, and the peak memory.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
+import threading
 import time
 
 import numpy as np
@@ -32,6 +36,29 @@ def rate(trainer: Trainer, n: int, warmup: int) -> float:
     for _ in range(n):
         trainer.step()
     return n / (time.perf_counter() - t0)
+
+
+def seeds_rate(cfg: Config, textures, seeds: int, n: int, warmup: int) -> float:
+    """Agent-iterations per second of ``seeds`` runs stepped by one thread per core
+    (the scheme of ``training.train_seeds``)."""
+    trainers = [Trainer(cfg.override([f"training.seed={s}"]), textures) for s in range(seeds)]
+    for t in trainers:
+        for _ in range(warmup):
+            t.step()
+    workers = min(seeds, os.cpu_count() or 1)
+
+    def work(group):
+        for _ in range(n):
+            for t in group:
+                t.step()
+
+    threads = [threading.Thread(target=work, args=(trainers[i::workers],)) for i in range(workers)]
+    t0 = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return seeds * n / (time.perf_counter() - t0)
 
 
 def stages(trainer: Trainer, n: int) -> dict:
@@ -81,6 +108,7 @@ def main() -> None:
     p.add_argument("--iterations", type=int, default=3000)
     p.add_argument("--reference-iterations", type=int, default=200)
     p.add_argument("--warmup", type=int, default=300)
+    p.add_argument("--seeds", type=int, default=2, help="runs trained at once for the agent-it/s line")
     args = p.parse_args()
 
     textures = load_set("train")
@@ -90,6 +118,7 @@ def main() -> None:
         fast2 = rate(Trainer(cfg2, textures), args.iterations, args.warmup)
         fast1_trainer = Trainer(cfg1, textures)
         fast1 = rate(fast1_trainer, args.iterations, args.warmup)
+        many = seeds_rate(cfg1, textures, args.seeds, args.iterations // args.seeds, args.warmup // args.seeds)
         fast_stages = stages(fast1_trainer, max(args.iterations // 3, 1))
         ref_trainer = Trainer(cfg1, textures, reference=True)
         ref = rate(ref_trainer, args.reference_iterations, 5)
@@ -106,6 +135,8 @@ def main() -> None:
     print(f"{'total':<16}{sum(fast_stages.values()) * 1e6:>10.1f}{sum(ref_stages.values()) * 1e6:>14.1f}")
     print(f"fast, 2 threads (default): {fast2:8.0f} it/s   (the scales in parallel)")
     print(f"fast, 1 thread:            {fast1:8.0f} it/s   (the stages above)")
+    print(f"{args.seeds} seeds in one process:    {many:8.0f} agent-it/s   (pursuit train --seeds, "
+          f"{min(args.seeds, os.cpu_count() or 1)} threads)")
     print(f"plain NumPy reference:     {ref:8.0f} it/s")
     print(f"speed-up over reference:   {fast1 / ref:8.1f} x (1 thread), {fast2 / ref:.1f} x (2 threads)")
     print(f"floor: {flops / 1e6:.1f} Mflop per iteration ({flops_per_iteration(cfg1, True) / 1e6:.1f} with the "
