@@ -63,3 +63,24 @@ def test_train_several_seeds(tmp_path, capsys):
     assert (tmp_path / "seed0" / "model.npz").exists() and (tmp_path / "seed1" / "model.npz").exists()
     with pytest.raises(SystemExit):             # --seed and --seeds exclude each other
         main(["train", "--seed", "0", "--seeds", "0-1", "--out", str(tmp_path)])
+
+
+def test_interrupted_training_exits_130(tmp_path, capsys, monkeypatch):
+    """A run that stops before its length (SIGTERM, Ctrl-C) is saved but is not a success."""
+    from pursuit import training
+
+    real = training.Run.step
+
+    def step_then_signal(self):
+        real(self)
+        if self.trainer.iteration == 15:
+            import os
+            import signal
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(training.Run, "step", step_then_signal)
+    assert main(["train", "--iterations", "40", "--out", str(tmp_path), *SMALL]) == 130
+    assert "resume" in capsys.readouterr().err
+    monkeypatch.setattr(training.Run, "step", real)
+    assert main(["train", "--iterations", "40", "--out", str(tmp_path), *SMALL]) == 0
+    assert "40 iterations" in capsys.readouterr().out

@@ -20,10 +20,11 @@ velocity redrawn every 20 iterations and reversed every 10, a new texture every
 200. The run directory receives config.toml, metrics.csv (MAE over the last
 1000 measurements, reward, reconstruction errors), initial.npz, checkpoint.npz
 (every training.checkpoint_every iterations) and model.npz at the end.
-Running the same command on a directory that holds a checkpoint resumes it.
-With --seeds, one run per seed is trained in this one process, in OUT/seed<S>
-(the same runs, bit for bit, as --seed S would give, at about the CPU-bound
-rate of all cores: the progress line counts agent-iterations).
+Running the same command on a directory that holds a checkpoint resumes it;
+Ctrl-C or SIGTERM saves a checkpoint and exits with status 130. With --seeds,
+one run per seed trains in this one process, in OUT/seed<S>: the same runs, bit
+for bit, as --seed S would give, stepped by one thread per core (the progress
+line counts agent-iterations per second over all of them).
 
 examples:
   pursuit train --out runs/paper                       # the paper's 1M iterations
@@ -163,7 +164,8 @@ def _train(args) -> int:
     for res in results:
         print(f"{res.iterations:,} iterations in {res.seconds:.0f} s; training MAE pan {res.mae_pan:.2f} "
               f"tilt {res.mae_tilt:.2f} deg/s; run in {res.out}")
-    return 0
+    # interrupted (saved, resumable): not a success, so that `pursuit train ... && pursuit test ...` stops
+    return 0 if all(r.iterations >= cfg.training.iterations for r in results) else 130
 
 
 def _test(args) -> int:
