@@ -187,3 +187,8 @@ def test_parse_seeds():
     for bad in ("", "a", "3-1", "-1", "1-"):
         with pytest.raises(ConfigError, match="--seeds"):
             parse_seeds(bad)
+
+
+def test_seeds_workers_must_be_positive(small_cfg, texture, tmp_path):
+    with pytest.raises(ConfigError, match="workers = 0"):
+        train_seeds(small_cfg, [0, 1], tmp_path, workers=0, progress=False, textures=[texture])

@@ -221,7 +221,7 @@ def _test(args) -> int:
                 print(f"{name:<10}{r['mae_pan']:>10.2f}{r['sd_pan']:>10.2f}{r['mae_tilt']:>10.2f}{r['sd_tilt']:>10.2f}")
         print(f"{'paper':<10}{2.6:>10.2f}{2.4:>10.2f}{2.2:>10.2f}{1.7:>10.2f}   (after 1M iterations)")
         if args.per_texture:
-            print(f"\ntrained model per texture:")
+            print("\ntrained model per texture:")
             print(f"{'texture':<24}{'MAE pan':>10}{'MAE tilt':>10}{'n':>6}")
             for name, r in res["trained"]["per_texture"].items():
                 print(f"{name:<24}{r['mae_pan']:>10.2f}{r['mae_tilt']:>10.2f}{r['measurements']:>6}")

@@ -268,7 +268,6 @@ def _build(cls, data: Any, prefix: str):
     for key, value in data.items():
         if key not in known:
             raise ConfigError(f"unknown config key {prefix + key!r}")
-        f = known[key]
         default = cls().__getattribute__(key)
         if dataclasses.is_dataclass(default):
             kwargs[key] = _build(type(default), value, prefix + key + ".")

@@ -415,14 +415,16 @@ def train_seeds(cfg: Config, seeds: list[int], out: str | Path, workers: int | N
     ``workers`` threads (default: one per core, at most one per seed) each step their share
     of the runs in turn, one iteration at a time, with one thread per run inside
     (``training.threads = 1``): the compiled kernels release the GIL, so the threads run
-    on the cores at once. Progress reports agent-iterations per second over all runs.
-    SIGINT/SIGTERM stop every run after its current iteration, saved and resumable.
+    on the cores at once, and the Python between the kernels (~300 us of an iteration)
+    takes turns (measured on 2 cores: about the rate of one run in two threads). Progress
+    reports agent-iterations per second over all runs. SIGINT/SIGTERM stop every run after
+    its current iteration, saved and resumable.
     """
     if not seeds:
         raise ConfigError("--seeds: no seed given")
-    workers = min(len(seeds), workers or os.cpu_count() or 1)
-    if workers < 1:
+    if workers is not None and workers < 1:
         raise ConfigError(f"workers = {workers} must be >= 1")
+    workers = min(len(seeds), workers or os.cpu_count() or 1)
     out = Path(out)
     if textures is None:
         textures = load_set(cfg.world.textures)            # loaded once, shared read-only
