@@ -147,3 +147,42 @@ def test_constant_velocity_and_fixed_speed_variants():
     np.testing.assert_array_equal(np.abs(fixed.errors[:, 0]), 12.5)
     np.testing.assert_array_equal(fixed.errors[:, 1], 0.0)
     assert len(set(np.sign(fixed.errors[:, 0]))) == 2   # both directions
+
+
+def test_hold_keeps_the_command_of_two_frames_back(run_dir):
+    """Controller.step(frame, hold=True): no action, v(k+1) = v(k-1) (eq. 9 with a = 0)."""
+    ctrl = Controller.load(run_dir)
+    frames = [np.random.default_rng(10 + i).random((240, 320)) for i in range(6)]
+    out = [ctrl.step(f) for f in frames[:4]]
+    assert ctrl.step(frames[4], hold=True) == out[2]
+    assert ctrl.step(frames[5], hold=True) == out[3]
+    with pytest.raises(ValueError, match="test-mode"):
+        ctrl.agent.step(np.zeros((96, 96), np.float32), learn=True, hold=True)
+
+
+class _Recorder(_StillEye):
+    """A still eye that records on which steps it was told to hold."""
+
+    def __init__(self, config):
+        super().__init__(config)
+        self.held, self.n = [], 0
+
+    def step(self, frame, hold=False):
+        if hold:
+            self.held.append(self.n)
+        self.n += 1
+        return super().step(frame)
+
+
+def test_hold_on_jumps_marks_the_pairs_across_a_texture_change_or_a_reset():
+    from pursuit.config import Config
+
+    tex = [np.random.default_rng(2).random((200, 200)).astype(np.float32)]
+    rec = _Recorder(Config())
+    res = evaluate(rec, sequences=5, seed=1, textures=tex, hold_on_jumps=True)
+    assert rec.held == [20, 40, 60, 80]              # a still eye never resets: the new objects only
+    assert res.summary()["hold_on_jumps"] is True
+    plain = _Recorder(Config())
+    evaluate(plain, sequences=5, seed=1, textures=tex)
+    assert plain.held == []
+

@@ -156,3 +156,17 @@ def test_test_photographs_are_textured_and_the_probe_is_not():
         assert median_patch_contrast(bundled(name)) >= MIN_TEST_CONTRAST, name
     for name in LOW_TEXTURE:
         assert median_patch_contrast(bundled(name)) < MIN_TEST_CONTRAST / 2, name
+
+
+def test_jumped_flags_resets_and_new_objects(texture):
+    cfg = Config().override(["world.texture_interval=5"])
+    world = _world(cfg, texture)
+    flags = []
+    for k in range(12):
+        if k == 7:
+            world.eye[:] = [24.9, 0.0]
+            world.eye_velocity[:] = [10.0, 0.0]
+        world.advance(np.zeros(2))
+        flags.append(world.jumped)
+    # after the advance to frame k + 1: new objects at frames 5 and 10, the pan reset at frame 8
+    assert [k + 1 for k, f in enumerate(flags) if f] == [5, 8, 10]

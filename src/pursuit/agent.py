@@ -216,12 +216,16 @@ class Agent:
         if not (math.isfinite(e) and math.isfinite(float(f.sum()))):   # the bases have not learned from it
             raise NumericalError(f"non-finite features or reconstruction error of the {name} scale")
 
-    def step(self, window: np.ndarray, learn: bool = True) -> tuple[np.ndarray, StepInfo]:
+    def step(self, window: np.ndarray, learn: bool = True, hold: bool = False) -> tuple[np.ndarray, StepInfo]:
         """One iteration on the central window of frame ``k``; returns ``(v(k+1), info)``.
 
         ``window`` is at least ``cfg.max_window`` pixels square (float32 in [0, 1]).
         With ``learn=False`` nothing is updated and actions are greedy (test mode).
+        ``hold`` (test mode only) takes no action: ``v(k+1) = v(k-1)``, the command
+        eq. (9) gives with ``a(k) = 0``, for a frame pair known to span a jump.
         """
+        if hold and learn:
+            raise ValueError("hold is a test-mode option (learn=False)")
         timer = self.timer
         for name in self.scales:
             self._see(name, window)
@@ -252,8 +256,10 @@ class Agent:
             probs = [p.probabilities(x) for p in self.ac.policies]
             actions = tuple(sample(pi, self.explore) for pi in probs)
             self.pending.append((x, actions, probs))
-        else:
+        elif not hold:
             actions = tuple(p.greedy(x) for p in self.ac.policies)
+        else:
+            actions = None
         command = self._command(actions)
         if timer:
             timer.lap("actor-critic")

@@ -99,6 +99,10 @@ def _parser() -> argparse.ArgumentParser:
                    "low-texture probe, rocket), 'train' or a folder")
     e.add_argument("--reset-each-sequence", action="store_true",
                    help="reset the controller before every sequence (each sequence a new scene) instead of once")
+    e.add_argument("--hold-on-jumps", action="store_true",
+                   help="diagnostic, not the paper's protocol: tell the controller when a frame pair spans an eye "
+                        "reset or a texture change, and let it hold its command there (the difference is what those "
+                        "pairs cost)")
     e.add_argument("--per-texture", action="store_true", help="also the MAE on each test texture")
     e.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     e.add_argument("--snapshots", action="store_true",
@@ -184,7 +188,8 @@ def _test(args) -> int:
     def test(path, per_texture=False):
         ctrl = Controller.load(path)
         print(f"testing {path} ({args.sequences} sequences)...", file=sys.stderr, flush=True)
-        r = evaluate(ctrl, args.sequences, args.seed, textures, args.reset_each_sequence)
+        r = evaluate(ctrl, args.sequences, args.seed, textures, args.reset_each_sequence,
+                     hold_on_jumps=args.hold_on_jumps)
         return {**r.summary(), **({"per_texture": r.per_texture(names)} if per_texture else {})}
 
     res = {"trained": test(args.run, args.per_texture)}
@@ -213,7 +218,8 @@ def _test(args) -> int:
     else:
         reset = "before every sequence" if args.reset_each_sequence else "once"
         print(f"test of {args.run}: {args.sequences} sequences, seed {args.seed}, textures {args.textures}, "
-              f"controller reset {reset}")
+              f"controller reset {reset}" + ("; command held on the frame pairs across a jump (diagnostic)"
+                                             if args.hold_on_jumps else ""))
         print(f"{'model':<10}{'MAE pan':>10}{'SD pan':>10}{'MAE tilt':>10}{'SD tilt':>10}   (deg/s)")
         for name in ("initial", "trained"):
             if name in res:

@@ -72,10 +72,17 @@ class Controller:
         self.agent.normaliser.load_state_dict(self._normaliser)
         self.agent.normaliser.restore_prior()
 
-    def step(self, frame) -> tuple[float, float]:
-        """The command ``(v_pan, v_tilt)`` in deg/s for the frame after this one."""
+    def step(self, frame, hold: bool = False) -> tuple[float, float]:
+        """The command ``(v_pan, v_tilt)`` in deg/s for the frame after this one.
+
+        ``hold=True`` (optional, not part of design.md's API) takes no action on this
+        frame: the command is the one of two frames back (eq. 9 with ``a = 0``). It is
+        for a driver that knows this frame and the previous one do not show the same
+        scene (it has just re-centred the eye, or the scene has cut), which the model
+        cannot tell from a large slip; the test's ``--hold-on-jumps`` diagnostic uses it.
+        """
         img = self._check(frame)
-        v, _ = self.agent.step(central(img, self.agent.window), learn=False)
+        v, _ = self.agent.step(central(img, self.agent.window), learn=False, hold=hold)
         return float(v[0]), float(v[1])
 
     def _check(self, frame) -> np.ndarray:

@@ -14,6 +14,12 @@ Two variants serve the paper's Figs. 7 and 8 ("testing sequences of constant
 object velocity"): ``constant=True`` keeps each sequence's velocity for all 20
 iterations and measures once, at its end; ``speed=s`` gives every sequence the
 object velocity ``(+-s, 0)`` deg/s (the sign drawn), the pan axis of Fig. 7.
+
+A diagnostic that is not the paper's protocol: ``hold_on_jumps`` tells the
+controller (``Controller.step(frame, hold=True)``) when the frame pair spans a
+jump of the image, an eye reset or the texture change that starts a sequence,
+and it takes no action there. The difference to the protocol's result is what
+those pairs cost.
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ class TestResult:
     seed: int
     reset_each_sequence: bool = False
     texture: np.ndarray | None = None     # index of the texture seen at each measurement
+    hold_on_jumps: bool = False
 
     @property
     def mae(self) -> np.ndarray:
@@ -53,7 +60,7 @@ class TestResult:
         return {"mae_pan": float(self.mae[0]), "mae_tilt": float(self.mae[1]),
                 "sd_pan": float(self.sd[0]), "sd_tilt": float(self.sd[1]),
                 "measurements": int(len(self.errors)), "sequences": self.sequences, "seed": self.seed,
-                "reset_each_sequence": self.reset_each_sequence}
+                "reset_each_sequence": self.reset_each_sequence, "hold_on_jumps": self.hold_on_jumps}
 
     def per_texture(self, names: list[str]) -> dict:
         """MAE, SD and the number of measurements per texture (``names`` in the set's order)."""
@@ -77,10 +84,11 @@ def test_world(cfg: Config, textures: list[np.ndarray], seed: int, constant: boo
 
 def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
              textures: list[np.ndarray] | None = None, reset_each_sequence: bool = False,
-             constant: bool = False, speed: float | None = None) -> TestResult:
+             constant: bool = False, speed: float | None = None, hold_on_jumps: bool = False) -> TestResult:
     """Run the test protocol with the held-out textures (or the given ones).
 
-    ``constant`` and ``speed`` select the variants of Figs. 7-8 (module docstring).
+    ``constant`` and ``speed`` select the variants of Figs. 7-8, ``hold_on_jumps`` the
+    diagnostic (module docstring).
     """
     cfg = controller.config
     world = test_world(cfg, textures if textures is not None else load_set("test"), seed, constant)
@@ -93,9 +101,12 @@ def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
                 world.obj_velocity = np.array([speed * (1.0 if signs.random() < 0.5 else -1.0), 0.0])
             if reset_each_sequence and i > 0:
                 controller.reset()
-        v = controller.step(world.frame())
+        if hold_on_jumps and world.jumped:
+            v = controller.step(world.frame(), hold=True)
+        else:                            # the design.md API alone
+            v = controller.step(world.frame())
         if world.measuring:
             errors.append(world.error.copy())
             seen.append(world.texture_index)
         world.advance(v)
-    return TestResult(np.array(errors), sequences, seed, reset_each_sequence, np.array(seen))
+    return TestResult(np.array(errors), sequences, seed, reset_each_sequence, np.array(seen), hold_on_jumps)

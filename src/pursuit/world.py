@@ -176,6 +176,7 @@ class World:
         self.obj = np.zeros(2)            # (theta_H, theta_V), deg
         self.obj_velocity = np.zeros(2)   # v_obj(k), deg/s
         self.texture_index = 0
+        self.jumped = False               # did the last advance re-centre the eye or place a new object?
         self._schedule()
 
     # -------------------------------------------------------------- schedule
@@ -193,11 +194,14 @@ class World:
     def advance(self, command) -> None:
         """Integrate over ``dt`` and make ``command`` (deg/s) the eye velocity ``v(k+1)``."""
         self.eye += self.eye_velocity * self.dt
-        self.eye[np.abs(self.eye) >= self.resets] = 0.0
+        reset = np.abs(self.eye) >= self.resets
+        self.eye[reset] = 0.0
         self.obj += self.obj_velocity * self.dt
         self.eye_velocity = np.clip(np.asarray(command, dtype=float), -self.limits, self.limits)
         self.k += 1
         self._schedule()
+        # the frame pair (k-1, k) then spans a jump of the image (a diagnostic; not in the state)
+        self.jumped = bool(reset.any()) or self.k % self.cfg.world.texture_interval == 0
 
     @property
     def measuring(self) -> bool:
