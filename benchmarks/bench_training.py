@@ -115,7 +115,9 @@ def main() -> None:
     cfg1 = Config().override(["training.threads=1"])
     cfg2 = Config().override(["training.threads=2"])
     with single_threaded_libraries():
-        fast2 = rate(Trainer(cfg2, textures), args.iterations, args.warmup)
+        fast2_trainer = Trainer(cfg2, textures)
+        fast2 = rate(fast2_trainer, args.iterations, args.warmup)
+        fast2_stages = stages(fast2_trainer, max(args.iterations // 3, 1))
         fast1_trainer = Trainer(cfg1, textures)
         fast1 = rate(fast1_trainer, args.iterations, args.warmup)
         many = seeds_rate(cfg1, textures, args.seeds, args.iterations // args.seeds, args.warmup // args.seeds)
@@ -133,6 +135,10 @@ def main() -> None:
     for stage in ref_stages:
         print(f"{stage:<16}{fast_stages.get(stage, 0) * 1e6:>10.1f}{ref_stages[stage] * 1e6:>14.1f}")
     print(f"{'total':<16}{sum(fast_stages.values()) * 1e6:>10.1f}{sum(ref_stages.values()) * 1e6:>14.1f}")
+    print("the default, two threads (the scales' whole steps at once, then the rest on one core):")
+    for stage, t in fast2_stages.items():
+        print(f"  {stage:<24}{t * 1e6:>8.1f} us")
+    print(f"  {'total':<24}{sum(fast2_stages.values()) * 1e6:>8.1f} us")
     print(f"fast, 2 threads (default): {fast2:8.0f} it/s   (the scales in parallel)")
     print(f"fast, 1 thread:            {fast1:8.0f} it/s   (the stages above)")
     print(f"{args.seeds} seeds in one process:    {many:8.0f} agent-it/s   (pursuit train --seeds, "

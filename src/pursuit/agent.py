@@ -195,6 +195,7 @@ class Agent:
 
         With a stage timer the parts run as separate calls so that each can be
         timed; otherwise as one (:meth:`SparseCoder.step`): the same arithmetic.
+        (Two scales in two threads are timed together, as one stage.)
         """
         coder, X, timer = self.coders[name], self.X[name], self.timer
         if timer is None:
@@ -236,11 +237,13 @@ class Agent:
             return self._command(None), StepInfo({}, None, None)
 
         names = list(self.scales)
-        if self.parallel and timer is None:
+        if self.parallel:
             # the scales are independent until their features meet
             results = step_pair([self.coders[n] for n in names], [self.X[n] for n in names], learn)
             for n, (f, e) in zip(names, results):
                 self._check(n, f, e)
+            if timer:
+                timer.lap("code, 2 scales at once")
         else:
             results = [self._code(n, learn) for n in names]
         f = np.concatenate([r[0] for r in results])   # a copy: summarise reuses its buffer
