@@ -415,8 +415,8 @@ def train_seeds(cfg: Config, seeds: list[int], out: str | Path, workers: int | N
     ``workers`` threads (default: one per core, at most one per seed) each step their share
     of the runs in turn, one iteration at a time, with one thread per run inside
     (``training.threads = 1``): the compiled kernels release the GIL, so the threads run
-    on the cores at once, and the Python between the kernels (~300 us of an iteration)
-    takes turns (measured on 2 cores: about the rate of one run in two threads). Progress
+    on the cores at once, and the Python between the kernels takes turns (measured on 2
+    cores: about the rate of one run in two threads, below two processes). Progress
     reports agent-iterations per second over all runs. SIGINT/SIGTERM stop every run after
     its current iteration, saved and resumable.
     """
