@@ -338,11 +338,11 @@ class Run:
             snapshots.append(out / "snapshots" / f"model_{k:09d}.npz")
         self._save(k % tr.checkpoint_every == 0, snapshots)
 
-    def finish(self, interrupted: bool) -> TrainResult:
+    def finish(self) -> TrainResult:
         """Write the final state: the checkpoint (unless the last step has just written it, which
         would replace the previous good one with a copy of itself) and, if the run is complete,
         ``model.npz``."""
-        self._save(self.trainer.iteration != self.saved_at, [] if interrupted else [self.out / "model.npz"])
+        self._save(self.trainer.iteration != self.saved_at, [self.out / "model.npz"] if self.done else [])
         mae = self.trainer.mae()
         return TrainResult(self.out, self.trainer.iteration, time.perf_counter() - self.t0, mae[0], mae[1],
                            self.resumed_from)
@@ -383,7 +383,7 @@ def _train(cfg, out, progress, textures, start_from=None) -> TrainResult:
                 run.step()
                 if bar:
                     bar(run.trainer.iteration, run.trainer.mae)
-            result = run.finish(not run.done)
+            result = run.finish()
         except NumericalError as exc:
             raise _numerical(exc, run.out) from None
     if bar:
@@ -470,7 +470,7 @@ def _train_many(runs: list[Run], workers: int, progress: bool) -> list[TrainResu
                 bar(count(), mae)
         failed = [r for r, _ in failures]
         # every healthy run keeps what it has learned; a failed one keeps its last good checkpoint
-        results = [r.finish(not r.done) for r in runs if r not in failed]
+        results = [r.finish() for r in runs if r not in failed]
     if failures:
         run, exc = failures[0]
         if isinstance(exc, NumericalError):

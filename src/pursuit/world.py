@@ -180,16 +180,19 @@ class World:
         self._schedule()
 
     # -------------------------------------------------------------- schedule
-    def _schedule(self) -> None:
-        """Texture, velocity and reversal events of frame ``k`` (paper §3.1)."""
+    def _schedule(self) -> bool:
+        """Texture, velocity and reversal events of frame ``k`` (paper §3.1); True if a new
+        object was placed."""
         w = self.cfg.world
-        if self.k % w.texture_interval == 0:
+        placed = self.k % w.texture_interval == 0
+        if placed:
             self.texture_index = int(self.rng.integers(len(self.textures)))
             self.obj[:] = gaze_angles(*self.eye)
         if self.k % w.velocity_interval == 0:
             self.obj_velocity = self.rng.uniform(-self.speeds, self.speeds)
         elif self.k % w.reversal_interval == 0:
             self.obj_velocity = -self.obj_velocity
+        return placed
 
     def advance(self, command) -> None:
         """Integrate over ``dt`` and make ``command`` (deg/s) the eye velocity ``v(k+1)``."""
@@ -199,9 +202,9 @@ class World:
         self.obj += self.obj_velocity * self.dt
         self.eye_velocity = np.clip(np.asarray(command, dtype=float), -self.limits, self.limits)
         self.k += 1
-        self._schedule()
+        placed = self._schedule()
         # the frame pair (k-1, k) then spans a jump of the image (a diagnostic; not in the state)
-        self.jumped = bool(reset.any()) or self.k % self.cfg.world.texture_interval == 0
+        self.jumped = bool(reset.any()) or placed
 
     @property
     def measuring(self) -> bool:
