@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from pursuit.actor_critic import NaturalActorCritic, SoftmaxPolicy, policy_update_reference, sample, softmax
+from pursuit.actor_critic import (NaturalActorCritic, SoftmaxPolicy, average_rate, policy_update_reference, sample,
+                                  softmax)
 from pursuit.config import ActorCriticConfig
 
 
@@ -77,15 +78,61 @@ def test_policy_kernel_equals_reference():
     rng = np.random.default_rng(4)
     pol = SoftmaxPolicy(cfg.pan_actions, 576, cfg, rng)
     pol.w[:] = rng.normal(size=pol.w.shape)
-    W, w = pol.W.copy(), pol.w.copy()
+    W, w, W_mean = pol.W.copy(), pol.w.copy(), pol.W.copy()
     for _ in range(5):
         x = rng.normal(size=576) / 24
         pi = pol.probabilities(x)
         a, delta = int(rng.integers(9)), float(rng.normal())
-        pol.update(x, a, pi, delta, cfg)
-        policy_update_reference(W, w, x, a, pi, delta, cfg)
+        pol.update(x, a, pi, delta, cfg, 0.3)
+        policy_update_reference(W, w, W_mean, x, a, pi, delta, cfg, 0.3)
     np.testing.assert_allclose(pol.w, w, atol=1e-12)
     np.testing.assert_allclose(pol.W, W, atol=1e-12)
+    np.testing.assert_allclose(pol.W_mean, W_mean, atol=1e-12)
+    assert not np.allclose(pol.W_mean, pol.W)
+
+
+def test_average_rate_memory():
+    assert average_rate(2e-5, 1) == 1.0 and average_rate(2e-5, 10) == 1.0
+    assert average_rate(2e-5, 1000) == pytest.approx(0.01)          # a tenth of the run so far
+    assert average_rate(2e-5, 10**6) == 2e-5                         # then the configured memory
+    assert average_rate(0.0, 10**6) == 1.0                           # off: the current weights
+
+
+def test_greedy_policy_uses_the_averaged_weights():
+    """The running mean follows W with the configured memory, and greedy reads it, not W."""
+    cfg = ActorCriticConfig(policy_average_rate=0.1, pan_actions=(0.0, 1.0), tilt_actions=(0.0, 1.0))
+    ac = NaturalActorCritic(2, cfg, np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    trail = []
+    for _ in range(300):
+        x = rng.normal(size=2)
+        probs = [p.probabilities(x) for p in ac.policies]
+        ac.update(x, (int(rng.integers(2)), 0), probs, float(rng.normal()), rng.normal(size=2))
+        trail.append(ac.policies[0].W.copy())
+    pan = ac.policies[0]
+    expect = trail[0]
+    for k, W in enumerate(trail[1:], start=2):
+        expect = expect + average_rate(0.1, k) * (W - expect)
+    np.testing.assert_allclose(pan.W_mean, expect, atol=1e-12)
+    pan.W_mean[:] = [[1.0, 0.0], [0.0, 1.0]]
+    pan.W[:] = [[0.0, 1.0], [1.0, 0.0]]
+    assert pan.greedy(np.array([1.0, 0.0])) == 0
+
+    off = NaturalActorCritic(2, ActorCriticConfig(policy_average_rate=0.0), np.random.default_rng(0))
+    x = np.array([0.3, -0.2])
+    off.update(x, (1, 2), [p.probabilities(x) for p in off.policies], 1.0, x)
+    np.testing.assert_array_equal(off.policies[0].W_mean, off.policies[0].W)
+
+
+def test_state_without_averaged_weights_loads():
+    """A model saved before the averaged weights existed tests with its weights W."""
+    ac = NaturalActorCritic(3, ActorCriticConfig(), np.random.default_rng(0))
+    s = {k: v for k, v in ac.state_dict().items() if not k.startswith("W_mean") and k != "updates"}
+    s["W_pan"] = s["W_pan"] + 1.0
+    other = NaturalActorCritic(3, ActorCriticConfig(), np.random.default_rng(1))
+    other.load_state_dict(s)
+    np.testing.assert_array_equal(other.policies[0].W_mean, s["W_pan"])
+    assert other.updates == 0
 
 
 def test_sample_follows_the_probabilities():

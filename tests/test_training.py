@@ -29,6 +29,22 @@ def test_same_seed_same_run_bit_for_bit(small_cfg, texture):
     assert not np.array_equal(c.agent.ac.policies[0].W, a.agent.ac.policies[0].W)
 
 
+def test_averaged_actor_weights_leave_training_untouched(small_cfg, texture):
+    """Only the greedy policy reads the running average: training with it on or off is the
+    same run, bit for bit, but for the average itself."""
+    on = Trainer(small_cfg.override(["actor_critic.policy_average_rate=0.01"]), [texture])
+    off = Trainer(small_cfg.override(["actor_critic.policy_average_rate=0"]), [texture])
+    for _ in range(150):
+        on.step(), off.step()
+    a, b = _agent_arrays(on.state_dict()), _agent_arrays(off.state_dict())
+    for k in a:
+        if k.startswith("W_mean"):
+            assert not np.array_equal(a[k], b[k]), k
+        else:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    np.testing.assert_array_equal(b["W_mean_pan"], b["W_pan"])
+
+
 def test_resume_equals_uninterrupted(small_cfg, texture, tmp_path):
     full = small_cfg.override(["training.iterations=300"])
     train(full, tmp_path / "a", progress=False, textures=[texture])

@@ -12,6 +12,22 @@ With features ``x`` before the action, ``x'`` after it and reward ``r``::
 
 The policy of each axis is ``pi = softmax(W x / T)`` (eqs. 7-8); at test time
 the greedy action ``argmax W x`` is taken.
+
+Averaged actor weights for the greedy policy (a documented addition)
+--------------------------------------------------------------------
+With constant learning rates the actor's weights never settle: they keep
+moving around the policy the critic favours, and a model frozen at one
+iteration is one draw from that motion. Measured on four 1M-iteration runs
+(seeds 0-3, 800 test sequences each): the snapshots at 800k-1M tested between
+2.20 and 3.54 deg/s pan (seed 0), 2.40 and 3.26 (seed 2), and the mean of the
+three actor weight matrices at 900k, 950k and 1M tested better than the 1M
+weights alone for every seed (mean 2.32 / 2.06 against 2.57 / 2.18 deg/s).
+So each policy keeps a running average ``W_mean`` of its weights (Polyak-
+Ruppert averaging; rate ``policy_average_rate``, a memory of ~50,000
+iterations by default and at most a tenth of the iterations so far, so that
+short runs average only their recent past), and the greedy policy of test
+mode and of the Controller uses it. Training is unchanged: the exploring
+policy, and every update, use ``W`` as Algorithm 3 writes it.
 """
 
 from __future__ import annotations
@@ -84,8 +100,9 @@ def _critic_update(v, x, x_next, r, J, xi_J, gamma, alpha_v):
 
 
 @numba.njit(cache=True, nogil=True)
-def _policy_update(W, w, x, a, pi, delta, T, alpha_n, alpha_p, decay):
-    """The natural-gradient and actor steps of one axis, in place, without forming ``psi``.
+def _policy_update(W, w, W_mean, x, a, pi, delta, T, alpha_n, alpha_p, decay, mean_rate):
+    """The natural-gradient and actor steps of one axis, in place, without forming ``psi``;
+    then ``W_mean`` moves towards ``W`` at ``mean_rate``.
 
     ``psi = g outer x`` with ``g = (onehot(a) - pi) / T``, so ``psi.w = g.(w x)`` and
     ``w += alpha_n psi (delta - psi.w)``.
@@ -104,36 +121,51 @@ def _policy_update(W, w, x, a, pi, delta, T, alpha_n, alpha_p, decay):
         for j in range(n):
             w[b, j] += c * x[j]
             W[b, j] = W[b, j] * keep + alpha_p * w[b, j]
+            W_mean[b, j] += mean_rate * (W[b, j] - W_mean[b, j])
 
 
-def policy_update_reference(W, w, x, a, pi, delta, cfg: ActorCriticConfig) -> None:
+def policy_update_reference(W, w, W_mean, x, a, pi, delta, cfg: ActorCriticConfig, mean_rate: float) -> None:
     """The same step written as in Algorithm 3, with the compatible features ``psi`` formed."""
     psi = np.outer(-pi / cfg.temperature, x)
     psi[a] += x / cfg.temperature
     w += cfg.alpha_n * (delta * psi - psi * float(np.vdot(psi, w)))
     W *= 1.0 - cfg.alpha_p * cfg.weight_decay
     W += cfg.alpha_p * w
+    W_mean += mean_rate * (W - W_mean)
+
+
+def average_rate(rate: float, updates: int) -> float:
+    """The rate of the running average of the actor weights after ``updates`` updates:
+    ``rate``, but at least ``10 / updates`` (a memory of at most a tenth of the run so
+    far) and at most 1; 1 (the current weights) when ``rate`` is 0."""
+    if rate == 0.0:
+        return 1.0
+    return min(1.0, max(rate, 10.0 / updates))
 
 
 class SoftmaxPolicy:
-    """One axis: actor weights ``W`` (``(A, n_features)``) and natural-gradient estimate ``w``."""
+    """One axis: actor weights ``W`` (``(A, n_features)``), natural-gradient estimate ``w``
+    and the running average ``W_mean`` of ``W`` that the greedy policy uses."""
 
     def __init__(self, actions, n_features: int, cfg: ActorCriticConfig, rng: np.random.Generator):
         self.actions = np.asarray(actions, float)       # deg/s velocity changes
         self.T = cfg.temperature
         self.W = rng.uniform(-cfg.actor_init, cfg.actor_init, (len(self.actions), n_features))
         self.w = np.zeros_like(self.W)
+        self.W_mean = self.W.copy()
 
     def probabilities(self, x: np.ndarray) -> np.ndarray:
         """Eq. (8)."""
         return _softmax_kernel(self.W, x, self.T)
 
     def greedy(self, x: np.ndarray) -> int:
-        """``argmax_a z_a`` (eq. 7): the test-time action."""
-        return int(np.argmax(self.W @ x))
+        """``argmax_a z_a`` (eq. 7) with the averaged weights: the test-time action."""
+        return int(np.argmax(self.W_mean @ x))
 
-    def update(self, x: np.ndarray, a: int, pi: np.ndarray, delta: float, cfg: ActorCriticConfig) -> None:
-        _policy_update(self.W, self.w, x, a, pi, delta, self.T, cfg.alpha_n, cfg.alpha_p, cfg.weight_decay)
+    def update(self, x: np.ndarray, a: int, pi: np.ndarray, delta: float, cfg: ActorCriticConfig,
+               mean_rate: float = 1.0) -> None:
+        _policy_update(self.W, self.w, self.W_mean, x, a, pi, delta, self.T, cfg.alpha_n, cfg.alpha_p,
+                       cfg.weight_decay, mean_rate)
 
 
 class NaturalActorCritic:
@@ -143,6 +175,7 @@ class NaturalActorCritic:
         self.cfg = cfg
         self.v = rng.uniform(-cfg.critic_init, cfg.critic_init, n_features)   # critic weights
         self.J = 0.0                                                           # average reward
+        self.updates = 0                                                       # transitions learned from
         self.policies = [SoftmaxPolicy(cfg.pan_actions, n_features, cfg, rng),
                          SoftmaxPolicy(cfg.tilt_actions, n_features, cfg, rng)]
 
@@ -154,20 +187,27 @@ class NaturalActorCritic:
         """One step of Algorithm 3 on the transition ``(x, a, r, x')``; returns the TD error."""
         c = self.cfg
         self.J, delta = _critic_update(self.v, x, x_next, float(r), self.J, c.xi_J, c.gamma, c.alpha_v)
+        self.updates += 1
+        mean_rate = average_rate(c.policy_average_rate, self.updates)
         for policy, a, pi in zip(self.policies, actions, probs):
-            policy.update(x, a, pi, delta, c)
+            policy.update(x, a, pi, delta, c, mean_rate)
         return delta
 
     def state_dict(self) -> dict:
-        s = {"v": self.v.copy(), "J": self.J}
+        s = {"v": self.v.copy(), "J": self.J, "updates": self.updates}
         for name, p in zip(("pan", "tilt"), self.policies):
             s[f"W_{name}"] = p.W.copy()
             s[f"w_{name}"] = p.w.copy()
+            s[f"W_mean_{name}"] = p.W_mean.copy()
         return s
 
     def load_state_dict(self, s: dict) -> None:
         self.v = np.array(s["v"], float)
         self.J = float(s["J"])
+        # models saved before the averaged weights existed: their greedy policy used W, and
+        # the average starts afresh when such a run resumes
+        self.updates = int(s.get("updates", 0))
         for name, p in zip(("pan", "tilt"), self.policies):
             p.W = np.array(s[f"W_{name}"], float)
             p.w = np.array(s[f"w_{name}"], float)
+            p.W_mean = np.array(s.get(f"W_mean_{name}", p.W), float)

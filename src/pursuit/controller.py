@@ -10,10 +10,12 @@
 ``step`` returns the velocity command (deg/s, within the eye's limits) that the
 eye should hold between the next frame and the one after (eq. 9, Fig. 4). It is
 greedy and deterministic and learns nothing: the bases and the weights are
-frozen; only the feature normaliser keeps adapting to what it sees
-(``actor_critic.adapt_at_test``), from the state that ``reset`` restores: the
-long-memory average over the training textures (its slow moments), so that a
-new scene starts from the same state whichever texture training ended on.
+frozen (the greedy policy reads the running average of the actor's weights,
+``actor_critic.policy_average_rate``); only the feature normaliser keeps
+adapting to what it sees (``actor_critic.adapt_at_test``), from the state that
+``reset`` restores: the long-memory average over the training textures (its
+slow moments), so that a new scene starts from the same state whichever
+texture training ended on.
 After ``reset`` the controller assumes the eye is at rest.
 """
 
