@@ -150,9 +150,9 @@ class ActorCriticConfig:
     feature_prior_rate: float = _f(1e-4, "rate of the slow feature moments a controller restarts from "
                                    "at reset (never used in training)", 0.0, 1.0, True)
     adapt_at_test: bool = _f(True, "the feature normaliser keeps adapting in test mode (bases, weights frozen)")
-    policy_average_rate: float = _f(2e-5, "rate of the running average of the actor weights that the greedy "
-                                    "(test-mode) policy uses, a memory of about 1/rate iterations (at most a "
-                                    "tenth of those so far); 0: the current weights, as in the paper", 0.0, 1.0)
+    policy_average_rate: float = _f(1e-5, "rate of the running average of the actor weights that the greedy "
+                                    "(test-mode) policy uses: a memory of at most 1/rate iterations and at most "
+                                    "a tenth of those so far; 0: the current weights, as in the paper", 0.0, 1.0)
 
 
 @dataclass
