@@ -11,23 +11,26 @@ With features ``x`` before the action, ``x'`` after it and reward ``r``::
     W     <- W (1 - alpha_p lambda) + alpha_p w    # actor, per axis
 
 The policy of each axis is ``pi = softmax(W x / T)`` (eqs. 7-8); at test time
-the greedy action ``argmax W x`` is taken.
+the greedy action ``argmax W x`` is taken, with ``W`` averaged over the recent
+past (below).
 
 Averaged actor weights for the greedy policy (a documented addition)
 --------------------------------------------------------------------
 With constant learning rates the actor's weights never settle: they keep
 moving around the policy the critic favours, and a model frozen at one
-iteration is one draw from that motion. Measured on four 1M-iteration runs
-(seeds 0-3, 800 test sequences each): the snapshots at 800k-1M tested between
-2.20 and 3.54 deg/s pan (seed 0), 2.40 and 3.26 (seed 2), and the mean of the
-three actor weight matrices at 900k, 950k and 1M tested better than the 1M
-weights alone for every seed (mean 2.32 / 2.06 against 2.57 / 2.18 deg/s).
-So each policy keeps a running average ``W_mean`` of its weights (Polyak-
-Ruppert averaging; rate ``policy_average_rate``, a memory of ~50,000
-iterations by default and at most a tenth of the iterations so far, so that
-short runs average only their recent past), and the greedy policy of test
-mode and of the Controller uses it. Training is unchanged: the exploring
-policy, and every update, use ``W`` as Algorithm 3 writes it.
+iteration is one draw from that motion (seed 0's snapshots at 800k-1M
+tested between 2.20 and 3.54 deg/s pan). So each policy keeps a running
+average ``W_mean`` of its weights (Polyak-Ruppert averaging; rate
+``policy_average_rate`` but at least ``10 / updates``: an average over about
+the last tenth of the run, and over at most 1/rate = 100,000 iterations by
+default),
+and the greedy policy of test mode and of the Controller uses it. Training is
+unchanged: the exploring policy, and every update, use ``W`` as Algorithm 3
+writes it. Measured on seeds 0-3 at 1M, 1,000 held-out test sequences each
+(test seeds 0-4): 2.28 / 1.99 deg/s (mean over the seeds, pan / tilt) against
+2.58 / 2.20 with ``W``. The rate was chosen on the training photographs (the
+same protocol shown them): 1e-5 2.61 / 1.85, 2e-5 2.95 / 1.98, 5e-5 2.87 / 1.99,
+1e-4 3.08 / 2.01, ``W`` 3.11 / 2.11.
 """
 
 from __future__ import annotations
