@@ -23,10 +23,9 @@ tested between 2.20 and 3.54 deg/s pan). So each policy keeps a running
 average ``W_mean`` of its weights (Polyak-Ruppert averaging; rate
 ``policy_average_rate`` but at least ``10 / updates``: an average over about
 the last tenth of the run, and over at most 1/rate = 100,000 iterations by
-default),
-and the greedy policy of test mode and of the Controller uses it. Training is
-unchanged: the exploring policy, and every update, use ``W`` as Algorithm 3
-writes it. Measured on seeds 0-3 at 1M, 1,000 held-out test sequences each
+default), and the greedy policy of test mode and of the Controller uses it.
+Training is unchanged: the exploring policy, and every update, use ``W`` as
+Algorithm 3 writes it. Measured on seeds 0-3 at 1M, 1,000 held-out test sequences each
 (test seeds 0-4): 2.28 / 1.99 deg/s (mean over the seeds, pan / tilt) against
 2.58 / 2.20 with ``W``. The rate was chosen on the training photographs (the
 same protocol shown them): 1e-5 2.61 / 1.85, 2e-5 2.95 / 1.98, 5e-5 2.87 / 1.99,
