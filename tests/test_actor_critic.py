@@ -11,6 +11,7 @@ def test_softmax_is_stable_and_normalised():
     np.testing.assert_allclose(p, [0.5, 0.5, 0.0])
 
 
+@pytest.mark.rounding
 def test_update_against_hand_computation():
     """One step of Algorithm 3 with 2 features and 2 actions, written out by hand."""
     cfg = ActorCriticConfig(pan_actions=(-1.0, 1.0), tilt_actions=(-1.0, 1.0), actor_init=0.0, critic_init=0.0)
@@ -73,6 +74,7 @@ def test_learns_a_contextual_bandit():
     assert tilt.greedy(np.eye(2)[0]) == 0 and tilt.greedy(np.eye(2)[1]) == 0
 
 
+@pytest.mark.rounding
 def test_policy_kernel_equals_reference():
     cfg = ActorCriticConfig(temperature=0.7)
     rng = np.random.default_rng(4)
@@ -143,6 +145,7 @@ def test_sample_follows_the_probabilities():
     assert counts[1] == 0
 
 
+@pytest.mark.rounding
 def test_compiled_softmax_and_sampling_equal_the_numpy_versions():
     from pursuit.actor_critic import _inverse_cdf, _softmax_kernel, sample_reference
 

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from pursuit.agent import FeatureNormaliser
 
@@ -15,6 +16,7 @@ def _numpy_zscore(f_stream, rate, scale):
     return (f - mean) * (scale / np.sqrt(var + 1e-12)), m1, m2
 
 
+@pytest.mark.rounding
 def test_normaliser_equals_the_numpy_formula():
     rng = np.random.default_rng(0)
     stream = rng.random((300, 12)) * np.linspace(0.01, 1.0, 12)
@@ -22,7 +24,10 @@ def test_normaliser_equals_the_numpy_formula():
     for f in stream:
         x = norm.normalise(f, update=True)
     ref, m1, m2 = _numpy_zscore(stream, 0.01, 1 / np.sqrt(12))
-    np.testing.assert_array_equal(x, ref)      # same operations in the same order: same bits
+    # bit equality across two paths: the same IEEE operations (+ - * / sqrt, each correctly
+    # rounded on any CPU) in the same order, elementwise, in code without fast-math (no FMA
+    # contraction, no reordering)
+    np.testing.assert_array_equal(x, ref)
     np.testing.assert_array_equal(norm.m1, m1)
     np.testing.assert_array_equal(norm.m2, m2)
     before = norm.m1.copy()

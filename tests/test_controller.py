@@ -29,6 +29,7 @@ def test_step_returns_commands_within_limits(run_dir):
     assert ctrl.step(rng.random((240, 320)).astype(np.float32)) is not None
 
 
+@pytest.mark.rounding
 def test_step_is_deterministic_and_reset_forgets(run_dir):
     frames = [np.random.default_rng(i).random((240, 320)) for i in range(6)]
     a, b = Controller.load(run_dir), Controller.load(run_dir / "model.npz")

@@ -147,6 +147,7 @@ train(cfg, sys.argv[1], progress=False)
 """
 
 
+@pytest.mark.rounding
 @pytest.mark.slow
 def test_sigkill_at_random_points_then_resume_is_bit_identical(tmp_path):
     """Kill training with SIGKILL 20 times at random moments (checkpoints every 10 iterations,

@@ -56,6 +56,7 @@ def test_contrast_floor_is_a_divisive_normalisation():
     np.testing.assert_allclose(p[1] / np.linalg.norm(p[1]), centred[1] / n[1])   # direction kept
 
 
+@pytest.mark.rounding
 @pytest.mark.parametrize("sigma", [0.0, 0.1])
 @pytest.mark.parametrize("scale", ["coarse", "fine"])
 def test_fused_patch_kernel_equals_reference(texture, scale, sigma):
@@ -66,6 +67,7 @@ def test_fused_patch_kernel_equals_reference(texture, scale, sigma):
                                atol=1e-12)
 
 
+@pytest.mark.rounding
 def test_agent_builds_eq1_patches_from_successive_frames(texture):
     """The agent's spatio-temporal patches are [p(k-1) | p(k)] (eq. 1)."""
     from pursuit.agent import Agent

@@ -3,6 +3,8 @@ import pytest
 
 from pursuit import sparse as sp
 
+from agreement import assert_agree, ulps
+
 
 def _batch(rng, n=81, dim=128):
     X = rng.standard_normal((n, dim))
@@ -22,6 +24,7 @@ def test_random_dictionary_unit_norm():
     np.testing.assert_allclose(np.linalg.norm(D, axis=1), 1.0, atol=1e-12)
 
 
+@pytest.mark.rounding
 @pytest.mark.parametrize("n", [81, 80, 1])
 def test_fast_matching_pursuit_equals_reference(dictionary, n):
     """The Gram kernel and the plain residual loop pick the same atoms and coefficients
@@ -38,6 +41,7 @@ def test_fast_matching_pursuit_equals_reference(dictionary, n):
     np.testing.assert_allclose(fast.corr, fast.residual @ D.T, atol=1e-12)
 
 
+@pytest.mark.rounding
 def test_float32_kernels_agree_with_the_float64_reference(dictionary):
     """Matching pursuit and the basis step in float32: the same atoms, values to float32 precision."""
     D, G = dictionary
@@ -57,30 +61,45 @@ def test_float32_kernels_agree_with_the_float64_reference(dictionary):
     np.testing.assert_allclose(G32, G_ref, atol=1e-6)
 
 
+@pytest.mark.rounding
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_one_call_step_equals_the_separate_calls(dtype):
-    """SparseCoder.step (one kernel) and encode + summarise + learn give identical bits."""
+    """SparseCoder.step (one kernel) and encode + summarise + learn: the same atoms picked,
+    the same features, error and bases to rounding, over 20 learning steps.
+
+    Not bit for bit: the kernel's products (``X D^T``, ``E E^T``) go through numba's
+    ``np.dot`` to SciPy's OpenBLAS, the separate calls' through ``np.matmul`` to NumPy's
+    own OpenBLAS (another version, and ``E E^T`` as a symmetric product), whose kernels
+    may sum the 128 terms in other orders: a few ulps per product (measured with
+    OpenBLAS's Haswell kernels: at most 3 ulps of each array's largest element after 20
+    steps; SkylakeX's happen to agree to the bit). 64 ulps leave room and still catch any
+    real difference (a wrong rate or atom is off by orders of magnitude more)."""
     from pursuit.config import ScaleConfig
 
+    tol = ulps(64, dtype)
     cfg = ScaleConfig()
     a = sp.SparseCoder(cfg, np.random.default_rng(13), gram_refresh=7, dtype=dtype)
     b = sp.SparseCoder(cfg, np.random.default_rng(13), gram_refresh=7, dtype=dtype)
     rng = np.random.default_rng(14)
-    for _ in range(20):
+    for step in range(20):
         X = _batch(rng).astype(dtype)
         f, e = a.step(X, learn=True)
         code = b.encode(X)
+        # discrete: a flip needs two |correlations| within a few ulps of each other
+        np.testing.assert_array_equal(a.work.index, code.index, err_msg=f"atoms at step {step}")
         f2, e2 = b.summarise(X, code)
         b.learn(code)
-        np.testing.assert_array_equal(f, f2)
-        assert e == e2
-    np.testing.assert_array_equal(a.D, b.D)
-    np.testing.assert_array_equal(a.G, b.G)
+        assert_agree(f, f2, tol, f"features at step {step}")
+        assert e == pytest.approx(e2, rel=tol, abs=0), f"error at step {step}"
+    assert_agree(a.D, b.D, tol, "bases")
+    assert_agree(a.G, b.G, tol, "Gram matrix")
     assert a.steps == b.steps == 20
-    f, e = a.step(X, learn=False)          # a test-mode step changes nothing
-    np.testing.assert_array_equal(a.D, b.D)
+    D = a.D.copy()
+    a.step(X, learn=False)                 # a test-mode step changes nothing
+    np.testing.assert_array_equal(a.D, D)
 
 
+@pytest.mark.rounding
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("energy_pooling", [False, True])
 def test_features_from_the_picked_atoms_equal_the_dense_ones(dtype, energy_pooling):
@@ -121,6 +140,7 @@ def test_non_finite_input_is_not_learned():
     np.testing.assert_array_equal(coder.D, D)
 
 
+@pytest.mark.rounding
 def test_brute_force_first_pick(dictionary):
     """Step one is the atom of largest |<x, Phi>|, found by brute force."""
     D, G = dictionary
@@ -164,6 +184,7 @@ def test_flat_patches_give_zero_code_and_no_nan(dictionary):
     assert np.all(sp.pooled_features(code) == 0)
 
 
+@pytest.mark.rounding
 @pytest.mark.parametrize("dtype, view", [(np.float64, np.int64), (np.float32, np.int32)])
 def test_argmax_key_matches_numpy_including_ties(dtype, view):
     rng = np.random.default_rng(5)
@@ -189,6 +210,7 @@ def test_pooled_features_and_error(dictionary):
     assert 0 < e < 1
 
 
+@pytest.mark.rounding
 def test_energy_pooling(dictionary):
     """Pooling by energy is eq. (4) for unit-norm patch pairs, and invariant to the window's contrast."""
     D, G = dictionary
@@ -203,6 +225,7 @@ def test_energy_pooling(dictionary):
     assert np.all(sp.pooled_features(zero, np.zeros((3, 128))) == 0)
 
 
+@pytest.mark.rounding
 def test_learning_step_equals_reference(dictionary):
     """Sparse update of D and incremental update of G equal the plain dense step."""
     D, G = dictionary
@@ -215,6 +238,7 @@ def test_learning_step_equals_reference(dictionary):
     np.testing.assert_allclose(G2, G_ref, atol=1e-12)
 
 
+@pytest.mark.rounding
 def test_incremental_gram_stays_exact_over_many_steps():
     from pursuit.config import ScaleConfig
 

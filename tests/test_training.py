@@ -7,6 +7,8 @@ from pursuit import checkpoint
 from pursuit.config import ConfigError
 from pursuit.training import Trainer, parse_seeds, train, train_seeds
 
+from agreement import TRAJECTORY, assert_agree
+
 
 def _agent_arrays(state):
     a = state["agent"]
@@ -16,6 +18,7 @@ def _agent_arrays(state):
     return out
 
 
+@pytest.mark.rounding
 def test_same_seed_same_run_bit_for_bit(small_cfg, texture):
     cfg = small_cfg.override(["training.iterations=120"])
     a, b = Trainer(cfg, [texture]), Trainer(cfg, [texture])
@@ -29,6 +32,7 @@ def test_same_seed_same_run_bit_for_bit(small_cfg, texture):
     assert not np.array_equal(c.agent.ac.policies[0].W, a.agent.ac.policies[0].W)
 
 
+@pytest.mark.rounding
 def test_averaged_actor_weights_leave_training_untouched(small_cfg, texture):
     """Only the greedy policy reads the running average: training with it on or off is the
     same run, bit for bit, but for the average itself."""
@@ -45,6 +49,7 @@ def test_averaged_actor_weights_leave_training_untouched(small_cfg, texture):
     np.testing.assert_array_equal(b["W_mean_pan"], b["W_pan"])
 
 
+@pytest.mark.rounding
 def test_resume_equals_uninterrupted(small_cfg, texture, tmp_path):
     full = small_cfg.override(["training.iterations=300"])
     train(full, tmp_path / "a", progress=False, textures=[texture])
@@ -80,20 +85,40 @@ def test_resume_with_another_model_config_is_refused(small_cfg, texture, tmp_pat
               progress=False, textures=[texture])
 
 
-def test_two_threads_give_the_same_run(small_cfg, texture):
-    a = Trainer(small_cfg.override(["training.threads=1"]), [texture])
-    b = Trainer(small_cfg.override(["training.threads=2"]), [texture])
+def _assert_same_trajectory(a: dict, b: dict, precision: str) -> None:
+    """The arrays of two runs agree to :data:`agreement.TRAJECTORY` (different code paths)."""
+    for (k, x), (_, y) in zip(_agent_arrays(a).items(), _agent_arrays(b).items()):
+        assert_agree(x, y, TRAJECTORY[precision], k)
+
+
+@pytest.mark.rounding
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_two_threads_give_the_same_run(small_cfg, texture, precision):
+    """1 and 2 threads: the same commands at every step and the same arrays to rounding.
+
+    Two compilations of the same kernels (``sparse._code_kernel`` alone, and inlined in the
+    parallel ``agent._code_pair_kernel``), so not bit equality by construction (measured bit
+    for bit with numba's native and Haswell code generation and OpenBLAS's SkylakeX and
+    Haswell kernels)."""
+    cfg = small_cfg.override([f"coding.precision={precision}"])
+    a = Trainer(cfg.override(["training.threads=1"]), [texture])
+    b = Trainer(cfg.override(["training.threads=2"]), [texture])
     assert not a.agent.parallel and b.agent.parallel
-    for _ in range(80):
+    for k in range(80):
         a.step(), b.step()
-    for (k, x), (_, y) in zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()):
-        np.testing.assert_array_equal(x, y, err_msg=k)
+        np.testing.assert_array_equal(a.world.eye_velocity, b.world.eye_velocity, err_msg=f"iteration {k}")
+    _assert_same_trajectory(a.state_dict(), b.state_dict(), precision)
 
 
+@pytest.mark.rounding
 @pytest.mark.parametrize("threads", [1, 2])
 def test_rendering_ahead_is_the_plain_loop(small_cfg, texture, threads):
     """The trainer renders frame k+1 during step k (beside the coding in two threads): the
-    same run as the loop written plainly, each frame rendered when it is due."""
+    same run as the loop written plainly, each frame rendered when it is due.
+
+    One thread: the same kernels called in another order, so the same bits. Two: the
+    renderer is inlined in the parallel kernel (another compilation of fast-math code), so
+    each pixel to one float32 ulp and the run to :data:`agreement.TRAJECTORY`."""
     cfg = small_cfg.override([f"training.threads={threads}", "world.texture_interval=30"])
     a = Trainer(cfg, [texture, texture[::-1].copy()])
     b = Trainer(cfg, [texture, texture[::-1].copy()])
@@ -104,17 +129,66 @@ def test_rendering_ahead_is_the_plain_loop(small_cfg, texture, threads):
         b.world.advance(command)
         np.testing.assert_array_equal(a.world.eye_velocity, b.world.eye_velocity)
     assert a._window is not None
-    np.testing.assert_array_equal(a._window, b.world.window(b.agent.window))
-    for (k, x), (_, y) in zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()):
-        np.testing.assert_array_equal(x, y, err_msg=k)
+    window = b.world.window(b.agent.window)
+    if threads == 1:
+        np.testing.assert_array_equal(a._window, window)
+        for (k, x), (_, y) in zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()):
+            np.testing.assert_array_equal(x, y, err_msg=k)
+    else:
+        np.testing.assert_allclose(a._window, window, rtol=0, atol=np.finfo(np.float32).eps)
+        _assert_same_trajectory(a.state_dict(), b.state_dict(), cfg.coding.precision)
 
 
+@pytest.mark.rounding
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_the_trajectory_tolerance_covers_rounding_and_catches_more(small_cfg, texture, precision):
+    """What :data:`agreement.TRAJECTORY` rests on: one ulp (of the coders' precision) added to
+    every feature, error and basis at every step, more than two rounding orders differ by,
+    stays inside it after 80 steps; a critic's learning rate larger by 10 times the
+    tolerance does not (80 steps move the arrays by ~0.7 of a relative change in it)."""
+    from pursuit import sparse
+
+    cfg = small_cfg.override([f"coding.precision={precision}", "training.threads=1"])
+    a, b = Trainer(cfg, [texture]), Trainer(cfg, [texture])
+    finish = sparse.SparseCoder._finish
+
+    def nudged(self, energy, err, learned):                  # one ulp of the coder's precision
+        f, e = finish(self, energy, err, learned)
+        eps = np.finfo(self.dtype).eps
+        return f * (1 + eps), e * (1 + eps)
+
+    for k in range(80):
+        a.step()
+        sparse.SparseCoder._finish = nudged      # this run's coders only: a steps first
+        try:
+            b.step()
+        finally:
+            sparse.SparseCoder._finish = finish
+        for c in b.agent.coders.values():
+            c.D[...] = np.nextafter(c.D, np.inf if k % 2 else -np.inf)
+        np.testing.assert_array_equal(a.world.eye_velocity, b.world.eye_velocity)
+    _assert_same_trajectory(a.state_dict(), b.state_dict(), precision)
+    worst = max(np.abs(x - y).max() / np.abs(y).max() for (_, x), (_, y) in
+                zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()))
+    assert 0 < worst < TRAJECTORY[precision]
+    alpha = cfg.actor_critic.alpha_v * (1 + 10 * TRAJECTORY[precision])
+    c = Trainer(cfg.override([f"actor_critic.alpha_v={alpha!r}"]), [texture])
+    for _ in range(80):
+        c.step()
+    with pytest.raises(AssertionError):
+        _assert_same_trajectory(a.state_dict(), c.state_dict(), precision)
+
+
+@pytest.mark.rounding
 @pytest.mark.parametrize("precision, tol", [("float64", 1e-8), ("float32", 1e-2)])
 def test_fast_path_matches_the_plain_numpy_reference(small_cfg, texture, precision, tol):
     """A short training with the compiled kernels takes the same actions and learns the same
     weights as the plain (float64) reference: to rounding in float64; in float32 to a
     fraction ``tol`` of each array's scale (the running z-score of the features amplifies
-    float32's rounding early on, when the feature variances are small)."""
+    float32's rounding early on, when the feature variances are small, and an atom that
+    matching pursuit picks in one precision but not in the other moves another basis:
+    see agreement.TRAJECTORY). The actions are discrete and equal: a sample flips only if
+    its uniform draw falls within rounding of a boundary of the cumulative probabilities."""
     a = Trainer(small_cfg.override([f"coding.precision={precision}"]), [texture])
     b = Trainer(small_cfg, [texture], reference=True)
     for _ in range(60):
@@ -124,6 +198,7 @@ def test_fast_path_matches_the_plain_numpy_reference(small_cfg, texture, precisi
         assert np.abs(x - y).max() <= tol * max(np.abs(y).max(), 1e-12), k
 
 
+@pytest.mark.rounding
 def test_branch_continues_another_run_under_a_perturbation(small_cfg, texture, tmp_path):
     base = small_cfg.override(["training.iterations=200"])
     train(base, tmp_path / "base", progress=False, textures=[texture])
@@ -166,14 +241,16 @@ def _metrics_without_rate(path):
         return [{k: v for k, v in r.items() if k != "it_per_s"} for r in csv.DictReader(f)]
 
 
+@pytest.mark.rounding
 def test_seeds_in_one_process_equal_each_run_alone(small_cfg, texture, tmp_path):
-    """train_seeds: every seed's run directory holds the run that train gives it alone
-    (two threads per run there, one here), bit for bit, metrics included."""
+    """train_seeds: every seed's run directory holds the run that train gives it alone with
+    one thread (the same kernels; ``train_seeds`` runs each seed in one thread), bit for bit,
+    metrics included. (Against two threads: to rounding, test_two_threads_give_the_same_run.)"""
     cfg = small_cfg.override(["training.iterations=150"])
     results = train_seeds(cfg, [0, 3], tmp_path / "multi", workers=2, progress=False, textures=[texture])
     assert [r.out for r in results] == [tmp_path / "multi" / "seed0", tmp_path / "multi" / "seed3"]
     for seed in (0, 3):
-        alone = train(cfg.override([f"training.seed={seed}", "training.threads=2"]), tmp_path / f"alone{seed}",
+        alone = train(cfg.override([f"training.seed={seed}", "training.threads=1"]), tmp_path / f"alone{seed}",
                       progress=False, textures=[texture])
         a = checkpoint.load(alone.out / "model.npz")
         b = checkpoint.load(tmp_path / "multi" / f"seed{seed}" / "model.npz")

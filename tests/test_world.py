@@ -58,6 +58,7 @@ def test_object_motion_moves_the_image_with_it():
     assert y1 - y0 == pytest.approx(-4.486, abs=0.05)
 
 
+@pytest.mark.rounding
 def test_fast_renderer_equals_reference(texture):
     world = _world(Config().override(["world.rotation=30.0"]), texture)
     world.eye[:] = [10.0, -5.0]
@@ -66,9 +67,13 @@ def test_fast_renderer_equals_reference(texture):
     fast = render(texture, view, 0, 0, 240, 320)
     ref = render_reference(texture, view, 0, 0, 240, 320)
     np.testing.assert_allclose(fast, ref, atol=1e-5)
-    np.testing.assert_allclose(world.window(96), fast[72:168, 112:208], atol=0)
+    # the window starts its rows' rays at its own first column (d0 + j dd from there), the
+    # frame at column 0: the same pixel by another sum, equal to ~1e-13 in float64, so to
+    # one float32 ulp of 1.0 once rounded
+    np.testing.assert_allclose(world.window(96), fast[72:168, 112:208], rtol=0, atol=np.finfo(np.float32).eps)
 
 
+@pytest.mark.rounding
 def test_move_then_steer_is_advance_and_the_window_job_renders_the_window(texture):
     from pursuit.world import _render_kernel
 

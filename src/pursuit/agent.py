@@ -86,7 +86,8 @@ def _code_pair_kernel(args0, args1, out, render, tex, p, row0, col0, img):
 
 def _step_pair(coders: list[SparseCoder], Xs: list[np.ndarray], learn: bool,
                render: tuple | None) -> list[tuple[np.ndarray, float]]:
-    """:meth:`SparseCoder.step` of two compiled coders in parallel threads (the same results),
+    """:meth:`SparseCoder.step` of two compiled coders in parallel threads (the same results to
+    rounding: the kernels inlined in a parallel region are another compilation of them),
     and the ``render`` job (:meth:`World.window_job`) if given."""
     a, b = coders
     out = np.empty((2, 3))
@@ -182,7 +183,7 @@ class Agent:
         Plain NumPy sparse coding instead of the compiled kernels (tests, benchmarks).
     threads : int
         2 codes the two scales in parallel threads (:func:`_step_pair`; the
-        same results as 1).
+        same results as 1, to rounding).
     """
 
     def __init__(self, cfg: Config, seed: np.random.SeedSequence | int, reference: bool = False,

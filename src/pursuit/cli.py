@@ -17,14 +17,16 @@ Train the model online on the bundled training textures (or your own folder).
 
 The defaults are the paper's setup: 1,000,000 iterations of 100 ms, the object
 velocity redrawn every 20 iterations and reversed every 10, a new texture every
-200. The run directory receives config.toml, metrics.csv (MAE over the last
-1000 measurements, reward, reconstruction errors), initial.npz, checkpoint.npz
-(every training.checkpoint_every iterations) and model.npz at the end.
+200. The run directory receives config.toml, environment.json (the CPU, BLAS and
+package versions), metrics.csv (MAE over the last 1000 measurements, reward,
+reconstruction errors), initial.npz, checkpoint.npz (every
+training.checkpoint_every iterations) and model.npz at the end.
 Running the same command on a directory that holds a checkpoint resumes it;
 Ctrl-C or SIGTERM saves a checkpoint and exits with status 130. With --seeds,
 one run per seed trains in this one process, in OUT/seed<S>: the same runs, bit
-for bit, as --seed S would give, stepped by one thread per core (the progress
-line counts agent-iterations per second over all of them).
+for bit, as --seed S --set training.threads=1 would give (to rounding as the
+default two threads), stepped by one thread per core (the progress line counts
+agent-iterations per second over all of them).
 
 examples:
   pursuit train --out runs/paper                       # the paper's 1M iterations

@@ -740,7 +740,7 @@ def _f2(x: float) -> str:
 
 
 def write_report(out: Path, preset: Preset, r: dict, figs: dict, state: dict) -> Path:
-    from . import __version__
+    from . import __version__, provenance
 
     rep = Report()
     rep.h(1, f"Teulière et al. 2015, reproduced: preset '{preset.name}'")
@@ -748,7 +748,9 @@ def write_report(out: Path, preset: Preset, r: dict, figs: dict, state: dict) ->
           f"perturbed runs to {preset.perturbed_iterations:,}, {preset.trials} trials (seeds "
           f"{', '.join(str(s) for s in range(preset.trials))}), {preset.sequences} test sequences. "
           f"Wall time {state['wall_s'] / 60:.1f} min in all ({state['invocations']} invocation(s)) on "
-          f"{os.cpu_count()} CPU(s); pursuit {__version__}, written {time.strftime('%Y-%m-%d %H:%M')}.")
+          f"{os.cpu_count()} CPU(s) ({provenance.environment()['cpu']['model']}); pursuit {__version__}, "
+          f"written {time.strftime('%Y-%m-%d %H:%M')}. Each run's environment.json names the machine and "
+          f"package versions it was trained with.")
     cl = claims(r, preset)
     rep.h(2, f"Claims: {sum(c.reproduced for c in cl)} of {len(cl)} reproduced")
     rep.table(["claim", "rule", "found", "reproduced"],

@@ -3,6 +3,7 @@
 Everything is updated at every iteration. A run directory holds::
 
     config.toml      the resolved configuration
+    environment.json the CPU, BLAS and package versions that trained it (provenance)
     metrics.csv      one row every ``training.metrics_every`` iterations
     initial.npz      the model before training (for the "initial model" test)
     checkpoint.npz   the latest full training state (resume point)
@@ -11,7 +12,8 @@ Everything is updated at every iteration. A run directory holds::
 
 ``train(cfg, out)`` on a directory that already holds ``checkpoint.npz`` resumes
 it; the resumed run equals the uninterrupted one, bit for bit, for the same
-configuration and seed (every generator state is in the checkpoint).
+configuration and seed on the same machine and package versions (every generator
+state is in the checkpoint; :mod:`provenance` says what is bit for bit where).
 
 Metrics (paper §3.2): the absolute velocity error ``|v_eye - v_obj|`` per axis is
 measured at the last iteration before each object velocity change; ``mae_pan``
@@ -31,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from . import checkpoint
+from . import checkpoint, provenance
 from .agent import Agent, NumericalError
 from .config import Config, ConfigError
 from .textures import load_set
@@ -125,7 +127,9 @@ class Trainer:
         The world moves to frame ``k+1`` before the agent has chosen its command (the
         command sets ``v(k+1)``, which frame ``k+1`` does not depend on: :meth:`World.move`),
         so that the agent renders frame ``k+1`` during its step; the command then steers
-        the eye. The same run as rendering each frame when it is due, bit for bit.
+        the eye. The same run as rendering each frame when it is due: bit for bit in one
+        thread; in two the renderer runs inlined in the parallel kernel, another compilation,
+        so to rounding.
         """
         world, timer = self.world, self.agent.timer
         if timer:
@@ -323,6 +327,7 @@ class Run:
             checkpoint.save(out / "initial.npz", trainer.state_dict())
             self.rows = []
         (out / "config.toml").write_text(cfg.to_toml())
+        provenance.warn_if_changed(out, provenance.record(out, trainer.iteration, resumed=state is not None))
         self.total = cfg.training.iterations
         self.saved_at = trainer.iteration if state is not None else -1   # iteration of checkpoint.npz
         self.t0 = self.t_row = time.perf_counter()
@@ -433,7 +438,8 @@ def parse_seeds(text: str) -> list[int]:
 def train_seeds(cfg: Config, seeds: list[int], out: str | Path, workers: int | None = None,
                 progress: bool = True, textures: list[np.ndarray] | None = None) -> list[TrainResult]:
     """Train (or resume) one run per seed in one process: ``out/seed<S>``, each the same run,
-    bit for bit, as ``train`` with that seed would give.
+    bit for bit, as ``train`` with that seed and ``training.threads = 1`` would give (the same
+    kernels; against two threads, to rounding: :mod:`provenance`).
 
     ``workers`` threads (default: one per core, at most one per seed) each step their share
     of the runs in turn, one iteration at a time, with one thread per run inside
