@@ -6,9 +6,9 @@ Prints it/s of the full training iteration (default configuration, bundled
 training textures; with the two scales in two threads, the default, and in
 one), agent-iterations/s of several seeds trained at once in one process as
 ``pursuit train --seeds`` does (one thread per core, each stepping its runs,
-one thread inside each), the time per stage (one thread), the same for the
-plain reference implementation (NumPy renderer, textbook matching pursuit,
-dense basis step with a recomputed Gram matrix), their ratio, the flops of one
+one thread inside each), the time per stage (one thread), the rate of the plain
+model (``training.engine = "plain"``: pursuit.model as written, NumPy renderer,
+textbook matching pursuit, dense basis step), their ratio, the flops of one
 iteration against the GEMM rate measured in the same run, and the peak memory.
 """
 
@@ -24,7 +24,7 @@ import numpy as np
 
 from pursuit.config import Config
 from pursuit.textures import load_set
-from pursuit.timing import StageTimer, single_threaded_libraries
+from pursuit.engine.timing import StageTimer, single_threaded_libraries
 from pursuit.training import Trainer
 
 
@@ -128,19 +128,18 @@ def main() -> None:
         fast1, *fast1_spread = rate(fast1_trainer, args.iterations, args.warmup, parts=5)
         many = seeds_rate(cfg1, textures, args.seeds, args.iterations // args.seeds, args.warmup // args.seeds)
         fast_stages = stages(fast1_trainer, max(args.iterations // 3, 1))
-        ref_trainer = Trainer(cfg1, textures, reference=True)
+        ref_trainer = Trainer(cfg1.override(["training.engine=plain"]), textures)
         ref, *_ = rate(ref_trainer, args.reference_iterations, 5)
-        ref_stages = stages(ref_trainer, args.reference_iterations)
         gemm = gemm_rate(np.dtype(cfg1.coding.precision))
     flops = flops_per_iteration(cfg1)
 
     print(f"training iteration, default configuration ({args.iterations} iterations fast, "
           f"{args.reference_iterations} reference); sparse coders in {cfg1.coding.precision}, "
           f"reference in float64; BLAS single-threaded")
-    print(f"{'stage':<16}{'fast us':>10}{'reference us':>14}")
-    for stage in ref_stages:
-        print(f"{stage:<16}{fast_stages.get(stage, 0) * 1e6:>10.1f}{ref_stages[stage] * 1e6:>14.1f}")
-    print(f"{'total':<16}{sum(fast_stages.values()) * 1e6:>10.1f}{sum(ref_stages.values()) * 1e6:>14.1f}")
+    print(f"{'stage (1 thread)':<20}{'compiled us':>12}")
+    for stage, t in fast_stages.items():
+        print(f"{stage:<20}{t * 1e6:>12.1f}")
+    print(f"{'total':<20}{sum(fast_stages.values()) * 1e6:>12.1f}   (the plain model: {1e6 / ref:.0f} us)")
     print("the default, two threads (the scales' whole steps at once, the next frame rendered beside the "
           "coarse one; the rest on one core):")
     for stage, t in fast2_stages.items():
@@ -152,7 +151,7 @@ def main() -> None:
           f"{fast1_spread[0]:.0f}-{fast1_spread[1]:.0f})")
     print(f"{args.seeds} seeds in one process:    {many:8.0f} agent-it/s   (pursuit train --seeds, "
           f"{min(args.seeds, os.cpu_count() or 1)} threads)")
-    print(f"plain NumPy reference:     {ref:8.0f} it/s")
+    print(f"plain model (engine=plain): {ref:7.0f} it/s")
     print(f"speed-up over reference:   {fast1 / ref:8.1f} x (1 thread), {fast2 / ref:.1f} x (2 threads)")
     print(f"floor: {flops / 1e6:.1f} Mflop per iteration ({flops_per_iteration(cfg1, True) / 1e6:.1f} with the "
           f"Gram matrix recomputed) at the measured {cfg1.coding.precision} GEMM rate of {gemm / 1e9:.1f} Gflop/s "

@@ -67,7 +67,7 @@ def main() -> None:
     p.add_argument("--chunk", type=int, default=200)
     args = p.parse_args()
 
-    from pursuit.timing import single_threaded_libraries
+    from pursuit.engine.timing import single_threaded_libraries
 
     with tempfile.TemporaryDirectory() as tmp:
         export(args.rev, Path(tmp), "pursuit_at_rev")

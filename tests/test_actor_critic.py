@@ -1,8 +1,11 @@
 import numpy as np
 import pytest
 
-from pursuit.actor_critic import (NaturalActorCritic, SoftmaxPolicy, average_rate, policy_update_reference, sample,
-                                  softmax)
+from pursuit.engine.actor_critic import CompiledActorCritic as NaturalActorCritic
+from pursuit.engine.actor_critic import CompiledPolicy as SoftmaxPolicy
+from pursuit.model.actor_critic import SoftmaxPolicy as PlainPolicy
+from pursuit.model.actor_critic import average_rate, softmax
+from pursuit.model.actor_critic import policy_update as policy_update_reference
 from pursuit.config import ActorCriticConfig
 
 
@@ -137,17 +140,20 @@ def test_state_without_averaged_weights_loads():
     assert other.updates == 0
 
 
-def test_sample_follows_the_probabilities():
+@pytest.mark.parametrize("Policy", [SoftmaxPolicy, PlainPolicy])
+def test_sample_follows_the_probabilities(Policy):
     rng = np.random.default_rng(5)
     pi = np.array([0.1, 0.0, 0.6, 0.3])
-    counts = np.bincount([sample(pi, rng) for _ in range(20000)], minlength=4) / 20000
+    policy = Policy([0.0, 1.0, 2.0, 3.0], 2, ActorCriticConfig(), np.random.default_rng(0))
+    counts = np.bincount([policy.sample(pi, rng) for _ in range(20000)], minlength=4) / 20000
     np.testing.assert_allclose(counts, pi, atol=0.015)
     assert counts[1] == 0
 
 
 @pytest.mark.rounding
 def test_compiled_softmax_and_sampling_equal_the_numpy_versions():
-    from pursuit.actor_critic import _inverse_cdf, _softmax_kernel, sample_reference
+    from pursuit.engine.actor_critic import _inverse_cdf, _softmax_kernel
+    from pursuit.model.actor_critic import inverse_cdf as sample_reference
 
     rng = np.random.default_rng(6)
     for _ in range(50):

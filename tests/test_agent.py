@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from pursuit.agent import FeatureNormaliser
+from pursuit.engine.features import CompiledNormaliser as FeatureNormaliser
+from pursuit.model.features import FeatureNormaliser as PlainNormaliser
 
 
 def _numpy_zscore(f_stream, rate, scale):
@@ -70,3 +71,59 @@ def test_old_checkpoints_without_prior_load():
     norm.restore_prior()                        # nothing tracked: keeps the trained moments
     np.testing.assert_array_equal(norm.m1, m1)
     assert norm.t == 5
+
+
+def _assert_two_step_credit(agent_cls, texture, steps=9):
+    """Each actor-critic update pairs the action of step k-2 (its features, action, probabilities)
+    with the reward and features of step k (Fig. 4, eq. 9): the eye moved by a(k-2) between
+    frames k-1 and k, the pair r(k) scores."""
+    from pursuit.config import Config
+
+    cfg = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16"])
+    agent = agent_cls(cfg, 0)
+    seen, updates = [], []
+    act = agent.act
+
+    def recording_act(x, learn, hold):
+        actions = act(x, learn, hold)
+        seen.append((x.copy(), actions))
+        return actions
+
+    agent.act = recording_act
+    agent.ac.update = lambda x, a, pi, r, x_next: updates.append((x.copy(), tuple(a), r, x_next.copy()))
+    rng = np.random.default_rng(2)
+    rewards = []
+    for _ in range(steps):
+        r0, c0 = rng.integers(0, 300, 2)
+        _, info = agent.step(texture[r0:r0 + 96, c0:c0 + 96].copy(), learn=True)
+        rewards.append(info.reward)
+    assert rewards[0] is None and len(seen) == steps - 1        # step 0 only primes the patches
+    assert len(updates) == steps - 3                           # the first update comes at step 3
+    for i, (x_old, a_old, r, x_next) in enumerate(updates):    # update i is made at step i + 3
+        np.testing.assert_array_equal(x_old, seen[i][0])       # x(k-2): the features step i + 1 acted on
+        assert a_old == seen[i][1]
+        assert r == rewards[i + 3]                             # r(k)
+        np.testing.assert_array_equal(x_next, seen[i + 2][0])  # x(k)
+
+
+@pytest.mark.parametrize("engine", ["plain", "compiled"])
+def test_each_reward_is_credited_to_the_action_two_steps_back(texture, engine):
+    from pursuit.engine.agent import CompiledAgent
+    from pursuit.model.agent import Agent
+
+    _assert_two_step_credit(Agent if engine == "plain" else CompiledAgent, texture)
+
+
+def test_a_one_step_delay_fails_the_credit_check(texture):
+    """The check above can fail: an agent that credits the action of step k-1 instead (as
+    often, so only the pairing is wrong)."""
+    from pursuit.model.agent import Agent
+
+    class OneStepLate(Agent):
+        def credit(self, reward, x):
+            if len(self.pending) == 2:
+                x_old, a_old, pi_old = self.pending[-1]
+                self.ac.update(x_old, a_old, pi_old, reward, x)
+
+    with pytest.raises(AssertionError):
+        _assert_two_step_credit(OneStepLate, texture)

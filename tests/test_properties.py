@@ -5,10 +5,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from pursuit import retina, sparse
+from pursuit.engine import retina, sparse
+from pursuit.model import retina as model_retina
+from pursuit.model import sparse as model_sparse
 from pursuit.config import Config
 
-D = sparse.random_dictionary(48, 16, np.random.default_rng(0))
+D = model_sparse.random_dictionary(48, 16, np.random.default_rng(0))
 G = D @ D.T
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False, width=64)
 
@@ -23,7 +25,7 @@ def test_matching_pursuit_on_any_finite_input(X, n_coef):
     scale = max(1.0, float(np.abs(X).max()))
     assert np.all(np.linalg.norm(code.residual, axis=1) <= np.linalg.norm(X, axis=1) * (1 + 1e-9) + 1e-9 * scale)
     np.testing.assert_allclose(code.coef @ D + code.residual, X, atol=1e-8 * scale)
-    e = sparse.reconstruction_error(X, code)
+    e = model_sparse.reconstruction_error(X, code)
     assert 0.0 <= e <= 1.0 + 1e-9
 
 
@@ -43,7 +45,7 @@ def test_patches_of_any_window(img, scale):
     assert p.shape == (81, 64) and np.all(np.isfinite(p))
     norms = np.linalg.norm(p, axis=1)
     assert np.all((np.abs(norms - 1) < 1e-9) | (norms == 0))   # unit norm, or zero if flat
-    np.testing.assert_allclose(p, retina.scale_patches_reference(img, sc), atol=1e-9)
+    np.testing.assert_allclose(p, model_retina.scale_patches(img, sc), atol=1e-9)
 
 
 @settings(max_examples=20, deadline=None)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pursuit import checkpoint
-from pursuit.agent import NumericalError
+from pursuit.model.agent import NumericalError
 from pursuit.checkpoint import CheckpointError
 from pursuit.textures import TextureError, load_set, read_image
 from pursuit.training import train
@@ -89,16 +89,16 @@ def test_non_finite_values_stop_training_and_keep_the_last_checkpoint(small_cfg,
     cfg = small_cfg.override(["training.iterations=100"])
     train(cfg, tmp_path, progress=False, textures=[texture])
     good = checkpoint.load(tmp_path / "checkpoint.npz")
-    from pursuit import sparse
+    from pursuit.engine import sparse
 
-    real = sparse.SparseCoder._stepped   # runs after every learning step
+    real = sparse.CompiledSparseCoder._stepped   # runs after every learning step
 
     def poisoned(self):
         real(self)
         if self.cfg.window == 72:
             self.D[0, 0] = np.nan
 
-    monkeypatch.setattr(sparse.SparseCoder, "_stepped", poisoned)
+    monkeypatch.setattr(sparse.CompiledSparseCoder, "_stepped", poisoned)
     with pytest.raises(NumericalError, match=r"fine scale at iteration 10\d"):
         train(cfg.override(["training.iterations=200"]), tmp_path, progress=False, textures=[texture])
     assert checkpoint.load(tmp_path / "checkpoint.npz")["iteration"] == good["iteration"] == 100

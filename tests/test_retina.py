@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from pursuit import retina
+from pursuit.engine import retina as compiled
+from pursuit.model import retina
 from pursuit.config import Config
 
 
@@ -63,21 +64,21 @@ def test_fused_patch_kernel_equals_reference(texture, scale, sigma):
     sc = getattr(Config().override([f"coding.{scale}.contrast_floor={sigma}"]).coding, scale)
     window = texture[50:146, 20:116].copy()
     window[:20, :40] = 0.3   # some flat patches too
-    np.testing.assert_allclose(retina.scale_patches(window, sc), retina.scale_patches_reference(window, sc),
+    np.testing.assert_allclose(compiled.scale_patches(window, sc), retina.scale_patches(window, sc),
                                atol=1e-12)
 
 
 @pytest.mark.rounding
 def test_agent_builds_eq1_patches_from_successive_frames(texture):
     """The agent's spatio-temporal patches are [p(k-1) | p(k)] (eq. 1)."""
-    from pursuit.agent import Agent
+    from pursuit.engine.agent import CompiledAgent
 
     cfg = Config()
-    agent = Agent(cfg, 0)
+    agent = CompiledAgent(cfg, 0)
     w0, w1 = texture[:96, :96].copy(), texture[3:99, 2:98].copy()
     agent.step(w0, learn=False)
     agent.step(w1, learn=False)
     for name, sc in agent.scales.items():
-        expected = retina.spatiotemporal(retina.scale_patches_reference(w0, sc),
-                                         retina.scale_patches_reference(w1, sc))
+        expected = retina.spatiotemporal(retina.scale_patches(w0, sc),
+                                         retina.scale_patches(w1, sc))
         np.testing.assert_allclose(agent.X[name], expected, atol=1e-6)   # float32 coders

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from pursuit import sparse as sp
+from pursuit.engine import sparse as sp
+from pursuit.model import sparse as model
 
 from agreement import assert_agree, ulps
 
@@ -14,12 +15,12 @@ def _batch(rng, n=81, dim=128):
 @pytest.fixture
 def dictionary():
     rng = np.random.default_rng(1)
-    D = sp.random_dictionary(288, 128, rng)
+    D = model.random_dictionary(288, 128, rng)
     return D, D @ D.T
 
 
 def test_random_dictionary_unit_norm():
-    D = sp.random_dictionary(50, 16, np.random.default_rng(0))
+    D = model.random_dictionary(50, 16, np.random.default_rng(0))
     assert D.shape == (50, 16)
     np.testing.assert_allclose(np.linalg.norm(D, axis=1), 1.0, atol=1e-12)
 
@@ -32,7 +33,7 @@ def test_fast_matching_pursuit_equals_reference(dictionary, n):
     D, G = dictionary
     X = _batch(np.random.default_rng(2), n)
     fast = sp.matching_pursuit(X, D, G, 10)
-    ref = sp.matching_pursuit_reference(X, D, 10)
+    ref = model.matching_pursuit(X, D, 10)
     np.testing.assert_array_equal(fast.index, ref.index)
     np.testing.assert_allclose(fast.value, ref.value, atol=1e-12)
     np.testing.assert_allclose(fast.coef, ref.coef, atol=1e-12)
@@ -48,14 +49,15 @@ def test_float32_kernels_agree_with_the_float64_reference(dictionary):
     X = _batch(np.random.default_rng(12))
     D32, G32, X32 = D.astype(np.float32), G.astype(np.float32), X.astype(np.float32)
     fast = sp.matching_pursuit(X32, D32, G32, 10)
-    ref = sp.matching_pursuit_reference(X, D, 10)
+    ref = model.matching_pursuit(X, D, 10)
     np.testing.assert_array_equal(fast.index, ref.index)
     np.testing.assert_allclose(fast.value, ref.value, atol=2e-6)
     np.testing.assert_allclose(fast.residual, ref.residual, atol=2e-6)
     f, e = sp.summarise(X32, fast, sp.Workspace(81, 288, 128, 10, np.float32))
-    np.testing.assert_allclose(f, sp.pooled_features(ref), rtol=1e-5, atol=1e-9)
-    assert e == pytest.approx(sp.reconstruction_error(X, ref), rel=1e-5)
-    D_ref, G_ref = sp.learn_reference(D, ref, eta=0.5)
+    np.testing.assert_allclose(f, model.pooled_features(ref), rtol=1e-5, atol=1e-9)
+    assert e == pytest.approx(model.reconstruction_error(X, ref), rel=1e-5)
+    D_ref = model.gradient_step(D, ref, eta=0.5)
+    G_ref = D_ref @ D_ref.T
     sp.learn_step(D32, G32, fast, 0.5 / X.shape[0], sp.Workspace(81, 288, 128, 10, np.float32))
     np.testing.assert_allclose(D32, D_ref, atol=1e-6)
     np.testing.assert_allclose(G32, G_ref, atol=1e-6)
@@ -78,8 +80,8 @@ def test_one_call_step_equals_the_separate_calls(dtype):
 
     tol = ulps(64, dtype)
     cfg = ScaleConfig()
-    a = sp.SparseCoder(cfg, np.random.default_rng(13), gram_refresh=7, dtype=dtype)
-    b = sp.SparseCoder(cfg, np.random.default_rng(13), gram_refresh=7, dtype=dtype)
+    a = sp.CompiledSparseCoder(cfg, np.random.default_rng(13), gram_refresh=7, dtype=dtype)
+    b = sp.CompiledSparseCoder(cfg, np.random.default_rng(13), gram_refresh=7, dtype=dtype)
     rng = np.random.default_rng(14)
     for step in range(20):
         X = _batch(rng).astype(dtype)
@@ -120,8 +122,8 @@ def test_features_from_the_picked_atoms_equal_the_dense_ones(dtype, energy_pooli
     R = rng.standard_normal((n, dim)).astype(dtype)
     f, scratch = np.full(N, np.nan), np.zeros(N, dtype)
     energy, err = sp._summary_kernel(X, index, value, R, f, energy_pooling, scratch)
-    code = sp.Code(coef.astype(float), index, value, R)      # squares summed in float64, as the kernel
-    expected = sp.pooled_features(code, X.astype(float) if energy_pooling else None)
+    code = model.Code(coef.astype(float), index, value, R)      # squares summed in float64, as the kernel
+    expected = model.pooled_features(code, X.astype(float) if energy_pooling else None)
     np.testing.assert_allclose(f, expected, rtol=1e-12, atol=0)
     assert energy == pytest.approx(float(np.sum(X.astype(float) ** 2)), rel=1e-12)
     assert err == pytest.approx(float(np.sum(R.astype(float) ** 2)), rel=1e-12)
@@ -131,7 +133,7 @@ def test_features_from_the_picked_atoms_equal_the_dense_ones(dtype, energy_pooli
 def test_non_finite_input_is_not_learned():
     from pursuit.config import ScaleConfig
 
-    coder = sp.SparseCoder(ScaleConfig(), np.random.default_rng(15), dtype=np.float32)
+    coder = sp.CompiledSparseCoder(ScaleConfig(), np.random.default_rng(15), dtype=np.float32)
     coder.D[0, 0] = np.nan
     D = coder.D.copy()
     f, e = coder.step(_batch(np.random.default_rng(16)).astype(np.float32), learn=True)
@@ -180,8 +182,8 @@ def test_flat_patches_give_zero_code_and_no_nan(dictionary):
     X = np.zeros((4, 128))
     code = sp.matching_pursuit(X, D, G, 10)
     assert np.all(np.isfinite(code.coef)) and np.all(code.coef == 0)
-    assert sp.reconstruction_error(X, code) == 1.0  # nothing to encode counts as nothing encoded
-    assert np.all(sp.pooled_features(code) == 0)
+    assert model.reconstruction_error(X, code) == 1.0  # nothing to encode counts as nothing encoded
+    assert np.all(model.pooled_features(code) == 0)
 
 
 @pytest.mark.rounding
@@ -204,8 +206,8 @@ def test_pooled_features_and_error(dictionary):
     D, G = dictionary
     X = _batch(np.random.default_rng(6), n=9)
     code = sp.matching_pursuit(X, D, G, 10)
-    np.testing.assert_allclose(sp.pooled_features(code), (code.coef ** 2).mean(axis=0))
-    e = sp.reconstruction_error(X, code)
+    np.testing.assert_allclose(model.pooled_features(code), (code.coef ** 2).mean(axis=0))
+    e = model.reconstruction_error(X, code)
     assert e == pytest.approx(np.sum(code.residual ** 2) / np.sum(X ** 2))
     assert 0 < e < 1
 
@@ -216,13 +218,13 @@ def test_energy_pooling(dictionary):
     D, G = dictionary
     X = _batch(np.random.default_rng(17), n=9) * np.sqrt(2.0)          # unit-norm halves: |x|^2 = 2
     code = sp.matching_pursuit(X, D, G, 10)
-    np.testing.assert_allclose(sp.pooled_features(code, X), sp.pooled_features(code))
+    np.testing.assert_allclose(model.pooled_features(code, X), model.pooled_features(code))
     low = sp.matching_pursuit(0.1 * X, D, G, 10)
-    np.testing.assert_allclose(sp.pooled_features(low, 0.1 * X), sp.pooled_features(code, X), rtol=1e-9)
+    np.testing.assert_allclose(model.pooled_features(low, 0.1 * X), model.pooled_features(code, X), rtol=1e-9)
     f, e = sp.summarise(0.1 * X, low, sp.Workspace(9, 288, 128, 10), "energy")
-    np.testing.assert_allclose(f, sp.pooled_features(low, 0.1 * X), rtol=1e-12)
+    np.testing.assert_allclose(f, model.pooled_features(low, 0.1 * X), rtol=1e-12)
     zero = sp.matching_pursuit(np.zeros((3, 128)), D, G, 10)
-    assert np.all(sp.pooled_features(zero, np.zeros((3, 128))) == 0)
+    assert np.all(model.pooled_features(zero, np.zeros((3, 128))) == 0)
 
 
 @pytest.mark.rounding
@@ -231,7 +233,8 @@ def test_learning_step_equals_reference(dictionary):
     D, G = dictionary
     X = _batch(np.random.default_rng(7))
     code = sp.matching_pursuit(X, D, G, 10)
-    D_ref, G_ref = sp.learn_reference(D, code, eta=0.5)
+    D_ref = model.gradient_step(D, code, eta=0.5)
+    G_ref = D_ref @ D_ref.T
     D2, G2 = D.copy(), G.copy()
     sp.learn_step(D2, G2, code, 0.5 / X.shape[0], sp.Workspace(81, 288, 128, 10))
     np.testing.assert_allclose(D2, D_ref, atol=1e-12)
@@ -244,7 +247,7 @@ def test_incremental_gram_stays_exact_over_many_steps():
 
     cfg = ScaleConfig(n_bases=64, eta=0.5)
     rng = np.random.default_rng(8)
-    coder = sp.SparseCoder(cfg, np.random.default_rng(9), gram_refresh=10**9)
+    coder = sp.CompiledSparseCoder(cfg, np.random.default_rng(9), gram_refresh=10**9)
     for _ in range(300):
         X = _batch(rng, n=cfg.n_patches, dim=cfg.dim)
         coder.learn(coder.encode(X))
@@ -258,8 +261,8 @@ def test_coder_learns_structure():
 
     cfg = ScaleConfig(n_bases=32, eta=0.5)
     rng = np.random.default_rng(10)
-    source = sp.random_dictionary(8, cfg.dim, rng)
-    coder = sp.SparseCoder(cfg, np.random.default_rng(11))
+    source = model.random_dictionary(8, cfg.dim, rng)
+    coder = sp.CompiledSparseCoder(cfg, np.random.default_rng(11))
 
     def batch():
         X = rng.standard_normal((cfg.n_patches, 8)) ** 3 @ source
@@ -267,7 +270,7 @@ def test_coder_learns_structure():
 
     def error():
         X = batch()
-        return sp.reconstruction_error(X, coder.encode(X))
+        return model.reconstruction_error(X, coder.encode(X))
 
     before = np.mean([error() for _ in range(5)])
     for _ in range(300):

@@ -146,24 +146,24 @@ def test_the_trajectory_tolerance_covers_rounding_and_catches_more(small_cfg, te
     every feature, error and basis at every step, more than two rounding orders differ by,
     stays inside it after 80 steps; a critic's learning rate larger by 10 times the
     tolerance does not (80 steps move the arrays by ~0.7 of a relative change in it)."""
-    from pursuit import sparse
+    from pursuit.engine import sparse
 
     cfg = small_cfg.override([f"coding.precision={precision}", "training.threads=1"])
     a, b = Trainer(cfg, [texture]), Trainer(cfg, [texture])
-    finish = sparse.SparseCoder._finish
+    finish = sparse.CompiledSparseCoder._finish
 
-    def nudged(self, energy, err, learned):                  # one ulp of the coder's precision
-        f, e = finish(self, energy, err, learned)
+    def nudged(self, energy, err, learned, learn):           # one ulp of the coder's precision
+        f, e = finish(self, energy, err, learned, learn)
         eps = np.finfo(self.dtype).eps
         return f * (1 + eps), e * (1 + eps)
 
     for k in range(80):
         a.step()
-        sparse.SparseCoder._finish = nudged      # this run's coders only: a steps first
+        sparse.CompiledSparseCoder._finish = nudged      # this run's coders only: a steps first
         try:
             b.step()
         finally:
-            sparse.SparseCoder._finish = finish
+            sparse.CompiledSparseCoder._finish = finish
         for c in b.agent.coders.values():
             c.D[...] = np.nextafter(c.D, np.inf if k % 2 else -np.inf)
         np.testing.assert_array_equal(a.world.eye_velocity, b.world.eye_velocity)
@@ -190,7 +190,7 @@ def test_fast_path_matches_the_plain_numpy_reference(small_cfg, texture, precisi
     see agreement.TRAJECTORY). The actions are discrete and equal: a sample flips only if
     its uniform draw falls within rounding of a boundary of the cumulative probabilities."""
     a = Trainer(small_cfg.override([f"coding.precision={precision}"]), [texture])
-    b = Trainer(small_cfg, [texture], reference=True)
+    b = Trainer(small_cfg.override(["training.engine=plain"]), [texture])
     for _ in range(60):
         a.step(), b.step()
         np.testing.assert_array_equal(a.world.eye_velocity, b.world.eye_velocity)
@@ -268,12 +268,12 @@ def test_seeds_in_one_process_equal_each_run_alone(small_cfg, texture, tmp_path)
 
 def test_seeds_failure_in_one_run_keeps_the_others(small_cfg, texture, tmp_path, monkeypatch):
     """A numerical error in one run stops all of them; the healthy ones are saved where they stopped."""
-    from pursuit import sparse
-    from pursuit.agent import NumericalError
+    from pursuit.engine import sparse
+    from pursuit.model.agent import NumericalError
 
     cfg = small_cfg.override(["training.iterations=100"])
     train_seeds(cfg, [0, 1], tmp_path, workers=2, progress=False, textures=[texture])
-    real = sparse.SparseCoder._stepped
+    real = sparse.CompiledSparseCoder._stepped
 
     def poisoned(self):
         real(self)
@@ -284,7 +284,7 @@ def test_seeds_failure_in_one_run_keeps_the_others(small_cfg, texture, tmp_path,
                 self.D[0, 0] = np.nan
 
     poisoned.victim = None
-    monkeypatch.setattr(sparse.SparseCoder, "_stepped", poisoned)
+    monkeypatch.setattr(sparse.CompiledSparseCoder, "_stepped", poisoned)
     with pytest.raises(NumericalError, match="last good checkpoint in .*seed"):
         train_seeds(cfg.override(["training.iterations=300"]), [0, 1], tmp_path, workers=2, progress=False,
                     textures=[texture])
@@ -304,3 +304,22 @@ def test_parse_seeds():
 def test_seeds_workers_must_be_positive(small_cfg, texture, tmp_path):
     with pytest.raises(ConfigError, match="workers = 0"):
         train_seeds(small_cfg, [0, 1], tmp_path, workers=0, progress=False, textures=[texture])
+
+
+def test_one_thread_per_library_covers_the_blas_the_kernels_load(tmp_path):
+    """Regression: train() limits the BLAS libraries before the first Trainer imports the
+    compiled engine, whose np.dot calls SciPy's OpenBLAS; a library loaded after the limit
+    ran with its own threads beside the model's (14x slower). A fresh interpreter, as
+    `pursuit train` starts."""
+    import subprocess
+    import sys
+
+    code = ("import json; from pursuit.engine.timing import single_threaded_libraries\n"
+            "from threadpoolctl import threadpool_info\n"
+            "with single_threaded_libraries():\n"
+            "    import pursuit.engine.agent\n"
+            "    print(json.dumps([i['num_threads'] for i in threadpool_info() if i['user_api'] == 'blas']))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={**__import__("os").environ, "OPENBLAS_NUM_THREADS": "", "OMP_NUM_THREADS": ""})
+    threads = __import__("json").loads(out.stdout)
+    assert len(threads) >= 2 and threads == [1] * len(threads), threads

@@ -4,7 +4,10 @@ import numpy as np
 import pytest
 
 from pursuit.config import Config
-from pursuit.world import World, gaze_angles, render, render_reference, rotation
+from pursuit.engine.world import CompiledWorld as World
+from pursuit.engine.world import render
+from pursuit.model.world import gaze_angles, rotation
+from pursuit.model.world import render as render_reference
 
 
 def _world(cfg, texture, seed=0):
@@ -75,7 +78,7 @@ def test_fast_renderer_equals_reference(texture):
 
 @pytest.mark.rounding
 def test_move_then_steer_is_advance_and_the_window_job_renders_the_window(texture):
-    from pursuit.world import _render_kernel
+    from pursuit.engine.world import _render_kernel
 
     a, b = _world(Config(), texture), _world(Config(), texture)
     for command in ([5.0, -3.0], [40.0, 0.0], [-12.0, 25.0]) * 20:

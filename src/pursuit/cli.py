@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from .agent import NumericalError
+from .model.agent import NumericalError
 from .checkpoint import CheckpointError
 from .config import Config, ConfigError
 from .textures import TextureError

@@ -122,8 +122,11 @@ class CodingConfig:
     fine: ScaleConfig = field(default_factory=_fine)
     scales: str = _f("coarse+fine", "scales used", choices=("coarse+fine", "coarse", "fine"))
     gram_refresh: int = _f(1000, "iterations between exact recomputations of the Gram matrix", 1, 10**9)
-    precision: str = _f("float32", "arithmetic of the sparse coders (float32: faster; "
-                        "float64: as the plain reference)", choices=("float32", "float64"))
+    precision: str = _f("float32", "arithmetic of the compiled sparse coders (float32: faster; "
+                        "float64: as the plain model)", choices=("float32", "float64"))
+    basis_rule: str = _f("gradient", "the basis step: 'gradient' (eq. 3, a compiled kernel) or "
+                         "'package.module:function', a rule of your own, rule(D, code, eta) -> D, run as "
+                         "plain NumPy (docs/extending.md)")
 
     @property
     def active(self) -> tuple[str, ...]:
@@ -150,6 +153,9 @@ class ActorCriticConfig:
     feature_prior_rate: float = _f(1e-4, "rate of the slow feature moments a controller restarts from "
                                    "at reset (never used in training)", 0.0, 1.0, True)
     adapt_at_test: bool = _f(True, "the feature normaliser keeps adapting in test mode (bases, weights frozen)")
+    reward: str = _f("coding", "the reward: 'coding', -(e_C + e_F) of eq. (5), or "
+                     "'package.module:function', reward(errors) -> float with errors {scale: e} "
+                     "(docs/extending.md)")
     policy_average_rate: float = _f(1e-5, "rate of the running average of the actor weights that the greedy "
                                     "(test-mode) policy uses: a memory of at most 1/rate iterations and at most "
                                     "a tenth of those so far; 0: the current weights, as in the paper", 0.0, 1.0)
@@ -168,6 +174,9 @@ class TrainingConfig:
     threads: int = _f(2, "threads of one training: 2 codes the two scales in parallel (the same run to "
                         "rounding, another compilation of the kernels; "
                         "use 1 when several trainings share the cores)", 1, 2)
+    engine: str = _f("compiled", "'compiled': the model on the compiled engine; 'plain': the model as "
+                     "written, plain NumPy in float64 (~30x slower; the same model to rounding)",
+                     choices=("compiled", "plain"))
 
 
 @dataclass
@@ -251,7 +260,15 @@ class Config:
             acts = getattr(ac, key)
             if len(acts) < 2 or not all(isinstance(a, (int, float)) and math.isfinite(a) for a in acts):
                 raise ConfigError(f"actor_critic.{key} must be a list of at least 2 finite numbers")
+        from .model.agent import REWARDS
+        from .model.sparse import BASIS_RULES
         from .textures import SETS
+
+        for key, value, table in (("coding.basis_rule", self.coding.basis_rule, BASIS_RULES),
+                                  ("actor_critic.reward", ac.reward, REWARDS)):
+            if value not in table and ":" not in value:
+                raise ConfigError(f"{key} = {value!r} is neither {', '.join(map(repr, table))} "
+                                  f"nor 'package.module:function'")
 
         if self.world.textures not in SETS and not Path(self.world.textures).is_dir():
             raise ConfigError(f"world.textures = {self.world.textures!r} is neither "

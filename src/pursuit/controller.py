@@ -26,9 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from . import checkpoint
-from .agent import Agent
+from . import engine
 from .config import Config
-from .retina import central
+from .model.agent import Agent
+from .model.retina import central
 
 MODEL_FILES = ("model.npz", "checkpoint.npz")
 
@@ -59,7 +60,7 @@ class Controller:
     def load(cls, path: str | Path) -> "Controller":
         state = checkpoint.load(resolve(path))
         cfg = Config.from_dict(state["config"])
-        agent = Agent(cfg, 0)
+        agent = engine.build_agent(cfg, 0)
         agent.load_state_dict(state["agent"])
         return cls(agent)
 

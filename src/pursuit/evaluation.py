@@ -32,7 +32,8 @@ import numpy as np
 from .config import Config
 from .controller import Controller
 from .textures import load_set
-from .world import World
+from . import engine
+from .model.world import World
 
 SEQUENCE = 20  # iterations per test sequence
 
@@ -79,7 +80,7 @@ def test_world(cfg: Config, textures: list[np.ndarray], seed: int, constant: boo
     half-way (or, if ``constant``, kept for the whole sequence)."""
     w = dataclasses.replace(cfg.world, texture_interval=SEQUENCE, velocity_interval=SEQUENCE,
                             reversal_interval=SEQUENCE if constant else SEQUENCE // 2)
-    return World(dataclasses.replace(cfg, world=w), textures, np.random.default_rng(seed))
+    return engine.build_world(dataclasses.replace(cfg, world=w), textures, np.random.default_rng(seed))
 
 
 def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,

@@ -117,7 +117,7 @@ def _finished(out: Path, spec: RunSpec) -> bool:
 # ------------------------------------------------------------------ training
 def _train_child(out: str, spec: RunSpec, preset: Preset, threads: int) -> None:
     """A worker process: train one run (resuming it if it was started); exit 4 if interrupted."""
-    from .agent import NumericalError
+    from .model.agent import NumericalError
     from .textures import TextureError
     from .training import train
 
@@ -364,7 +364,7 @@ def _test_job(path: str, kw: dict):
     """One test protocol on one model, on the held-out textures (``kw["set"]``, default 'test')."""
     from .controller import Controller
     from .evaluation import evaluate
-    from .timing import single_threaded_libraries
+    from .engine.timing import single_threaded_libraries
 
     kw = dict(kw)
     textures = _texture_set(kw.pop("set", "test"))
@@ -395,7 +395,7 @@ def fig6_examples(lab: Lab) -> dict:
     """Two constant-velocity test sequences (Fig. 6): anaglyphs at the start and the end, velocities."""
     from .evaluation import SEQUENCE, test_world
     from .textures import TEST
-    from .world import gaze_angles
+    from .model.world import gaze_angles
 
     path = lab.model("two_scale/seed0")
     # (test texture, object velocity deg/s, starting gaze deg): the gaze starts where the 20

@@ -34,11 +34,11 @@ from pathlib import Path
 
 import numpy as np
 from . import checkpoint, provenance
-from .agent import Agent, NumericalError
+from . import engine
 from .config import Config, ConfigError
+from .engine.timing import single_threaded_libraries
+from .model.agent import NumericalError
 from .textures import load_set
-from .timing import single_threaded_libraries
-from .world import World
 
 METRICS = ("iteration", "mae_pan", "mae_tilt", "reward", "error_coarse", "error_fine", "it_per_s")
 
@@ -96,19 +96,20 @@ class Progress:
 class Trainer:
     """The training state of one run: world, agent, metric windows."""
 
-    def __init__(self, cfg: Config, textures: list[np.ndarray] | None = None, reference: bool = False):
+    def __init__(self, cfg: Config, textures: list[np.ndarray] | None = None):
         self.cfg = cfg
         world_rng, agent_seed = seeds(cfg.training.seed)
         textures = textures if textures is not None else load_set(cfg.world.textures)
-        self.world = World(cfg, textures, world_rng, reference)
-        self.agent = Agent(cfg, agent_seed, reference, cfg.training.threads)
+        self.world = engine.build_world(cfg, textures, world_rng)
+        self.agent = engine.build_agent(cfg, agent_seed, cfg.training.threads)
         w = cfg.training.mae_window
         self.errors = (deque(maxlen=w), deque(maxlen=w))   # |v_eye - v_obj| per axis
         self._reset_interval()
-        # frame k+1 is rendered during step k (World.move); the compiled renderer only (the
-        # reference renders each frame when it is due)
+        # the compiled engine renders frame k+1 during step k (World.move); the plain model
+        # renders each frame when it is due (model.loop)
         side = self.agent.window
-        self._frames = None if reference else [np.empty((side, side), np.float32) for _ in range(2)]
+        self.ahead = hasattr(self.world, "window_job")
+        self._frames = [np.empty((side, side), np.float32) for _ in range(2)] if self.ahead else None
         self._window = None                                # frame k, when rendered ahead
 
     def _reset_interval(self) -> None:
@@ -122,41 +123,25 @@ class Trainer:
         return tuple(float(np.mean(e)) if e else math.nan for e in self.errors)
 
     def step(self) -> None:
-        """One training iteration.
-
-        The world moves to frame ``k+1`` before the agent has chosen its command (the
-        command sets ``v(k+1)``, which frame ``k+1`` does not depend on: :meth:`World.move`),
-        so that the agent renders frame ``k+1`` during its step; the command then steers
-        the eye. The same run as rendering each frame when it is due: bit for bit in one
-        thread; in two the renderer runs inlined in the parallel kernel, another compilation,
-        so to rounding.
-        """
-        world, timer = self.world, self.agent.timer
+        """One training iteration: the body of :func:`pursuit.model.loop` (the world's frame, the
+        agent's step, the world advanced by its command) with the metrics; on the compiled
+        engine with the next frame rendered during the agent's step (:meth:`_step_ahead`)."""
+        world, timer = self.world, getattr(self.agent, "timer", None)
         if timer:
             timer.start()
-        window = self._window
-        if window is None:
-            window = world.window(self.agent.window)
-            if timer:
-                timer.lap("render")
         k = world.k
-        if world.measuring:
+        if world.measuring:                            # |v_eye - v_obj| of frame k (paper §3.2)
             err = np.abs(world.error)
             self.errors[0].append(float(err[0]))
             self.errors[1].append(float(err[1]))
-        world.move()
-        job = None
-        if self._frames is not None:
-            self._frames.reverse()                     # never the buffer of the window in use
-            job = world.window_job(self.agent.window, self._frames[0])
-        if timer:
-            timer.lap("bookkeeping")
         try:
-            cmd, info = self.agent.step(window, learn=True, render=job)
+            if self.ahead:
+                info = self._step_ahead()
+            else:
+                cmd, info = self.agent.step(world.window(self.agent.window), learn=True)
+                world.advance(cmd)
         except NumericalError as exc:
             raise NumericalError(f"{exc} at iteration {k:,}") from None
-        world.steer(cmd)
-        self._window = None if job is None else job[-1]
         if info.reward is not None:
             a = self.acc
             a["reward"] += info.reward
@@ -165,6 +150,29 @@ class Trainer:
             a["n"] += 1
         if timer:
             timer.lap("bookkeeping")
+
+    def _step_ahead(self):
+        """The same iteration with frame ``k+1`` rendered during the agent's step: the world
+        moves to frame ``k+1`` before the agent has chosen its command (the command sets
+        ``v(k+1)``, which frame ``k+1`` does not depend on: :meth:`World.move`), the agent
+        renders it beside its coding, and the command then steers the eye. The same run as
+        rendering each frame when it is due: bit for bit in one thread; in two the renderer
+        runs inlined in the parallel kernel, another compilation, so to rounding."""
+        world, timer = self.world, self.agent.timer
+        window = self._window
+        if window is None:
+            window = world.window(self.agent.window)
+            if timer:
+                timer.lap("render")
+        world.move()
+        self._frames.reverse()                         # never the buffer of the window in use
+        job = world.window_job(self.agent.window, self._frames[0])
+        if timer:
+            timer.lap("bookkeeping")
+        cmd, info = self.agent.step(window, learn=True, render=job)
+        world.steer(cmd)
+        self._window = job[-1]
+        return info
 
     def metrics_row(self, rate: float) -> dict:
         a, n = self.acc, max(self.acc["n"], 1)
@@ -211,7 +219,7 @@ def _same_model(saved: dict, cfg: Config) -> bool:
     a, b = Config.from_dict(saved).to_dict(), cfg.to_dict()
     a_tr, b_tr = dict(a.pop("training")), dict(b.pop("training"))
     a_tr.pop("iterations"), b_tr.pop("iterations")
-    for key in ("checkpoint_every", "snapshot_every", "threads"):
+    for key in ("checkpoint_every", "snapshot_every", "threads", "engine"):
         a_tr.pop(key, None), b_tr.pop(key, None)
     return a == b and a_tr == b_tr
 

@@ -21,6 +21,11 @@ def single_threaded_libraries():
     calls of an iteration 55 us with its default pool, 12 us with one thread;
     a spinning BLAS thread halves the compiled kernels' speed).
     """
+    # every BLAS the kernels call must be loaded before it is limited: numba's np.dot calls
+    # SciPy's OpenBLAS, which threadpoolctl cannot see (nor limit) until it is loaded; left at
+    # two threads it halves the compiled kernels' speed and more (measured 104 against 1,431 it/s)
+    import scipy.linalg.cython_blas  # noqa: F401
+
     old = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:

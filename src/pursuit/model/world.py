@@ -1,4 +1,4 @@
-"""The simulated eye and the moving textured plane (paper §3.1, design.md §1-2).
+"""The simulated eye and the moving textured plane (paper §3.1, docs/docs/design.md §1-2), plain NumPy.
 
 Geometry
 --------
@@ -24,14 +24,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
-from .config import Config
+from ..config import Config
 
 
 def rotation(pan_deg: float, tilt_deg: float) -> np.ndarray:
-    """Camera-to-world rotation ``R_tilt(phi) @ R_pan(psi)`` (design.md §1)."""
+    """Camera-to-world rotation ``R_tilt(phi) @ R_pan(psi)`` (docs/design.md §1)."""
     p, t = math.radians(pan_deg), math.radians(tilt_deg)
     r_pan = np.array([[math.cos(p), 0.0, math.sin(p)], [0.0, 1.0, 0.0], [-math.sin(p), 0.0, math.cos(p)]])
     r_tilt = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(t), math.sin(t)], [0.0, -math.sin(t), math.cos(t)]])
@@ -58,68 +57,10 @@ class View:
     background: float
 
 
-def _params(view: View) -> np.ndarray:
-    c, s = math.cos(math.radians(view.roll)), math.sin(math.radians(view.roll))
-    return np.array([*view.R.ravel(), *view.centre, *view.size, view.distance, view.focal,
-                     *view.principal, c, s, view.background], dtype=np.float64)
-
-
-@numba.njit(cache=True, fastmath=True, nogil=True)
-def _render_kernel(tex, p, row0, col0, out):
-    th, tw = tex.shape
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
-    x0, y0, pw, ph, dist, f, cx, cy, rc, rs, bg = p[9], p[10], p[11], p[12], p[13], p[14], p[15], p[16], p[17], p[18], p[19]
-    rows, cols = out.shape
-    su, sv = tw / pw, th / ph            # texture pixels per metre
-    ex, ey = rc / f, rs / f              # the ray is linear along a row: d(j) = d0 + j * dd
-    ddx = r00 * ex + r01 * ey
-    ddy = r10 * ex + r11 * ey
-    ddz = r20 * ex + r21 * ey
-    tus = np.empty(cols)
-    tvs = np.empty(cols)
-    for i in range(rows):
-        yi = -((row0 + i) + 0.5 - cy)
-        xj = col0 + 0.5 - cx
-        x = (rc * xj - rs * yi) / f
-        y = (rs * xj + rc * yi) / f
-        dx0 = r00 * x + r01 * y + r02
-        dy0 = r10 * x + r11 * y + r12
-        dz0 = r20 * x + r21 * y + r22
-        for j in range(cols):            # texture coordinates, pixel centres at integers (vectorised)
-            dz = dz0 + j * ddz
-            t = dist / max(dz, 1e-12)
-            tu = ((t * (dx0 + j * ddx) - x0) + 0.5 * pw) * su - 0.5
-            tv = (0.5 * ph - (t * (dy0 + j * ddy) - y0)) * sv - 0.5
-            hit = dz > 1e-12 and tu >= -0.5 and tu < tw - 0.5 and tv >= -0.5 and tv < th - 0.5
-            tus[j] = min(max(tu, 0.0), tw - 1.0) if hit else -1.0
-            tvs[j] = min(max(tv, 0.0), th - 1.0)
-        for j in range(cols):            # bilinear samples
-            tu = tus[j]
-            if tu < 0.0:
-                out[i, j] = bg
-                continue
-            tv = tvs[j]
-            iu = min(int(tu), tw - 2)
-            iv = min(int(tv), th - 2)
-            fu = tu - iu
-            fv = tv - iv
-            a = tex[iv, iu] * (1.0 - fu) + tex[iv, iu + 1] * fu
-            b = tex[iv + 1, iu] * (1.0 - fu) + tex[iv + 1, iu + 1] * fu
-            out[i, j] = a * (1.0 - fv) + b * fv
-
-
 def render(texture: np.ndarray, view: View, row0: int, col0: int, rows: int, cols: int) -> np.ndarray:
-    """Exact projective rendering of the pixels ``[row0:row0+rows, col0:col0+cols]``.
-
-    Returns a ``(rows, cols)`` float32 array; texture sampled bilinearly.
-    """
-    out = np.empty((rows, cols), np.float32)
-    _render_kernel(texture, _params(view), row0, col0, out)
-    return out
-
-
-def render_reference(texture: np.ndarray, view: View, row0: int, col0: int, rows: int, cols: int) -> np.ndarray:
-    """Plain NumPy version of :func:`render` (for tests)."""
+    """Exact projective rendering of the pixels ``[row0:row0+rows, col0:col0+cols]``: each
+    pixel's ray rotated by ``R``, intersected with the plane, the texture sampled
+    bilinearly; a ray that misses the plane sees the background. ``(rows, cols)`` float32."""
     th, tw = texture.shape
     cx, cy = view.principal
     jj, ii = np.meshgrid(np.arange(col0, col0 + cols) + 0.5 - cx, -(np.arange(row0, row0 + rows) + 0.5 - cy))
@@ -153,16 +94,12 @@ class World:
         The set a new texture is drawn from (uniformly, with replacement).
     rng : numpy.random.Generator
         The only source of randomness (velocities and texture draws).
-    reference : bool
-        Render with the plain NumPy :func:`render_reference`.
     """
 
-    def __init__(self, cfg: Config, textures: list[np.ndarray], rng: np.random.Generator,
-                 reference: bool = False):
+    def __init__(self, cfg: Config, textures: list[np.ndarray], rng: np.random.Generator):
         if not textures:
             raise ValueError("World needs at least one texture")
         self.cfg = cfg
-        self._render = render_reference if reference else render
         self.textures = textures
         self.rng = rng
         w = cfg.world
@@ -202,7 +139,7 @@ class World:
     def move(self) -> None:
         """The first half of :meth:`advance`: frame ``k`` to ``k+1`` under the eye velocity
         ``v(k)`` already set (positions, resets, the schedule of frame ``k+1``). Frame ``k+1``
-        does not depend on the command chosen at frame ``k`` (it sets ``v(k+1)``), so training
+        does not depend on the command chosen at frame ``k`` (it sets ``v(k+1)``): the engine
         renders it while the agent codes frame ``k``."""
         self.eye += self.eye_velocity * self.dt
         reset = np.abs(self.eye) >= self.resets
@@ -245,19 +182,16 @@ class World:
     def window(self, side: int) -> np.ndarray:
         """The central ``side x side`` pixels of the current frame (all training needs)."""
         r0, c0 = self._window_origin(side)
-        return self._render(self.textures[self.texture_index], self.view(), r0, c0, side, side)
+        return self.render(self.textures[self.texture_index], self.view(), r0, c0, side, side)
 
-    def window_job(self, side: int, out: np.ndarray) -> tuple:
-        """The arguments of the compiled renderer that write :meth:`window` into ``out``
-        (``(side, side)`` float32): the same pixels, rendered wherever the caller runs them
-        (training: beside the coding, :meth:`Agent.step`)."""
-        r0, c0 = self._window_origin(side)
-        return self.textures[self.texture_index], _params(self.view()), r0, c0, out
+    def render(self, texture: np.ndarray, view: View, row0: int, col0: int, rows: int, cols: int) -> np.ndarray:
+        """The renderer (:func:`render`; the engine's world runs a compiled one)."""
+        return render(texture, view, row0, col0, rows, cols)
 
     def frame(self) -> np.ndarray:
         """The full ``(height, width)`` camera image."""
         cam = self.cfg.camera
-        return self._render(self.textures[self.texture_index], self.view(), 0, 0, cam.height, cam.width)
+        return self.render(self.textures[self.texture_index], self.view(), 0, 0, cam.height, cam.width)
 
     # ----------------------------------------------------------------- state
     def state_dict(self) -> dict:

@@ -1,37 +1,30 @@
-"""Sparse coding: the dictionary, matching pursuit and online learning (paper §2.2.2-2.2.3).
+"""The compiled sparse coder: the model's eqs. 2-4 on the Gram matrix, one kernel per scale.
 
-The dictionary holds ``N`` unit-norm bases ``Phi_n`` as the rows of ``D``
-(shape ``(N, dim)``). Each spatio-temporal patch ``x_i`` is approximated by
-``x_hat_i = sum_n alpha_n^(i) Phi_n`` (eq. 2) with at most ``n_coefficients``
-non-zero coefficients found by greedy matching pursuit [Mallat & Zhang 1993];
-an atom may be picked twice, its coefficients add. The bases then take one
-gradient step on the squared reconstruction error (eq. 3) and are renormalised.
+:class:`CompiledSparseCoder` is :class:`pursuit.model.sparse.SparseCoder` run fast;
+each kernel names the model function it computes, and the tests compare them:
 
-Two implementations of matching pursuit sit side by side:
+* :func:`matching_pursuit` (kernel :func:`_mp_gram_kernel`) equals
+  :func:`model.sparse.matching_pursuit`: on the correlations, with ``G = D D^T``
+  (``c = D x``; then ``k = argmax |c|``, ``alpha_k += c_k``, ``c -= G[k] c_k``);
+* :func:`summarise` (:func:`_summary_kernel`) equals :func:`model.sparse.pooled_features`
+  and :func:`model.sparse.reconstruction_error`, from the picked atoms alone;
+* :func:`learn_step` (:func:`_learn_kernel`) equals :func:`model.sparse.gradient_step`:
+  only the picked atoms move, and ``G`` follows by an exact low-rank update;
+  :class:`CompiledSparseCoder` recomputes it every ``gram_refresh`` steps to bound
+  rounding drift.
 
-* :func:`matching_pursuit_reference`: the textbook loop on the residual,
-  plain NumPy, one patch at a time (for tests).
-* :func:`matching_pursuit`: all patches at once on the correlations, using
-  the Gram matrix ``G = D D^T`` (``c = D x``; then ``k = argmax |c|``,
-  ``alpha_k += c_k``, ``c -= G[k] c_k``), compiled with numba.
-
-and two of the basis step:
-
-* :func:`learn_reference`: the dense step ``D += eta coef^T E / n``,
-  renormalisation and a recomputed ``G`` (for tests).
-* :func:`learn_step`: only the picked atoms move, and ``G`` follows by an exact
-  low-rank update (:func:`_learn_kernel`); :class:`SparseCoder` recomputes it
-  from scratch every ``gram_refresh`` steps to bound rounding drift.
-
-The compiled kernels run in float32 or float64 (``coding.precision``); the
-references are float64. :meth:`SparseCoder.step` does a scale's whole
-iteration (correlations, pursuit, features, error, basis step) in one compiled
-call (the agent runs two scales at once in two threads: ``agent._code_pair_kernel``).
+The kernels run in float32 or float64 (``coding.precision``).
+:meth:`CompiledSparseCoder.step` does a scale's whole iteration (correlations,
+pursuit, features, error, basis step) in one compiled call (the engine's agent runs
+two scales at once in two threads: :func:`pursuit.engine.agent._code_pair_kernel`).
+A basis rule other than the gradient step (``coding.basis_rule``) has no kernel: the
+encoding stays compiled, the rule runs as the model writes it, and ``G`` is
+recomputed after it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import sys
 
 import numba
 import numpy as np
@@ -40,31 +33,8 @@ from numba.extending import intrinsic
 import scipy.linalg.cython_blas  # noqa: F401  numba's np.dot calls this BLAS: load it now, so that
                                  # threadpool_limits (training) sees and limits it too
 
-from .config import ScaleConfig
-
-
-@dataclass
-class Code:
-    """The sparse code of a batch of ``n`` patches over ``N`` bases.
-
-    Attributes
-    ----------
-    coef : (n, N) array
-        Coefficients ``alpha_n^(i)`` (dense, at most ``n_coefficients`` non-zero per row).
-    index, value : (n, n_coefficients) arrays
-        The atoms picked at each step and the coefficient added then.
-    residual : (n, dim) array
-        ``x_i - x_hat_i``.
-    corr : (n, N) array or None
-        Residual correlations ``D (x_i - x_hat_i)`` as matching pursuit leaves them.
-    """
-
-    coef: np.ndarray
-    index: np.ndarray
-    value: np.ndarray
-    residual: np.ndarray
-    corr: np.ndarray | None = None
-
+from ..config import ScaleConfig
+from ..model.sparse import Code, SparseCoder, gradient_step, normalised_error, random_dictionary
 
 def argmax_keys(dtype, N: int) -> tuple[int, int, int]:
     """``(mask, shift, top)`` of the argmax keys of :func:`_argmax_abs` for ``N`` values of ``dtype``.
@@ -385,64 +355,8 @@ def summarise(X: np.ndarray, code: Code, work: Workspace, pooling: str = "mean")
     return work.features, normalised_error(energy, err)
 
 
-def matching_pursuit_reference(X: np.ndarray, D: np.ndarray, n_coef: int) -> Code:
-    """Plain matching pursuit on the residual, one patch at a time (no Gram matrix)."""
-    n, N = X.shape[0], D.shape[0]
-    coef = np.zeros((n, N))
-    index = np.zeros((n, n_coef), np.int64)
-    value = np.zeros((n, n_coef))
-    residual = np.array(X, dtype=float)
-    for i in range(n):
-        r = residual[i]
-        for s in range(n_coef):
-            c = D @ r
-            k = int(np.argmax(np.abs(c)))
-            coef[i, k] += c[k]
-            index[i, s], value[i, s] = k, c[k]
-            r -= c[k] * D[k]
-    return Code(coef, index, value, residual)
-
-
-def random_dictionary(n_bases: int, dim: int, rng: np.random.Generator) -> np.ndarray:
-    """Unit-norm bases drawn uniform in [-0.5, 0.5] and normalised (design.md §3)."""
-    D = rng.random((n_bases, dim)) - 0.5
-    return D / np.linalg.norm(D, axis=1, keepdims=True)
-
-
-def reconstruction_error(X: np.ndarray, code: Code) -> float:
-    """Normalised squared error ``sum ||x - x_hat||^2 / sum ||x||^2`` (eq. 3, design.md §3).
-
-    A batch with no energy (the window sees only a flat background) has nothing
-    encoded: its error is defined as 1, the error of the empty code, so that
-    looking away from the object is never rewarded.
-    """
-    return normalised_error(float(np.einsum("ij,ij->", X, X)),
-                            float(np.einsum("ij,ij->", code.residual, code.residual)))
-
-
-def normalised_error(energy: float, err: float) -> float:
-    """``err / energy``, and 1 for a batch with no energy (see :func:`reconstruction_error`)."""
-    return err / energy if energy > 1e-12 else 1.0
-
-
-def pooled_features(code: Code, X: np.ndarray | None = None) -> np.ndarray:
-    """Eq. (4): mean over patches of the squared coefficients, ``(N,)``.
-
-    Given the patches ``X``, pooled by energy instead: the sum divided by half the
-    patches' energy ``sum ||x_i||^2 / 2`` (``ScaleConfig.pooling = "energy"``). For
-    unit-norm patch pairs that is the number of patches, eq. (4) itself; with a
-    contrast floor it weights each patch by its contrast and makes the features
-    invariant to the window's overall contrast. No energy: zero features.
-    """
-    total = np.einsum("ij,ij->j", code.coef, code.coef)
-    if X is None:
-        return total / code.coef.shape[0]
-    energy = float(np.einsum("ij,ij->", X, X))
-    return total / (0.5 * energy) if energy > 1e-12 else np.zeros_like(total)
-
-
-class SparseCoder:
-    """One scale's dictionary, encoded and learned online.
+class CompiledSparseCoder(SparseCoder):
+    """:class:`model.sparse.SparseCoder` on the compiled kernels.
 
     The Gram matrix ``G = D D^T`` is updated exactly and incrementally after each
     learning step (:func:`_learn_kernel`) and recomputed from scratch every
@@ -452,23 +366,24 @@ class SparseCoder:
     ----------
     cfg : ScaleConfig
     rng : numpy.random.Generator
-        Draws the initial bases.
+        Draws the initial bases (the same draws as the model's coder).
     gram_refresh : int
         Learning steps between exact recomputations of ``G``.
-    reference : bool
-        Use the plain NumPy implementations (:func:`matching_pursuit_reference`,
-        :func:`learn_reference`, float64) instead of the compiled kernels.
     dtype : float32 or float64
-        Arithmetic of the compiled kernels (the reference is always float64).
-        ``G`` is recomputed in float64 from the stored bases and rounded.
+        Arithmetic of the kernels. ``G`` is recomputed in float64 from the stored
+        bases and rounded.
+    rule : BasisRule
+        The basis step: the model's gradient step runs in :func:`_learn_kernel`; any
+        other runs as written (plain NumPy, float64), with ``G`` recomputed after it.
     """
 
     def __init__(self, cfg: ScaleConfig, rng: np.random.Generator, gram_refresh: int = 1000,
-                 reference: bool = False, dtype=np.float64):
+                 dtype=np.float64, rule=gradient_step):
         self.cfg = cfg
+        self.rule = rule
+        self.compiled_rule = rule is gradient_step      # else: the model's rule, in plain NumPy
         self.gram_refresh = gram_refresh
-        self.reference = reference
-        self.dtype = np.dtype(np.float64 if reference else dtype)
+        self.dtype = np.dtype(dtype)
         self.D = random_dictionary(cfg.n_bases, cfg.dim, rng).astype(self.dtype)  # (N, dim), rows Phi_n
         self.G = self._gram()                                                     # (N, N) Gram matrix
         self.steps = 0                                                            # learning steps taken
@@ -479,32 +394,21 @@ class SparseCoder:
         return (D @ D.T).astype(self.dtype, copy=False)
 
     def encode(self, X: np.ndarray) -> Code:
-        """Matching pursuit of the ``(n, dim)`` patches ``X``; the code lives until the next call."""
-        if self.reference:
-            return matching_pursuit_reference(X, self.D, self.cfg.n_coefficients)
+        """Eq. (2) for the ``(n, dim)`` patches ``X``; the code lives until the next call."""
         return matching_pursuit(np.ascontiguousarray(X, self.dtype), self.D, self.G,
                                 self.cfg.n_coefficients, self.work)
 
     def summarise(self, X: np.ndarray, code: Code) -> tuple[np.ndarray, float]:
         """Pooled features ``f`` (eq. 4, float64) and the normalised error ``e`` (eq. 3) of a code."""
-        if self.reference:
-            return (pooled_features(code, X if self.cfg.pooling == "energy" else None),
-                    reconstruction_error(X, code))
         return summarise(np.ascontiguousarray(X, self.dtype), code, self.work, self.cfg.pooling)
 
     def step(self, X: np.ndarray, learn: bool) -> tuple[np.ndarray, float]:
         """:meth:`encode`, :meth:`summarise` and (if ``learn``) :meth:`learn` in one go:
-        ``(f, e)``; ``f`` is a buffer reused by the next call. The compiled path is one
-        kernel call (:func:`_code_kernel`), the same arithmetic as the three methods;
-        the bases learn only from finite features and error (the caller checks and stops)."""
-        if self.reference:
-            code = self.encode(X)
-            f, e = self.summarise(X, code)
-            if learn and np.isfinite(e) and np.all(np.isfinite(f)):
-                self.learn(code)
-            return f, e
-        energy, err, learned = _code_kernel(*self._kernel_args(X, learn))
-        return self._finish(energy, err, learned)
+        ``(f, e)``; ``f`` is a buffer reused by the next call. One kernel call
+        (:func:`_code_kernel`), the same arithmetic as the three methods; the bases learn
+        only from finite features and error (the caller checks and stops)."""
+        energy, err, learned = _code_kernel(*self._kernel_args(X, learn and self.compiled_rule))
+        return self._finish(energy, err, learned, learn)
 
     def _kernel_args(self, X: np.ndarray, learn: bool) -> tuple:
         w = self.work
@@ -513,15 +417,39 @@ class SparseCoder:
                 self.dtype.type(self.cfg.eta / self.cfg.n_patches), w.corr, w.bits, w.keys, w.coef,
                 w.index, w.value, w.residual, w.features, w.atom_coef, w.M, *w.learn)
 
-    def _finish(self, energy: float, err: float, learned: bool) -> tuple[np.ndarray, float]:
+    def _finish(self, energy: float, err: float, learned: bool, learn: bool) -> tuple[np.ndarray, float]:
+        """After a kernel call: count the step; a rule without a kernel learns here."""
+        e = normalised_error(energy, err)
         if learned:
             self._stepped()
-        return self.work.features, normalised_error(energy, err)
+        elif learn and not self.compiled_rule and np.isfinite(e) and np.all(np.isfinite(self.work.features)):
+            self._learn_by_rule(self._workspace_code())
+        return self.work.features, e
+
+    def _workspace_code(self) -> Code:
+        """The code the kernel left in the workspace, with its dense coefficients (float64)."""
+        w = self.work
+        n, N = w.index.shape[0], self.cfg.n_bases
+        coef = np.zeros((n, N))
+        np.add.at(coef, (np.repeat(np.arange(n), w.index.shape[1]), w.index.ravel()),
+                  w.value.ravel().astype(np.float64))
+        return Code(coef, w.index.copy(), w.value.astype(np.float64), w.residual.astype(np.float64))
+
+    def _learn_by_rule(self, code: Code) -> None:
+        """The model's rule as written (plain NumPy, float64), then ``G`` recomputed."""
+        _say_once(f"coding.basis_rule {getattr(self.rule, '__name__', self.rule)!r} has no compiled kernel: "
+                  f"the basis step runs as plain NumPy (pursuit.model), the encoding stays compiled")
+        plain = Code(np.asarray(code.coef, np.float64), code.index.copy(), np.asarray(code.value, np.float64),
+                     np.asarray(code.residual, np.float64))
+        self.D = np.ascontiguousarray(self.rule(self.D.astype(np.float64), plain, self.cfg.eta), self.dtype)
+        self.G = self._gram()
+        self.steps += 1
 
     def learn(self, code: Code) -> None:
-        """One gradient step on eq. (3): ``D += eta coef^T E / n``, then renormalise every basis."""
-        if self.reference:
-            self.D, self.G = learn_reference(self.D, code, self.cfg.eta)
+        """One basis step on the code of :meth:`encode` (the kernel of the gradient rule, or the
+        model's rule in plain NumPy)."""
+        if not self.compiled_rule:
+            self._learn_by_rule(code)
             return
         learn_step(self.D, self.G, code, self.cfg.eta / code.coef.shape[0], self.work)
         self._stepped()
@@ -548,9 +476,11 @@ class SparseCoder:
         self.steps = int(s["steps"])
 
 
-def learn_reference(D: np.ndarray, code: Code, eta: float) -> tuple[np.ndarray, np.ndarray]:
-    """Plain NumPy learning step: ``D + eta coef^T E / n``, renormalised, and its Gram matrix."""
-    n = code.coef.shape[0]
-    D = D + (eta / n) * (code.coef.T @ code.residual)
-    D /= np.linalg.norm(D, axis=1, keepdims=True)
-    return D, D @ D.T
+_SAID: set[str] = set()
+
+
+def _say_once(message: str) -> None:
+    """A note on stderr, once per process (a fallback to the plain path, say)."""
+    if message not in _SAID:
+        _SAID.add(message)
+        print(f"note: {message}", file=sys.stderr)

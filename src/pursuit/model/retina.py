@@ -1,4 +1,4 @@
-"""Foveal windows, Gaussian pyramid and patch extraction (paper §2.2.1).
+"""Foveal windows, Gaussian pyramid and patches (paper §2.2.1, eq. 1), plain NumPy.
 
 Fine scale: the central 72x72 pixels, 81 non-overlapping 8x8 patches. Coarse
 scale: the central 96x96 pixels reduced by 4 with two ``cv2.pyrDown`` steps to
@@ -12,11 +12,10 @@ patches near unit norm and keeps the amplified sensor noise of plain areas small
 from __future__ import annotations
 
 import cv2
-import numba
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from .config import ScaleConfig
+from ..config import ScaleConfig
 
 FLAT = 1e-6  # patch norm below which a patch is treated as flat
 
@@ -53,48 +52,15 @@ def normalise(patches: np.ndarray, sigma: float = 0.0) -> np.ndarray:
     return p * scale[:, None]
 
 
-@numba.njit(cache=True, nogil=True)
-def _patches_kernel(img, patch, stride, sigma, out):
-    """Fused :func:`extract_patches` + :func:`normalise` into ``out`` (n, patch**2)."""
-    g = (img.shape[0] - patch) // stride + 1
-    m = patch * patch
-    for pr in range(g):
-        for pc in range(g):
-            o = out[pr * g + pc]
-            r0, c0 = pr * stride, pc * stride
-            s = 0.0
-            for a in range(patch):
-                for b in range(patch):
-                    v = np.float64(img[r0 + a, c0 + b])
-                    o[a * patch + b] = v
-                    s += v
-            mean = s / m
-            ss = 0.0
-            for q in range(m):
-                o[q] -= mean
-                ss += o[q] * o[q]
-            norm = np.sqrt(ss)
-            f = 1.0 / np.sqrt(ss + sigma * sigma) if norm > FLAT else 0.0
-            for q in range(m):
-                o[q] *= f
-
-
 def scale_patches(window: np.ndarray, scale: ScaleConfig, out: np.ndarray | None = None) -> np.ndarray:
-    """Normalised patches ``p_k`` of one scale from a central window at least ``scale.window`` wide.
-
-    Returns ``(n_patches, patch**2)`` float64 (written into ``out`` if given).
-    """
+    """Normalised patches ``p_k`` of one scale from a central window at least ``scale.window``
+    wide: ``(n_patches, patch**2)`` float64 (written into ``out`` if given)."""
     img = reduce(central(window, scale.window), scale.pyramid_levels)
+    p = normalise(extract_patches(img, scale.patch, scale.stride), scale.contrast_floor)
     if out is None:
-        out = np.empty((scale.n_patches, scale.patch ** 2))
-    _patches_kernel(img, scale.patch, scale.stride, float(scale.contrast_floor), out)
+        return p
+    out[...] = p
     return out
-
-
-def scale_patches_reference(window: np.ndarray, scale: ScaleConfig) -> np.ndarray:
-    """Plain NumPy version of :func:`scale_patches` (for tests)."""
-    img = reduce(central(window, scale.window), scale.pyramid_levels)
-    return normalise(extract_patches(img, scale.patch, scale.stride), scale.contrast_floor)
 
 
 def spatiotemporal(previous: np.ndarray, current: np.ndarray) -> np.ndarray:

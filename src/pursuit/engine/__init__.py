@@ -1,0 +1,50 @@
+"""The engine: the model of :mod:`pursuit.model` run fast, beside it.
+
+Each compiled part implements the interface of a model part and names the model
+function it equals; the tests compare every pair (to a stated tolerance where the
+two round differently: tests/agreement.py):
+
+=========================  ==========================================  ==============================
+model (pursuit.model)      engine (pursuit.engine)                     how
+=========================  ==========================================  ==============================
+world.World                world.CompiledWorld                         compiled renderer, render jobs
+retina.scale_patches       retina.scale_patches                        one fused pass
+sparse.SparseCoder         sparse.CompiledSparseCoder                  pursuit on the Gram matrix,
+                                                                       low-rank Gram update, one
+                                                                       kernel per scale, float32
+features.FeatureNormaliser features.CompiledNormaliser                 compiled z-score
+actor_critic.*             actor_critic.CompiledActorCritic            kernels without ``psi``
+agent.Agent                agent.CompiledAgent                         two scales in two threads,
+                                                                       next frame rendered meanwhile
+=========================  ==========================================  ==============================
+
+``training.engine = "plain"`` runs the model as written instead. A rule the engine
+has no kernel for (``coding.basis_rule``) runs as the model writes it, for that
+stage only, and the run says so once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import Config
+from ..model.agent import Agent
+from ..model.world import World
+
+
+def build_agent(cfg: Config, seed: np.random.SeedSequence | int, threads: int = 1) -> Agent:
+    """The agent of ``cfg.training.engine``: compiled (``threads`` 1 or 2) or plain."""
+    if cfg.training.engine == "plain":
+        return Agent(cfg, seed)
+    from .agent import CompiledAgent
+
+    return CompiledAgent(cfg, seed, threads)
+
+
+def build_world(cfg: Config, textures: list[np.ndarray], rng: np.random.Generator) -> World:
+    """The world of ``cfg.training.engine``: with the compiled renderer, or the plain one."""
+    if cfg.training.engine == "plain":
+        return World(cfg, textures, rng)
+    from .world import CompiledWorld
+
+    return CompiledWorld(cfg, textures, rng)

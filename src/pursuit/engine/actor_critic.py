@@ -1,0 +1,111 @@
+"""The compiled actor-critic (the model: :mod:`pursuit.model.actor_critic`).
+
+:func:`_softmax_kernel` equals :meth:`model.actor_critic.SoftmaxPolicy.probabilities`
+(eq. 8), :func:`_inverse_cdf` :func:`model.actor_critic.inverse_cdf`,
+:func:`_critic_update` :meth:`model.actor_critic.NaturalActorCritic.critic` and
+:func:`_policy_update` :func:`model.actor_critic.policy_update` (without forming
+``psi``); the tests compare each pair.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ..model.actor_critic import NaturalActorCritic, SoftmaxPolicy
+
+
+@numba.njit(cache=True, nogil=True)
+def _softmax_kernel(W, x, T):
+    """Eq. (8): ``softmax(W x / T)``, a new array."""
+    A, n = W.shape
+    z = np.empty(A)
+    for b in range(A):
+        s = 0.0
+        for j in range(n):
+            s += W[b, j] * x[j]
+        z[b] = s / T
+    zmax = z.max()
+    total = 0.0
+    for b in range(A):
+        z[b] = np.exp(z[b] - zmax)
+        total += z[b]
+    for b in range(A):
+        z[b] /= total
+    return z
+
+
+@numba.njit(cache=True, nogil=True)
+def _inverse_cdf(pi, u):
+    """The first index whose cumulative probability exceeds ``u * sum(pi)``."""
+    target = u * pi.sum()
+    acc = 0.0
+    for b in range(pi.shape[0]):
+        acc += pi[b]
+        if acc > target:
+            return b
+    return pi.shape[0] - 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _critic_update(v, x, x_next, r, J, xi_J, gamma, alpha_v):
+    """Average reward, TD error and critic step of Algorithm 3; returns ``(J, delta)``."""
+    J = (1.0 - xi_J) * J + xi_J * r
+    vx, vxn = 0.0, 0.0
+    for j in range(x.shape[0]):
+        vx += v[j] * x[j]
+        vxn += v[j] * x_next[j]
+    delta = r - J + gamma * vxn - vx
+    for j in range(x.shape[0]):
+        v[j] += alpha_v * delta * x[j]
+    return J, delta
+
+
+@numba.njit(cache=True, nogil=True)
+def _policy_update(W, w, W_mean, x, a, pi, delta, T, alpha_n, alpha_p, decay, mean_rate):
+    """The natural-gradient and actor steps of one axis, in place, without forming ``psi``;
+    then ``W_mean`` moves towards ``W`` at ``mean_rate``.
+
+    ``psi = g outer x`` with ``g = (onehot(a) - pi) / T``, so ``psi.w = g.(w x)`` and
+    ``w += alpha_n psi (delta - psi.w)``.
+    """
+    A, n = W.shape
+    dot = 0.0
+    for b in range(A):
+        g = ((1.0 if b == a else 0.0) - pi[b]) / T
+        s = 0.0
+        for j in range(n):
+            s += w[b, j] * x[j]
+        dot += g * s
+    keep = 1.0 - alpha_p * decay
+    for b in range(A):
+        c = alpha_n * ((1.0 if b == a else 0.0) - pi[b]) / T * (delta - dot)
+        for j in range(n):
+            w[b, j] += c * x[j]
+            W[b, j] = W[b, j] * keep + alpha_p * w[b, j]
+            W_mean[b, j] += mean_rate * (W[b, j] - W_mean[b, j])
+
+
+class CompiledPolicy(SoftmaxPolicy):
+    """:class:`model.actor_critic.SoftmaxPolicy` on the kernels."""
+
+    def probabilities(self, x: np.ndarray) -> np.ndarray:
+        return _softmax_kernel(self.W, x, self.T)
+
+    def sample(self, pi: np.ndarray, rng: np.random.Generator) -> int:
+        return int(_inverse_cdf(pi, rng.random()))
+
+    def update(self, x, a, pi, delta, cfg, mean_rate: float = 1.0) -> None:
+        _policy_update(self.W, self.w, self.W_mean, x, a, pi, delta, self.T, cfg.alpha_n, cfg.alpha_p,
+                       cfg.weight_decay, mean_rate)
+
+
+class CompiledActorCritic(NaturalActorCritic):
+    """:class:`model.actor_critic.NaturalActorCritic` on the kernels."""
+
+    Policy = CompiledPolicy
+
+    def critic(self, x: np.ndarray, x_next: np.ndarray, r: float) -> float:
+        c = self.cfg
+        self.J, delta = _critic_update(self.v, x, x_next, r, self.J, c.xi_J, c.gamma, c.alpha_v)
+        return delta

@@ -1,0 +1,210 @@
+"""The active efficient coding agent: two sparse coders and a natural actor-critic (Fig. 1).
+
+One :meth:`Agent.step` is one iteration ``k`` of the model, seen from the eye:
+
+1. patches of frame ``k`` at each scale; stacked with those of frame ``k-1`` (eq. 1);
+2. matching pursuit, pooled features ``f(k)`` (eq. 4) and reconstruction errors
+   ``e^C(k), e^F(k)``; the bases learn (eq. 3);
+3. the reward ``r(k) = -(e^C(k) + e^F(k))`` (eq. 5) closes the transition of the
+   action taken two steps ago, ``(x(k-2), a(k-2), r(k), x(k))`` (Fig. 4): the
+   action ``a(k-2)`` set ``v(k-1)``, which moved the eye between frames ``k-1`` and
+   ``k``, the pair whose encoding ``r(k)`` measures;
+4. an action ``a(k)`` per axis (eqs. 7-8), and the command ``v(k+1) = v(k-1) + a(k)``
+   (eq. 9), clipped to the eye's velocity limits.
+
+The features reach the actor-critic through the running z-score of
+:mod:`pursuit.model.features` (this project's addition; ``actor_critic.feature_norm``).
+The reward is a rule (``actor_critic.reward``: :data:`REWARDS` or ``module:function``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import Config
+from . import retina
+from .actor_critic import NaturalActorCritic
+from .features import FeatureNormaliser
+from .rules import resolve
+from .sparse import BASIS_RULES, SparseCoder
+
+
+class NumericalError(RuntimeError):
+    """A non-finite value in the model (the message names the quantity and the iteration)."""
+
+
+def coding_reward(errors: dict[str, float]) -> float:
+    """Eq. (5): ``r = -(e^C + e^F)``, the sum of the scales' normalised errors, negated."""
+    return -sum(errors.values())
+
+
+# A reward: (scale name -> normalised reconstruction error e) -> r. ``actor_critic.reward``
+# names one: a key of this table or "module:function".
+REWARDS = {"coding": coding_reward}
+
+
+@dataclass
+class StepInfo:
+    """What one agent step measured (for metrics)."""
+
+    errors: dict            # scale name -> normalised reconstruction error e
+    reward: float | None    # r(k), None on the first frame
+    actions: tuple          # action indices (pan, tilt), None on the first frame
+
+
+class Agent:
+    """Sensory encoding + motor control of one eye (paper §2), as the paper writes it.
+
+    The parts are class attributes, so that the engine (or a researcher's subclass)
+    can put other implementations of the same interfaces in their place.
+
+    Parameters
+    ----------
+    cfg : Config
+    seed : numpy.random.SeedSequence or int
+        Parent seed; the two dictionaries, the weights and the exploration each
+        get a child generator, in that fixed order.
+    """
+
+    Coder = SparseCoder
+    Normaliser = FeatureNormaliser
+    ActorCritic = NaturalActorCritic
+    patches = staticmethod(retina.scale_patches)
+
+    def __init__(self, cfg: Config, seed: np.random.SeedSequence | int):
+        self.cfg = cfg
+        if not isinstance(seed, np.random.SeedSequence):
+            seed = np.random.SeedSequence(seed)
+        gens = [np.random.default_rng(s) for s in seed.spawn(4)]
+        self.scales = {name: getattr(cfg.coding, name) for name in cfg.coding.active}
+        scale_gen = {"coarse": gens[0], "fine": gens[1]}
+        rule = resolve(cfg.coding.basis_rule, BASIS_RULES, "coding.basis_rule")
+        self.coders = {name: self.coder(sc, scale_gen[name], rule) for name, sc in self.scales.items()}
+        n_features = sum(sc.n_bases for sc in self.scales.values())
+        ac = cfg.actor_critic
+        self.normaliser = self.Normaliser(n_features, ac.feature_norm_rate, ac.feature_norm == "zscore",
+                                          ac.feature_prior_rate)
+        self.ac = self.ActorCritic(n_features, ac, gens[2])
+        self.reward = resolve(ac.reward, REWARDS, "actor_critic.reward")
+        self.explore = gens[3]
+        self.limits = np.array([cfg.eye.max_pan_velocity, cfg.eye.max_tilt_velocity])
+        self.window = cfg.max_window
+        self.reset()
+
+    def coder(self, scale, rng: np.random.Generator, rule):
+        """One scale's sparse coder."""
+        return self.Coder(scale, rng, rule)
+
+    # ----------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Forget the previous frame, the pending transitions and the velocity history."""
+        # per scale, the spatio-temporal patches x = [p(k-1) | p(k)] of eq. (1)
+        self.X = {name: np.zeros((sc.n_patches, sc.dim), self.coders[name].D.dtype)
+                  for name, sc in self.scales.items()}
+        self.primed = False                        # is p(k-1) there yet?
+        self.history = np.zeros((2, 2))            # rows: v(k-1), v(k), deg/s
+        self.pending = deque(maxlen=2)             # (x, actions, probs) of steps k-2, k-1
+
+    # ------------------------------------------------------------------ step
+    def step(self, window: np.ndarray, learn: bool = True, hold: bool = False) -> tuple[np.ndarray, StepInfo]:
+        """One iteration on the central window of frame ``k``; returns ``(v(k+1), info)``.
+
+        ``window`` is at least ``cfg.max_window`` pixels square (float32 in [0, 1]).
+        With ``learn=False`` nothing is updated and actions are greedy (test mode).
+        ``hold`` (test mode only) takes no action: ``v(k+1) = v(k-1)``, the command
+        eq. (9) gives with ``a(k) = 0``, for a frame pair known to span a jump.
+        """
+        if hold and learn:
+            raise ValueError("hold is a test-mode option (learn=False)")
+        self.see(window)                                           # eq. (1)
+        if not self.primed:                                        # no frame pair yet
+            self.primed = True
+            return self.command(None), StepInfo({}, None, None)
+        results = self.code(learn)                                 # eqs. (2)-(4), per scale
+        f = np.concatenate([f for f, _ in results.values()])       # a copy: the coders reuse theirs
+        errors = {name: e for name, (_, e) in results.items()}
+        reward = self.reward(errors)                               # eq. (5)
+        x = self.normaliser.normalise(f, learn or self.cfg.actor_critic.adapt_at_test, learn).copy()
+        if learn:
+            self.credit(reward, x)
+        actions = self.act(x, learn, hold)                         # eqs. (7)-(8)
+        return self.command(actions), StepInfo(errors, reward, actions)   # eq. (9)
+
+    def see(self, window: np.ndarray) -> None:
+        """Eq. (1): per scale, shift p(k) into the p(k-1) half of x and extract the new p(k)."""
+        for name, sc in self.scales.items():
+            X, half = self.X[name], sc.patch ** 2
+            X[:, :half] = X[:, half:]
+            self.patches(window, sc, out=X[:, half:])
+
+    def code(self, learn: bool) -> dict[str, tuple[np.ndarray, float]]:
+        """Eqs. (2)-(4) at each scale: ``{name: (f, e)}``; the bases learn (eq. 3) if ``learn``."""
+        out = {}
+        for name, coder in self.coders.items():
+            f, e = coder.step(self.X[name], learn)
+            self.check(name, f, e)
+            out[name] = (f, e)
+        return out
+
+    @staticmethod
+    def check(name: str, f: np.ndarray, e: float) -> None:
+        # a sum of finite features is finite (they are squares of unit-scale coefficients, far from
+        # overflow), and NaN or inf carries into it: one reduction instead of a mask (measured 26 us)
+        if not (math.isfinite(e) and math.isfinite(float(f.sum()))):   # the bases have not learned from it
+            raise NumericalError(f"non-finite features or reconstruction error of the {name} scale")
+
+    def credit(self, reward: float, x: np.ndarray) -> None:
+        """The two-step credit assignment (Fig. 4): ``r(k)`` and ``x(k)`` close the
+        transition of the action taken at ``k-2``, the oldest pending one."""
+        if len(self.pending) == 2:
+            x_old, a_old, pi_old = self.pending[0]
+            self.ac.update(x_old, a_old, pi_old, reward, x)
+
+    def act(self, x: np.ndarray, learn: bool, hold: bool) -> tuple | None:
+        """Eqs. (7)-(8): an action per axis, sampled (training, and kept pending until its
+        reward arrives) or greedy (test); none if ``hold``."""
+        policies = self.ac.policies
+        if learn:
+            probs = [p.probabilities(x) for p in policies]
+            actions = tuple(p.sample(pi, self.explore) for p, pi in zip(policies, probs))
+            self.pending.append((x, actions, probs))
+            return actions
+        if hold:
+            return None
+        return tuple(p.greedy(x) for p in policies)
+
+    def command(self, actions) -> np.ndarray:
+        """Eq. (9): ``v(k+1) = v(k-1) + a(k)``, clipped; shifts the velocity history."""
+        h = self.history
+        v = h[0].copy()
+        for axis in range(2):
+            if actions is not None:
+                v[axis] += self.ac.policies[axis].actions[actions[axis]]
+            v[axis] = min(max(v[axis], -self.limits[axis]), self.limits[axis])
+        h[0] = h[1]
+        h[1] = v
+        return v
+
+    # ------------------------------------------------------------ checkpoint
+    def state_dict(self) -> dict:
+        return {"coders": {n: c.state_dict() for n, c in self.coders.items()},
+                "normaliser": self.normaliser.state_dict(), "ac": self.ac.state_dict(),
+                "explore": self.explore.bit_generator.state, "history": self.history.copy(),
+                "X": {n: X.copy() for n, X in self.X.items()}, "primed": self.primed,
+                "pending": [(x.copy(), list(a), [p.copy() for p in pi]) for x, a, pi in self.pending]}
+
+    def load_state_dict(self, s: dict) -> None:
+        for n, c in self.coders.items():
+            c.load_state_dict(s["coders"][n])
+        self.normaliser.load_state_dict(s["normaliser"])
+        self.ac.load_state_dict(s["ac"])
+        self.explore.bit_generator.state = s["explore"]
+        self.history = np.array(s["history"], float)
+        self.X = {n: np.array(s["X"][n], self.coders[n].D.dtype) for n in self.scales}
+        self.primed = bool(s["primed"])
+        self.pending = deque(((np.array(x), tuple(int(v) for v in a), [np.array(p) for p in pi])
+                              for x, a, pi in s["pending"]), maxlen=2)
