@@ -18,10 +18,12 @@ def _numpy_zscore(f_stream, rate, scale):
 
 
 @pytest.mark.rounding
-def test_normaliser_equals_the_numpy_formula():
+@pytest.mark.parametrize("Normaliser", [FeatureNormaliser, PlainNormaliser])
+def test_normaliser_equals_the_numpy_formula(Normaliser):
+    """The compiled z-score and the model's, against the formula written out."""
     rng = np.random.default_rng(0)
     stream = rng.random((300, 12)) * np.linspace(0.01, 1.0, 12)
-    norm = FeatureNormaliser(12, 0.01, True)
+    norm = Normaliser(12, 0.01, True)
     for f in stream:
         x = norm.normalise(f, update=True)
     ref, m1, m2 = _numpy_zscore(stream, 0.01, 1 / np.sqrt(12))

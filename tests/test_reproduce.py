@@ -101,7 +101,7 @@ def test_a_run_is_trained_by_one_process_at_a_time(tmp_path):
     import os
 
     from pursuit.config import ConfigError
-    from pursuit.reproduce import _RunLock
+    from pursuit.reproduce.scheduler import _RunLock
 
     d = tmp_path / "run"
     with _RunLock(d):

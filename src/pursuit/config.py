@@ -1,7 +1,7 @@
 """Every parameter of the model, in one dataclass tree.
 
 Defaults are the paper's setup (Teulière et al. 2015, §2-3) completed by
-``design.md``. A configuration is read from TOML (``Config.from_toml``), can be
+``docs/design.md``. A configuration is read from TOML (``Config.from_toml``), can be
 overridden with dotted ``section.key=value`` pairs, and is validated as a whole
 (``Config.validate``): an unknown key, a wrong type or an out-of-range value
 raises :class:`ConfigError` with a one-line message that names the key.
@@ -35,7 +35,7 @@ def _f(default: Any, doc: str, lo: float | None = None, hi: float | None = None,
 
 @dataclass
 class CameraConfig:
-    """Pinhole camera-eye (design.md §1)."""
+    """Pinhole camera-eye (docs/design.md §1)."""
 
     width: int = _f(320, "image width in pixels", 16, 4096)
     height: int = _f(240, "image height in pixels", 16, 4096)
@@ -54,7 +54,7 @@ class EyeConfig:
 
 @dataclass
 class WorldConfig:
-    """The textured plane and its motion schedule (paper §3.1, design.md §2)."""
+    """The textured plane and its motion schedule (paper §3.1, docs/design.md §2)."""
 
     dt: float = _f(0.1, "seconds per iteration", 0.0, 10.0, True)
     plane_distance: float = _f(1.0, "distance of the fronto-parallel plane, m", 0.0, 100.0, True)
@@ -79,7 +79,7 @@ class ScaleConfig:
     stride: int = _f(8, "patch stride in (reduced) pixels", 1, 64)
     n_bases: int = _f(288, "dictionary size N", 1, 100000)
     n_coefficients: int = _f(10, "non-zero coefficients per patch (matching pursuit steps)", 1, 1000)
-    eta: float = _f(0.5, "learning rate of the bases (design.md §3)", 0.0, 100.0)
+    eta: float = _f(0.5, "learning rate of the bases (docs/design.md §3)", 0.0, 100.0)
     contrast_floor: float = _f(0.0, "sigma of the patch normalisation p / sqrt(|p|^2 + sigma^2); 0: unit "
                                "norm as in the paper; > 0 keeps low-contrast patches (noise) small", 0.0, 100.0)
     pooling: str = _f("mean", "pooled features: 'mean' over patches (eq. 4) or 'energy': the sum divided "
@@ -135,7 +135,7 @@ class CodingConfig:
 
 @dataclass
 class ActorCriticConfig:
-    """Natural actor-critic (Bhatnagar et al. 2009, Alg. 3; design.md §4)."""
+    """Natural actor-critic (Bhatnagar et al. 2009, Alg. 3; docs/design.md §4)."""
 
     gamma: float = _f(0.3, "discount factor of eq. (5)", 0.0, 1.0)
     xi_J: float = _f(0.01, "rate of the average-reward estimate J", 0.0, 1.0)

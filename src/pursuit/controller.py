@@ -1,4 +1,4 @@
-"""The Controller API: how a robot, a video or another simulator drives a trained model (design.md §6).
+"""The Controller API: how a robot, a video or another simulator drives a trained model (docs/design.md §6).
 
 ::
 
@@ -78,7 +78,7 @@ class Controller:
     def step(self, frame, hold: bool = False) -> tuple[float, float]:
         """The command ``(v_pan, v_tilt)`` in deg/s for the frame after this one.
 
-        ``hold=True`` (optional, not part of design.md's API) takes no action on this
+        ``hold=True`` (optional, not part of the API of docs/design.md §6) takes no action on this
         frame: the command is the one of two frames back (eq. 9 with ``a = 0``). It is
         for a driver that knows this frame and the previous one do not show the same
         scene (it has just re-centred the eye, or the scene has cut), which the model

@@ -1,4 +1,4 @@
-"""The test protocol of paper §3.2 (design.md §5), run through the Controller API.
+"""The test protocol of paper §3.2 (docs/design.md §5), run through the Controller API.
 
 Bases and weights frozen, greedy policy, held-out textures. 200 sequences;
 each draws a new texture and object velocity, lasts 20 iterations and reverses
@@ -104,7 +104,7 @@ def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
                 controller.reset()
         if hold_on_jumps and world.jumped:
             v = controller.step(world.frame(), hold=True)
-        else:                            # the design.md API alone
+        else:                            # the API of docs/design.md §6 alone
             v = controller.step(world.frame())
         if world.measuring:
             errors.append(world.error.copy())

@@ -25,7 +25,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import signal
 import sys
 import time
 from collections import deque
@@ -33,11 +32,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from . import checkpoint, provenance
-from . import engine
+
+from . import checkpoint, engine, provenance
 from .config import Config, ConfigError
 from .engine.timing import single_threaded_libraries
 from .model.agent import NumericalError
+from .progress import Progress, StopOnSignal
 from .textures import load_set
 
 METRICS = ("iteration", "mae_pan", "mae_tilt", "reward", "error_coarse", "error_fine", "it_per_s")
@@ -59,38 +59,6 @@ class TrainResult:
     mae_pan: float
     mae_tilt: float
     resumed_from: int
-
-
-class Progress:
-    """A one-line progress report on stderr: it/s, ETA and the current MAE."""
-
-    def __init__(self, total: int, start: int, stream=None, every: float = 0.5, unit: str = "it/s"):
-        self.total, self.start, self.unit = total, start, unit
-        self.stream = stream or sys.stderr
-        self.tty = getattr(self.stream, "isatty", lambda: False)()
-        self.every = every if self.tty else 30.0
-        self.t0 = self.last = time.perf_counter()
-
-    def rate(self, k: int) -> float:
-        dt = time.perf_counter() - self.t0
-        return (k - self.start) / dt if dt > 0 else 0.0
-
-    def __call__(self, k: int, mae_fn, force: bool = False) -> None:
-        """Print if due; ``mae_fn()`` gives the current (pan, tilt) MAE, computed only then."""
-        now = time.perf_counter()
-        if not force and now - self.last < self.every:
-            return
-        self.last = now
-        mae = mae_fn()
-        rate = self.rate(k)
-        eta = (self.total - k) / rate if rate > 0 else math.inf
-        eta_s = "?" if not math.isfinite(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
-        line = (f"iter {k:>9,}/{self.total:,} {100 * k / max(self.total, 1):5.1f}% | "
-                f"{rate:7.0f} {self.unit} | ETA {eta_s} | MAE pan {mae[0]:5.2f} tilt {mae[1]:5.2f} deg/s")
-        self.stream.write(("\r" + line) if self.tty else line + "\n")
-        if force and self.tty:
-            self.stream.write("\n")
-        self.stream.flush()
 
 
 class Trainer:
@@ -384,28 +352,6 @@ class Run:
                            self.resumed_from)
 
 
-class _StopOnSignal:
-    """SIGINT and SIGTERM set :attr:`stop` (the loops finish the iteration, save and stop: never
-    half an update saved); the previous handlers come back on exit. Outside the main thread
-    signals cannot be caught and nothing is installed."""
-
-    def __enter__(self):
-        self.stop = False
-        self.old = {}
-        if _main_thread():
-            for sig in (signal.SIGTERM, signal.SIGINT):
-                self.old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum, frame):
-        self.stop = True
-
-    def __exit__(self, *exc):
-        for sig, handler in self.old.items():
-            signal.signal(sig, handler)
-        return False
-
-
 def _numerical(exc: NumericalError, out: Path) -> NumericalError:
     return NumericalError(f"{exc}; training stopped, the last good checkpoint in {out} is kept")
 
@@ -413,7 +359,7 @@ def _numerical(exc: NumericalError, out: Path) -> NumericalError:
 def _train(cfg, out, progress, textures, start_from=None) -> TrainResult:
     run = Run(cfg, out, textures, start_from)
     bar = Progress(run.total, run.resumed_from) if progress else None
-    with _StopOnSignal() as signals:
+    with StopOnSignal() as signals:
         try:
             while not run.done and not signals.stop:
                 run.step()
@@ -486,7 +432,7 @@ def _train_many(runs: list[Run], workers: int, progress: bool) -> list[TrainResu
         values = np.array([r.trainer.mae() for r in runs])
         return tuple(float(np.mean(v[np.isfinite(v)])) if np.isfinite(v).any() else math.nan for v in values.T)
 
-    with _StopOnSignal() as signals:
+    with StopOnSignal() as signals:
         def work(group: list[Run]) -> None:
             active = [r for r in group if not r.done]
             while active and not (signals.stop or failures):
@@ -518,9 +464,3 @@ def _train_many(runs: list[Run], workers: int, progress: bool) -> list[TrainResu
     if not all(r.done for r in runs):
         print(f"interrupted at {count():,} agent-iterations; run the same command to resume", file=sys.stderr)
     return results
-
-
-def _main_thread() -> bool:
-    import threading
-
-    return threading.current_thread() is threading.main_thread()

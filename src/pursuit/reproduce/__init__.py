@@ -1,0 +1,110 @@
+"""``pursuit reproduce``: every result of the paper regenerated, beside the paper's numbers.
+
+One command trains the runs the paper's figures need (or reuses those already in
+the output directory), tests them, fits the bases, draws Figs. 5-11 (PNG and PDF)
+and writes ``report.md`` and ``report.html``, where each of the paper's claims is
+checked by a stated rule and marked as reproduced or not.
+
+The runs (``DIR/runs/NAME``, each an ordinary run directory)::
+
+    two_scale/seed{s}   the paper's model, one per trial s (seed 0 is the main model)
+    fine/seed0          fine scale only (Fig. 8)
+    coarse/seed0        coarse scale only (Fig. 8)
+    rot30/seed{s}       branched from two_scale/seed{s} at the end of its training,
+    rot90/seed{s}       the input images rotated by 30 (90) degrees, training
+                        continued (Fig. 10, 11)
+
+Interrupted (Ctrl-C, SIGTERM, a crash), the same command continues: runs resume
+from their checkpoints and finished analyses (``DIR/results/``) are reused.
+Several runs train at once in separate processes (``--workers``; each run's
+result does not depend on it, to rounding: one worker trains each run with two
+threads, several with one each).
+
+The package: :mod:`.plan` (presets and runs), :mod:`.scheduler` (training them),
+:mod:`.analyses` (the tests and fits of each figure), :mod:`.claims` (the paper's
+claims and their rules), :mod:`.report` (the report).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..config import ConfigError
+from .analyses import (Lab, fig5_accuracy, fig6_examples, fig7_speed, fig8_scales, fig9_weights,
+                       fig10_perturbation, fig11_orientations, orientation_shift)
+from .claims import Claim, claims
+from .plan import ANGLES, PRESETS, Preset, RunSpec, plan, run_dir
+from .report import write_report
+from .scheduler import Interrupted, RunFailed, train_runs
+
+__all__ = ["ANGLES", "PRESETS", "Claim", "Interrupted", "Preset", "RunFailed", "RunSpec", "claims",
+           "orientation_shift", "plan", "reproduce", "run_dir"]
+
+
+def reproduce(preset_name: str = "quick", out: str | Path | None = None, workers: int | None = None,
+              log=print) -> Path:
+    """Train what is missing, analyse, draw and report; returns the path of ``report.md``."""
+    from .. import figures
+
+    if preset_name not in PRESETS:
+        raise ConfigError(f"--preset {preset_name!r} is not one of {', '.join(PRESETS)}")
+    preset = PRESETS[preset_name]
+    out = Path(out or f"runs/reproduce-{preset_name}")
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file, not a directory")
+    if workers is None:
+        workers = max(1, min(os.cpu_count() or 1, 4))
+    if workers < 1:
+        raise ConfigError(f"--workers = {workers} must be >= 1")
+    out.mkdir(parents=True, exist_ok=True)
+    state_path = out / "reproduce.json"
+    state = {"preset": preset_name, "wall_s": 0.0, "invocations": 0, "training_s": {}}
+    if state_path.exists():
+        try:
+            state = json.loads(state_path.read_text())
+        except ValueError:
+            raise ConfigError(f"{state_path} is damaged; remove it to start the bookkeeping again "
+                              f"(the runs are kept)") from None
+        if state.get("preset") != preset_name:
+            raise ConfigError(f"{out} holds a reproduction with preset {state.get('preset')!r}; "
+                              f"use another --out for preset {preset_name!r}")
+    state["invocations"] += 1
+    t0 = time.perf_counter()
+
+    def save_state():
+        state["wall_s"] += time.perf_counter() - save_state.t
+        save_state.t = time.perf_counter()
+        tmp = state_path.with_name(state_path.name + ".tmp")
+        tmp.write_text(json.dumps(state, indent=1))
+        tmp.replace(state_path)
+
+    save_state.t = t0
+    log(f"pursuit reproduce, preset '{preset_name}' ({preset.description}), in {out}")
+    try:
+        train_runs(out, preset, workers, log, state["training_s"])
+        log("analysing")
+        lab = Lab(out, preset, log, workers)
+        try:
+            r = {"fig5": fig5_accuracy(lab), "fig6": fig6_examples(lab), "fig7": fig7_speed(lab),
+                 "fig8": fig8_scales(lab), "fig9": fig9_weights(lab), "fig10": fig10_perturbation(lab),
+                 "fig11": fig11_orientations(lab)}
+        finally:
+            lab.close()
+    finally:
+        save_state()
+    fig_dir = out / "figures"
+    fig_dir.mkdir(exist_ok=True)
+    with np.load(lab.results / "fig6_frames.npz") as frames:
+        figs = {"fig5": figures.fig5_histograms(r["fig5"], fig_dir),
+                "fig6": figures.fig6_examples(r["fig6"], dict(frames), fig_dir),
+                "fig7": figures.fig7_speed(r["fig7"], fig_dir), "fig8": figures.fig8_scales(r["fig8"], fig_dir),
+                "fig9": figures.fig9_weights(r["fig9"], fig_dir),
+                "fig10": figures.fig10_perturbation(r["fig10"], preset, fig_dir),
+                "fig11": figures.fig11_orientations(r["fig11"], fig_dir)}
+    save_state()
+    return write_report(out, preset, r, figs, state)

@@ -1,0 +1,83 @@
+"""The runs a reproduction needs: presets, run specifications, where each run lives."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from .. import checkpoint
+from ..config import Config
+
+ANGLES = (30, 90)               # the perturbations of §3.2.3, deg
+
+
+@dataclass(frozen=True)
+class Preset:
+    """The lengths of one reproduction."""
+
+    name: str
+    iterations: int             # the nominal training (paper: 1M)
+    perturbed_iterations: int   # where a perturbed run stops (paper: 1.5M)
+    trials: int                 # seeds of the two-scale model and of each perturbation (paper: 4)
+    sequences: int              # test sequences (paper: 200)
+    curve_every: int            # snapshot interval of the Fig. 8 learning curves
+    speeds: tuple = tuple(range(0, 41, 5))   # object speeds of Fig. 7, deg/s
+    checkpoint_every: int = 50_000
+    description: str = ""
+
+
+PRESETS = {
+    "smoke": Preset("smoke", 2_000, 3_000, 2, 6, 1_000, (0, 20, 40), 1_000,
+                    "a smoke test of the whole pipeline (seconds of training; numbers meaningless)"),
+    "quick": Preset("quick", 120_000, 180_000, 2, 60, 20_000, checkpoint_every=20_000,
+                    description="every figure in about 8 minutes on 2 cores; short trainings, "
+                                "so the errors stay well above the paper's"),
+    "paper": Preset("paper", 1_000_000, 1_500_000, 4, 200, 100_000,
+                    description="the paper's lengths: 1M iterations, 4 trials to 1.5M, 200 test sequences"),
+}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One training run of the reproduction."""
+
+    name: str                                   # e.g. "two_scale/seed0"
+    seed: int
+    iterations: int
+    overrides: tuple = ()                       # --set style "key=value" pairs
+    parent: str | None = None                   # branched from this run's final model
+    snapshot_every: int = 0
+
+    def config(self, preset: Preset, threads: int) -> Config:
+        sets = [f"training.seed={self.seed}", f"training.iterations={self.iterations}",
+                f"training.snapshot_every={self.snapshot_every or preset.checkpoint_every}",
+                f"training.checkpoint_every={preset.checkpoint_every}", f"training.threads={threads}",
+                *self.overrides]
+        return Config().override(sets)
+
+
+def plan(preset: Preset) -> list[RunSpec]:
+    """The runs a preset needs, parents before their branches."""
+    runs = [RunSpec(f"two_scale/seed{s}", s, preset.iterations,
+                    snapshot_every=preset.curve_every if s == 0 else 0) for s in range(preset.trials)]
+    runs += [RunSpec(f"{scale}/seed0", 0, preset.iterations, (f'coding.scales="{scale}"',),
+                     snapshot_every=preset.curve_every) for scale in ("fine", "coarse")]
+    runs += [RunSpec(f"rot{a}/seed{s}", s, preset.perturbed_iterations, (f"world.rotation={a}",),
+                     parent=f"two_scale/seed{s}") for a in ANGLES for s in range(preset.trials)]
+    return runs
+
+
+def run_dir(out: Path, name: str) -> Path:
+    return out / "runs" / name
+
+
+def _model_iteration(path: Path) -> int | None:
+    """The iteration of a run's final model, or None if it has none (or an unreadable one)."""
+    try:
+        return int(checkpoint.load(path)["iteration"]) if path.is_file() else None
+    except checkpoint.CheckpointError:
+        return None
+
+
+def _finished(out: Path, spec: RunSpec) -> bool:
+    return _model_iteration(run_dir(out, spec.name) / "model.npz") == spec.iterations
