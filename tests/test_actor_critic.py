@@ -103,8 +103,10 @@ def test_average_rate_memory():
     assert average_rate(0.0, 10**6) == 1.0                           # off: the current weights
 
 
-def test_greedy_policy_uses_the_averaged_weights():
-    """The running mean follows W with the configured memory, and greedy reads it, not W."""
+@pytest.mark.parametrize("axis", [0, 1])
+def test_greedy_policy_uses_the_averaged_weights(axis):
+    """The running mean follows W with the configured memory, and greedy reads it, not W
+    (pan and tilt alike: both policies learn from every transition)."""
     cfg = ActorCriticConfig(policy_average_rate=0.1, pan_actions=(0.0, 1.0), tilt_actions=(0.0, 1.0))
     ac = NaturalActorCritic(2, cfg, np.random.default_rng(0))
     rng = np.random.default_rng(1)
@@ -112,31 +114,38 @@ def test_greedy_policy_uses_the_averaged_weights():
     for _ in range(300):
         x = rng.normal(size=2)
         probs = [p.probabilities(x) for p in ac.policies]
-        ac.update(x, (int(rng.integers(2)), 0), probs, float(rng.normal()), rng.normal(size=2))
-        trail.append(ac.policies[0].W.copy())
-    pan = ac.policies[0]
+        ac.update(x, (int(rng.integers(2)), int(rng.integers(2))), probs, float(rng.normal()), rng.normal(size=2))
+        trail.append(ac.policies[axis].W.copy())
+    policy = ac.policies[axis]
     expect = trail[0]
     for k, W in enumerate(trail[1:], start=2):
         expect = expect + average_rate(0.1, k) * (W - expect)
-    np.testing.assert_allclose(pan.W_mean, expect, atol=1e-12)
-    pan.W_mean[:] = [[1.0, 0.0], [0.0, 1.0]]
-    pan.W[:] = [[0.0, 1.0], [1.0, 0.0]]
-    assert pan.greedy(np.array([1.0, 0.0])) == 0
+    np.testing.assert_allclose(policy.W_mean, expect, atol=1e-12)
+    assert np.abs(policy.W_mean - policy.W).max() > 1e-3          # the average lags the weights
+    policy.W_mean[:] = [[1.0, 0.0], [0.0, 1.0]]
+    policy.W[:] = [[0.0, 1.0], [1.0, 0.0]]
+    assert policy.greedy(np.array([1.0, 0.0])) == 0
 
+    # rate 0: the greedy policy reads the current weights, all along (not only at the start,
+    # where the average and the weights are equal anyway)
     off = NaturalActorCritic(2, ActorCriticConfig(policy_average_rate=0.0), np.random.default_rng(0))
-    x = np.array([0.3, -0.2])
-    off.update(x, (1, 2), [p.probabilities(x) for p in off.policies], 1.0, x)
-    np.testing.assert_array_equal(off.policies[0].W_mean, off.policies[0].W)
+    start = off.policies[axis].W.copy()
+    for _ in range(50):
+        x = rng.normal(size=2)
+        off.update(x, (1, 2), [p.probabilities(x) for p in off.policies], float(rng.normal()), rng.normal(size=2))
+    assert np.abs(off.policies[axis].W - start).max() > 1e-3
+    np.testing.assert_array_equal(off.policies[axis].W_mean, off.policies[axis].W)
 
 
 def test_state_without_averaged_weights_loads():
     """A model saved before the averaged weights existed tests with its weights W."""
     ac = NaturalActorCritic(3, ActorCriticConfig(), np.random.default_rng(0))
     s = {k: v for k, v in ac.state_dict().items() if not k.startswith("W_mean") and k != "updates"}
-    s["W_pan"] = s["W_pan"] + 1.0
+    s["W_pan"], s["W_tilt"] = s["W_pan"] + 1.0, s["W_tilt"] - 1.0
     other = NaturalActorCritic(3, ActorCriticConfig(), np.random.default_rng(1))
     other.load_state_dict(s)
     np.testing.assert_array_equal(other.policies[0].W_mean, s["W_pan"])
+    np.testing.assert_array_equal(other.policies[1].W_mean, s["W_tilt"])
     assert other.updates == 0
 
 

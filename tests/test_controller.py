@@ -26,7 +26,8 @@ def test_step_returns_commands_within_limits(run_dir):
     for _ in range(5):
         v = ctrl.step((rng.random((240, 320)) * 255).astype(np.uint8))
         assert len(v) == 2 and abs(v[0]) <= 30 and abs(v[1]) <= 20
-    assert ctrl.step(rng.random((240, 320)).astype(np.float32)) is not None
+    v = ctrl.step(rng.random((240, 320)).astype(np.float32))            # float frames too
+    assert isinstance(v, tuple) and all(isinstance(c, float) for c in v) and abs(v[0]) <= 30 and abs(v[1]) <= 20
 
 
 @pytest.mark.rounding
@@ -91,6 +92,23 @@ def test_controller_learns_nothing(run_dir):
     assert not np.array_equal(agent.normaliser.m1, m1)   # adapting (actor_critic.adapt_at_test)
     ctrl.reset()
     np.testing.assert_array_equal(agent.normaliser.m1, m1)
+
+
+def test_paper_strict_reads_the_current_weights_and_freezes_the_normaliser(run_dir):
+    """The paper's protocol: greedy on W itself (the trained model's average differs from it),
+    and the normaliser does not move at test time."""
+    default, strict = Controller.load(run_dir), Controller.load(run_dir, paper_strict=True)
+    for d, s in zip(default.agent.ac.policies, strict.agent.ac.policies):    # pan and tilt
+        np.testing.assert_array_equal(d.W, s.W)
+        assert not np.array_equal(d.W_mean, d.W)
+        np.testing.assert_array_equal(s.W_mean, s.W)
+    m1 = strict.agent.normaliser.m1.copy()
+    for i in range(5):
+        strict.step(np.random.default_rng(i).random((240, 320)))
+    np.testing.assert_array_equal(strict.agent.normaliser.m1, m1)
+    x = np.random.default_rng(9).standard_normal(strict.agent.ac.policies[0].W.shape[1])
+    assert [p.greedy(x) for p in strict.agent.ac.policies] == [int(np.argmax(p.W @ x))
+                                                               for p in default.agent.ac.policies]
 
 
 def test_reset_each_sequence_resets_the_controller(run_dir, monkeypatch):

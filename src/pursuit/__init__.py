@@ -6,8 +6,11 @@ frames, and a natural actor-critic turns their pooled codes into eye-velocity
 changes, rewarded only by how well the next frames are encoded.
 """
 
+__version__ = "0.1.0"     # the one place the version is written (pyproject.toml reads it)
+
 from .config import Config, ConfigError
 from .controller import Controller
+from .evaluation import evaluate
+from .training import train, train_seeds
 
-__all__ = ["Config", "ConfigError", "Controller"]
-__version__ = "0.1.0"
+__all__ = ["Config", "ConfigError", "Controller", "evaluate", "train", "train_seeds", "__version__"]

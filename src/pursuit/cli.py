@@ -106,6 +106,9 @@ def _parser() -> argparse.ArgumentParser:
                         "reset or a texture change, and let it hold its command there (the difference is what those "
                         "pairs cost)")
     e.add_argument("--per-texture", action="store_true", help="also the MAE on each test texture")
+    e.add_argument("--paper-strict", action="store_true",
+                   help="test as the paper's protocol measures: the current actor weights (not their running "
+                        "average) and the feature normaliser frozen")
     e.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     e.add_argument("--snapshots", action="store_true",
                    help="test every snapshot of the run too: the learning curve (written to test_curve.csv)")
@@ -188,11 +191,12 @@ def _test(args) -> int:
     names = set_names(args.textures)
 
     def test(path, per_texture=False):
-        ctrl = Controller.load(path)
+        ctrl = Controller.load(path, paper_strict=args.paper_strict)
         print(f"testing {path} ({args.sequences} sequences)...", file=sys.stderr, flush=True)
         r = evaluate(ctrl, args.sequences, args.seed, textures, args.reset_each_sequence,
                      hold_on_jumps=args.hold_on_jumps)
-        return {**r.summary(), **({"per_texture": r.per_texture(names)} if per_texture else {})}
+        return {**r.summary(), "paper_strict": args.paper_strict,
+                **({"per_texture": r.per_texture(names)} if per_texture else {})}
 
     res = {"trained": test(args.run, args.per_texture)}
     run_dir = args.run if args.run.is_dir() else args.run.parent
@@ -221,7 +225,8 @@ def _test(args) -> int:
         reset = "before every sequence" if args.reset_each_sequence else "once"
         print(f"test of {args.run}: {args.sequences} sequences, seed {args.seed}, textures {args.textures}, "
               f"controller reset {reset}" + ("; command held on the frame pairs across a jump (diagnostic)"
-                                             if args.hold_on_jumps else ""))
+                                             if args.hold_on_jumps else "")
+              + ("; paper-strict: current weights, normaliser frozen" if args.paper_strict else ""))
         print(f"{'model':<10}{'MAE pan':>10}{'SD pan':>10}{'MAE tilt':>10}{'SD tilt':>10}   (deg/s)")
         for name in ("initial", "trained"):
             if name in res:

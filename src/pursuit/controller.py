@@ -57,11 +57,20 @@ class Controller:
         self.reset()
 
     @classmethod
-    def load(cls, path: str | Path) -> "Controller":
+    def load(cls, path: str | Path, paper_strict: bool = False) -> "Controller":
+        """The model in a run directory or checkpoint file. ``paper_strict``: as the paper's
+        protocol measures a model, without this project's two test-time additions: the
+        greedy policy reads the current actor weights (not their running average) and the
+        feature normaliser is frozen (at the long-memory state ``reset`` restores)."""
         state = checkpoint.load(resolve(path))
         cfg = Config.from_dict(state["config"])
+        if paper_strict:
+            cfg = cfg.override(["actor_critic.adapt_at_test=false"])
         agent = engine.build_agent(cfg, 0)
         agent.load_state_dict(state["agent"])
+        if paper_strict:
+            for policy in agent.ac.policies:
+                policy.W_mean = policy.W.copy()
         return cls(agent)
 
     @property
