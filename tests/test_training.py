@@ -1,11 +1,13 @@
 import csv
+import json
+import os
 
 import numpy as np
 import pytest
 
 from pursuit import checkpoint
 from pursuit.config import ConfigError
-from pursuit.training import Trainer, parse_seeds, train, train_seeds
+from pursuit.training import Trainer, parse_seeds, seeds, train, train_seeds
 
 from agreement import TRAJECTORY, assert_agree
 
@@ -320,6 +322,26 @@ def test_one_thread_per_library_covers_the_blas_the_kernels_load(tmp_path):
             "    import pursuit.engine.agent\n"
             "    print(json.dumps([i['num_threads'] for i in threadpool_info() if i['user_api'] == 'blas']))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         env={**__import__("os").environ, "OPENBLAS_NUM_THREADS": "", "OMP_NUM_THREADS": ""})
-    threads = __import__("json").loads(out.stdout)
+                         env={**os.environ, "OPENBLAS_NUM_THREADS": "", "OMP_NUM_THREADS": ""})
+    threads = json.loads(out.stdout)
     assert len(threads) >= 2 and threads == [1] * len(threads), threads
+
+
+def test_the_model_loop_is_the_plain_training(small_cfg, texture):
+    """pursuit.model.loop (frame, step, advance: the paper's loop, plainly) trains the run the
+    Trainer trains on the plain engine, bit for bit (the same calls in the same order)."""
+    from pursuit.model import Agent, World, loop
+
+    cfg = small_cfg.override(["training.engine=plain"])
+    t = Trainer(cfg, [texture])
+    world_rng, agent_seed = seeds(cfg.training.seed)
+    world, agent = World(cfg, [texture], world_rng), Agent(cfg, agent_seed)
+    seen = []
+    loop(world, agent, 25, observe=lambda w, info: seen.append((w.k, info.reward)))
+    for _ in range(25):
+        t.step()
+    assert [k for k, _ in seen] == list(range(25)) and seen[0][1] is None and seen[-1][1] is not None
+    for (k, x), (_, y) in zip(_agent_arrays({"agent": agent.state_dict()}).items(),
+                              _agent_arrays(t.state_dict()).items()):
+        np.testing.assert_array_equal(x, y, err_msg=k)
+    np.testing.assert_array_equal(world.eye_velocity, t.world.eye_velocity)

@@ -17,7 +17,8 @@ from ..model.actor_critic import NaturalActorCritic, SoftmaxPolicy
 
 @numba.njit(cache=True, nogil=True)
 def _softmax_kernel(W, x, T):
-    """Eq. (8): ``softmax(W x / T)``, a new array."""
+    """Eq. (8): ``softmax(W x / T)``, a new array. Equals
+    :meth:`model.actor_critic.SoftmaxPolicy.probabilities`."""
     A, n = W.shape
     z = np.empty(A)
     for b in range(A):
@@ -37,7 +38,8 @@ def _softmax_kernel(W, x, T):
 
 @numba.njit(cache=True, nogil=True)
 def _inverse_cdf(pi, u):
-    """The first index whose cumulative probability exceeds ``u * sum(pi)``."""
+    """The first index whose cumulative probability exceeds ``u * sum(pi)``. Equals
+    :func:`model.actor_critic.inverse_cdf`."""
     target = u * pi.sum()
     acc = 0.0
     for b in range(pi.shape[0]):
@@ -49,7 +51,8 @@ def _inverse_cdf(pi, u):
 
 @numba.njit(cache=True, nogil=True)
 def _critic_update(v, x, x_next, r, J, xi_J, gamma, alpha_v):
-    """Average reward, TD error and critic step of Algorithm 3; returns ``(J, delta)``."""
+    """Average reward, TD error and critic step of Algorithm 3; returns ``(J, delta)``. Equals
+    :meth:`model.actor_critic.NaturalActorCritic.critic`."""
     J = (1.0 - xi_J) * J + xi_J * r
     vx, vxn = 0.0, 0.0
     for j in range(x.shape[0]):
@@ -64,7 +67,8 @@ def _critic_update(v, x, x_next, r, J, xi_J, gamma, alpha_v):
 @numba.njit(cache=True, nogil=True)
 def _policy_update(W, w, W_mean, x, a, pi, delta, T, alpha_n, alpha_p, decay, mean_rate):
     """The natural-gradient and actor steps of one axis, in place, without forming ``psi``;
-    then ``W_mean`` moves towards ``W`` at ``mean_rate``.
+    then ``W_mean`` moves towards ``W`` at ``mean_rate``. Equals
+    :func:`model.actor_critic.policy_update`.
 
     ``psi = g outer x`` with ``g = (onehot(a) - pi) / T``, so ``psi.w = g.(w x)`` and
     ``w += alpha_n psi (delta - psi.w)``.

@@ -15,7 +15,8 @@ from ..model.features import FeatureNormaliser
 
 @numba.njit(cache=True, nogil=True)
 def _zscore(m1, m2, f, rate, update, corr, scale, out):
-    """Optionally move the running moments towards ``f``; then ``out = (f - mean) scale / sd``."""
+    """Optionally move the running moments towards ``f``; then ``out = (f - mean) scale / sd``.
+    Equals :meth:`model.features.FeatureNormaliser.zscore`."""
     for j in range(f.shape[0]):
         if update:
             m1[j] += rate * (f[j] - m1[j])

@@ -15,7 +15,8 @@ from ..model.retina import FLAT, central, reduce
 
 @numba.njit(cache=True, nogil=True)
 def _patches_kernel(img, patch, stride, sigma, out):
-    """Fused :func:`extract_patches` + :func:`normalise` into ``out`` (n, patch**2)."""
+    """Fused :func:`model.retina.extract_patches` + :func:`model.retina.normalise` into ``out``
+    (n, patch**2): :func:`scale_patches` equals :func:`model.retina.scale_patches`."""
     g = (img.shape[0] - patch) // stride + 1
     m = patch * patch
     for pr in range(g):

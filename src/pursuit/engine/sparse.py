@@ -84,7 +84,8 @@ def _float_bits(typingctx, x):
 
 @numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
 def _mp_gram_kernel(corr, bits, keys, gram, n_coef, coef, index, value, dense):
-    """Matching pursuit of every row on its correlations ``corr`` (modified in place).
+    """Matching pursuit of every row on its correlations ``corr`` (modified in place): with
+    ``corr = X D^T`` on entry, :func:`model.sparse.matching_pursuit` (eq. 2).
 
     The pass that subtracts the picked atom's Gram row also finds the next
     argmax (the keys of :func:`_argmax_abs`, ``keys = [mask, shift, top]``), so
@@ -139,6 +140,7 @@ def _mp_gram_kernel(corr, bits, keys, gram, n_coef, coef, index, value, dense):
 
 @numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
 def _residual_kernel(X, D, index, value, out):
+    """``out = X - coef D`` from the picked atoms: the residual of :func:`model.sparse.matching_pursuit`."""
     n, dim = X.shape
     n_coef = index.shape[1]
     for i in range(n):
@@ -153,7 +155,7 @@ def _residual_kernel(X, D, index, value, out):
 
 @numba.njit(cache=True, fastmath=True, nogil=True, error_model="numpy")
 def _summary_kernel(X, index, value, residual, f, energy_pooling, c):
-    """Pooled features (eq. 4, or by energy: :func:`pooled_features`) into ``f`` (float64) and
+    """Pooled features (eq. 4, or by energy: :func:`model.sparse.pooled_features`) into ``f`` (float64) and
     the energies ``(sum ||x||^2, sum ||r||^2)``, from the picked atoms and their values (no
     dense coefficients to write and read): each patch's coefficients are summed in ``c``
     (zeros, left so) in the order matching pursuit picked them, and each atom's square is
@@ -186,7 +188,8 @@ def _summary_kernel(X, index, value, residual, f, energy_pooling, c):
 # and the paths must agree bit for bit; measured as fast as full fast-math here
 @numba.njit(cache=True, fastmath={"nsz", "arcp", "ninf", "nnan"}, nogil=True, error_model="numpy")
 def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, inv, slot, atoms):
-    """Sparse gradient step on the bases and the exact low-rank update of their Gram matrix.
+    """Sparse gradient step on the bases and the exact low-rank update of their Gram matrix:
+    :func:`model.sparse.gradient_step` (eq. 3), and ``G = D D^T`` kept.
 
     Only the atoms picked by matching pursuit (the set ``S``, ``m`` of them) move:
     ``Delta = rate * coef^T E``. Then

@@ -25,6 +25,8 @@ def _params(view: View) -> np.ndarray:
 
 @numba.njit(cache=True, fastmath=True, nogil=True)
 def _render_kernel(tex, p, row0, col0, out):
+    """:func:`model.world.render` of the pixels from ``(row0, col0)`` into ``out``, with the
+    view packed by :func:`_params`; each row's rays are linear in the column."""
     th, tw = tex.shape
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
     x0, y0, pw, ph, dist, f, cx, cy, rc, rs, bg = p[9], p[10], p[11], p[12], p[13], p[14], p[15], p[16], p[17], p[18], p[19]
