@@ -173,3 +173,34 @@ def test_compiled_softmax_and_sampling_equal_the_numpy_versions():
             assert _inverse_cdf(pi, u) == sample_reference(pi, u)
     pi = np.array([0.0, 0.5, 0.0, 0.5])
     assert [_inverse_cdf(pi, u) for u in (0.0, 0.49, 0.5, 0.99)] == [1, 1, 3, 3]
+
+
+@pytest.mark.rounding
+def test_compiled_actor_critic_equals_the_model():
+    """CompiledActorCritic (kernels, psi never formed) against the model's Algorithm 3 with psi
+    formed, from the same draws over 50 transitions: the same critic, J, weights and averages
+    to 1e-12 (sums in other orders), and the same samples for the same uniforms."""
+    from pursuit.model.actor_critic import NaturalActorCritic as PlainActorCritic
+
+    cfg = ActorCriticConfig(policy_average_rate=0.05)
+    fast = NaturalActorCritic(40, cfg, np.random.default_rng(3))
+    plain = PlainActorCritic(40, cfg, np.random.default_rng(3))
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        x, x_next = rng.normal(size=40) / 6, rng.normal(size=40) / 6
+        probs_f = [p.probabilities(x) for p in fast.policies]
+        probs_p = [p.probabilities(x) for p in plain.policies]
+        for a, b in zip(probs_f, probs_p):
+            np.testing.assert_allclose(a, b, rtol=1e-12)
+        u = rng.random()
+        actions = tuple(p.sample(pi, np.random.default_rng(int(u * 1e9))) for p, pi in zip(fast.policies, probs_f))
+        assert actions == tuple(p.sample(pi, np.random.default_rng(int(u * 1e9)))
+                                for p, pi in zip(plain.policies, probs_p))
+        r = float(rng.normal())
+        assert fast.update(x, actions, probs_f, r, x_next) == pytest.approx(
+            plain.update(x, actions, probs_p, r, x_next), rel=1e-12, abs=1e-15)
+    assert fast.J == pytest.approx(plain.J, rel=1e-12)
+    np.testing.assert_allclose(fast.v, plain.v, rtol=0, atol=1e-12)
+    for pf, pp in zip(fast.policies, plain.policies):          # pan and tilt
+        for name in ("W", "w", "W_mean"):
+            np.testing.assert_allclose(getattr(pf, name), getattr(pp, name), rtol=0, atol=1e-12, err_msg=name)
