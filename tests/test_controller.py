@@ -111,6 +111,16 @@ def test_paper_strict_reads_the_current_weights_and_freezes_the_normaliser(run_d
                                                                for p in default.agent.ac.policies]
 
 
+def test_paper_strict_leaves_an_untrained_normaliser_adapting(run_dir):
+    """An initial model's normaliser has no statistics: frozen, it would map every frame to zero
+    features (and the greedy policy to its first action); it adapts instead."""
+    ctrl = Controller.load(run_dir / "initial.npz", paper_strict=True)
+    assert ctrl.agent.cfg.actor_critic.adapt_at_test
+    for i in range(3):
+        ctrl.step(np.random.default_rng(i).random((240, 320)))
+    assert ctrl.agent.normaliser.t > 0
+
+
 def test_reset_each_sequence_resets_the_controller(run_dir, monkeypatch):
     ctrl = Controller.load(run_dir)
     tex = load_set("test")[:2]

@@ -125,8 +125,8 @@ class CodingConfig:
     precision: str = _f("float32", "arithmetic of the compiled sparse coders (float32: faster; "
                         "float64: as the plain model)", choices=("float32", "float64"))
     basis_rule: str = _f("gradient", "the basis step: 'gradient' (eq. 3, a compiled kernel) or "
-                         "'package.module:function', a rule of your own, rule(D, code, eta) -> D, run as "
-                         "plain NumPy (docs/extending.md)")
+                         "'module:function' or 'path/file.py:function', a rule of your own, rule(D, code, eta) "
+                         "-> D, run as plain NumPy (docs/extending.md)")
 
     @property
     def active(self) -> tuple[str, ...]:
@@ -154,8 +154,8 @@ class ActorCriticConfig:
                                    "at reset (never used in training)", 0.0, 1.0, True)
     adapt_at_test: bool = _f(True, "the feature normaliser keeps adapting in test mode (bases, weights frozen)")
     reward: str = _f("coding", "the reward: 'coding', -(e_C + e_F) of eq. (5), or "
-                     "'package.module:function', reward(errors) -> float with errors {scale: e} "
-                     "(docs/extending.md)")
+                     "'module:function' or 'path/file.py:function', reward(errors) -> float with errors "
+                     "{scale: e} (docs/extending.md)")
     policy_average_rate: float = _f(1e-5, "rate of the running average of the actor weights that the greedy "
                                     "(test-mode) policy uses: a memory of at most 1/rate iterations and at most "
                                     "a tenth of those so far; 0: the current weights, as in the paper", 0.0, 1.0)
@@ -175,7 +175,7 @@ class TrainingConfig:
                         "rounding, another compilation of the kernels; "
                         "use 1 when several trainings share the cores)", 1, 2)
     engine: str = _f("compiled", "'compiled': the model on the compiled engine; 'plain': the model as "
-                     "written, plain NumPy in float64 (~30x slower; the same model to rounding)",
+                     "written, plain NumPy in float64 (~20x slower; the same model to rounding)",
                      choices=("compiled", "plain"))
 
 

@@ -61,10 +61,13 @@ class Controller:
         """The model in a run directory or checkpoint file. ``paper_strict``: as the paper's
         protocol measures a model, without this project's two test-time additions: the
         greedy policy reads the current actor weights (not their running average) and the
-        feature normaliser is frozen (at the long-memory state ``reset`` restores)."""
+        feature normaliser is frozen (at the long-memory state ``reset`` restores). An
+        untrained model's normaliser has seen nothing to freeze (it would map every frame
+        to zero features): it adapts, as by default."""
         state = checkpoint.load(resolve(path))
         cfg = Config.from_dict(state["config"])
-        if paper_strict:
+        trained_normaliser = int(state["agent"]["normaliser"]["t"]) > 0
+        if paper_strict and trained_normaliser:
             cfg = cfg.override(["actor_critic.adapt_at_test=false"])
         agent = engine.build_agent(cfg, 0)
         agent.load_state_dict(state["agent"])

@@ -95,14 +95,14 @@ class CompiledAgent(Agent):
         self._job = render
         try:
             command, info = super().step(window, learn, hold)
-            if self._job is not None:
+            if timer:
+                timer.lap("actor-critic")
+            if self._job is not None:               # not rendered beside the coding
                 _render_kernel(*self._job)
                 if timer:
                     timer.lap("render")
         finally:
             self._job = None
-        if timer:
-            timer.lap("actor-critic")
         return command, info
 
     def see(self, window: np.ndarray) -> None:
