@@ -36,6 +36,7 @@ import scipy.linalg.cython_blas  # noqa: F401  numba's np.dot calls this BLAS: l
 from ..config import ScaleConfig
 from ..model.sparse import Code, SparseCoder, gradient_step, normalised_error, random_dictionary
 
+
 def argmax_keys(dtype, N: int) -> tuple[int, int, int]:
     """``(mask, shift, top)`` of the argmax keys of :func:`_argmax_abs` for ``N`` values of ``dtype``.
 

@@ -13,6 +13,7 @@ from ..config import Config
 
 from .plan import ANGLES, Preset, _model_iteration, run_dir
 
+
 class Lab:
     """The tests and fits of a reproduction, each cached in ``DIR/results/`` under a key
     (the model's iteration and the preset's lengths), so that a rerun reuses them."""

@@ -9,6 +9,7 @@ import numpy as np
 from ..figures import PAPER
 from .plan import Preset
 
+
 @dataclass
 class Claim:
     """One claim of the paper, the rule that checks it, and what we found."""

@@ -15,6 +15,7 @@ from ..config import ConfigError
 from ..progress import StopOnSignal, eta
 from .plan import Preset, RunSpec, _finished, plan, run_dir
 
+
 def _train_child(out: str, spec: RunSpec, preset: Preset, threads: int) -> None:
     """A worker process: train one run (resuming it if it was started); exit 4 if interrupted."""
     from ..model.agent import NumericalError
