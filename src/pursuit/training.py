@@ -76,8 +76,8 @@ class Trainer:
         # the compiled engine renders frame k+1 during step k (World.move); the plain model
         # renders each frame when it is due (model.loop)
         side = self.agent.window
-        self.ahead = hasattr(self.world, "window_job")
-        self._frames = [np.empty((side, side), np.float32) for _ in range(2)] if self.ahead else None
+        self._frames = ([np.empty((side, side), np.float32) for _ in range(2)]
+                        if hasattr(self.world, "window_job") else None)
         self._window = None                                # frame k, when rendered ahead
 
     def _reset_interval(self) -> None:
@@ -103,7 +103,7 @@ class Trainer:
             self.errors[0].append(float(err[0]))
             self.errors[1].append(float(err[1]))
         try:
-            if self.ahead:
+            if self._frames is not None:
                 info = self._step_ahead()
             else:
                 cmd, info = self.agent.step(world.window(self.agent.window), learn=True)

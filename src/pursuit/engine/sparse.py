@@ -431,13 +431,13 @@ class CompiledSparseCoder(SparseCoder):
         return self.work.features, e
 
     def _workspace_code(self) -> Code:
-        """The code the kernel left in the workspace, with its dense coefficients (float64)."""
+        """The code the kernel left in the workspace, with its dense coefficients (an atom
+        picked twice: its values add)."""
         w = self.work
-        n, N = w.index.shape[0], self.cfg.n_bases
-        coef = np.zeros((n, N))
-        np.add.at(coef, (np.repeat(np.arange(n), w.index.shape[1]), w.index.ravel()),
-                  w.value.ravel().astype(np.float64))
-        return Code(coef, w.index.copy(), w.value.astype(np.float64), w.residual.astype(np.float64))
+        coef = np.zeros((w.index.shape[0], self.cfg.n_bases))
+        np.add.at(coef, (np.repeat(np.arange(w.index.shape[0]), w.index.shape[1]), w.index.ravel()),
+                  w.value.ravel())
+        return Code(coef, w.index, w.value, w.residual)
 
     def _learn_by_rule(self, code: Code) -> None:
         """The model's rule as written (plain NumPy, float64), then ``G`` recomputed."""
