@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,6 +31,25 @@ def test_round_trip_and_previous_kept(tmp_path):
     assert checkpoint.load(p)["n"] == 4
     assert checkpoint.load(checkpoint.previous(p))["n"] == 3
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_the_checkpoint_never_goes_missing_while_it_is_replaced(tmp_path, monkeypatch):
+    """A reader (a monitor, a resume after a kill at any instant) always finds ``path``:
+    at every rename inside ``save`` the checkpoint is in place."""
+    p = tmp_path / "c.npz"
+    checkpoint.save(p, {"n": 1})
+    renames = []
+
+    def replace(src, dst):
+        assert p.exists(), f"{p.name} missing while {Path(src).name} -> {Path(dst).name}"
+        renames.append(Path(dst).name)
+        os.rename(src, dst)
+
+    monkeypatch.setattr(checkpoint.os, "replace", replace)
+    checkpoint.save(p, {"n": 2}, keep_previous=True)
+    checkpoint.save(p, {"n": 3}, keep_previous=True)
+    assert renames == ["c.prev.npz", "c.npz"] * 2
+    assert checkpoint.load(p)["n"] == 3 and checkpoint.load(checkpoint.previous(p))["n"] == 2
 
 
 def test_truncated_or_altered_checkpoint_is_detected(tmp_path):
@@ -174,7 +194,14 @@ def test_sigkill_at_random_points_then_resume_is_bit_identical(tmp_path):
         """Run to the end, or SIGKILL a random moment (0-0.3 s) after the run's first new
         checkpoint, so that every restart makes some progress, but never much."""
         ckpt = out / "checkpoint.npz"
-        before = ckpt.stat().st_mtime_ns if ckpt.exists() else None
+
+        def mtime():
+            try:
+                return ckpt.stat().st_mtime_ns
+            except FileNotFoundError:
+                return None
+
+        before = mtime()
         p = subprocess.Popen([sys.executable, str(script), str(out), *sets], env=env,
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         if not kill:
@@ -183,7 +210,7 @@ def test_sigkill_at_random_points_then_resume_is_bit_identical(tmp_path):
             return
         deadline = time.time() + 120
         while time.time() < deadline and p.poll() is None:
-            if ckpt.exists() and ckpt.stat().st_mtime_ns != before:
+            if mtime() not in (None, before):
                 time.sleep(float(rng.uniform(0.0, 0.3)))
                 break
             time.sleep(0.01)

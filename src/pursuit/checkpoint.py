@@ -6,8 +6,8 @@ pickle is involved, so loading a checkpoint never executes code. A SHA-256 of
 the document and of every array is stored beside them and checked on load, so
 a truncated or altered file is detected, not half-read. Writes are atomic: a
 temporary file in the same folder, fsync, then ``os.replace``; with
-``keep_previous`` the file being replaced survives as ``NAME.prev.npz`` until
-the new one is complete.
+``keep_previous`` the file being replaced survives as ``NAME.prev.npz``, and
+``NAME.npz`` exists at every instant (the old file, then the new one).
 """
 
 from __future__ import annotations
@@ -85,9 +85,24 @@ def save(path: str | Path, state: dict, keep_previous: bool = False) -> None:
         f.flush()
         os.fsync(f.fileno())
     if keep_previous and path.exists():
-        os.replace(path, previous(path))
+        _keep(path, previous(path))
     os.replace(tmp, path)
     _sync_dir(path.parent)
+
+
+def _keep(path: Path, prev: Path) -> None:
+    """Make ``prev`` the file now at ``path`` while ``path`` stays in place: a hard link
+    renamed over ``prev`` (both atomic), so a reader never finds ``path`` missing; a copy
+    where the file system has no hard links."""
+    link = prev.with_name(prev.name + ".tmp")
+    link.unlink(missing_ok=True)
+    try:
+        os.link(path, link)
+    except OSError:
+        import shutil
+
+        shutil.copyfile(path, link)
+    os.replace(link, prev)
 
 
 def _sync_dir(folder: Path) -> None:
