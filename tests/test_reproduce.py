@@ -1,4 +1,5 @@
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -99,16 +100,46 @@ def test_smoke_preset_end_to_end_interrupted_and_continued(tmp_path):
 
 def test_a_run_is_trained_by_one_process_at_a_time(tmp_path):
     import os
+    import socket
 
+    from pursuit.cluster import RunLock
     from pursuit.config import ConfigError
-    from pursuit.reproduce.scheduler import _RunLock
 
     d = tmp_path / "run"
-    with _RunLock(d):
-        assert (d / ".lock").read_text() == str(os.getpid())
+    me = f"{socket.gethostname()} {os.getpid()}"
+    with RunLock(d):
+        assert (d / ".lock").read_text() == me
         with pytest.raises(ConfigError, match="is being trained by process"):
-            _RunLock(d).__enter__()
+            RunLock(d).__enter__()
     assert not (d / ".lock").exists()
-    (d / ".lock").write_text("999999999")            # a process that is gone: taken over
-    with _RunLock(d):
-        assert (d / ".lock").read_text() == str(os.getpid())
+    (d / ".lock").write_text(f"{socket.gethostname()} 999999999")     # a process that is gone: taken over
+    with RunLock(d):
+        assert (d / ".lock").read_text() == me
+    (d / ".lock").write_text("another-host 1")        # another host's live lease: kept
+    with pytest.raises(ConfigError, match="process 1 on another-host"):
+        RunLock(d).__enter__()
+    old = time.time() - RunLock.LEASE - 1             # ... until it is no longer refreshed
+    os.utime(d / ".lock", (old, old))
+    with RunLock(d):
+        assert (d / ".lock").read_text() == me
+
+
+def test_a_run_lock_can_wait_for_its_holder_to_let_go(tmp_path):
+    """A retry waits for the process it replaces (an orphaned training saving its state)."""
+    import threading
+
+    from pursuit.cluster import RunLock
+
+    d = tmp_path / "run"
+    held = RunLock(d).__enter__()
+    threading.Timer(0.5, held.__exit__, (None, None, None)).start()
+    t = time.monotonic()
+    with RunLock(d, wait=10):
+        assert 0.4 < time.monotonic() - t < 5
+    (d / ".lock").write_text("")                      # a writer between open and write: held ...
+    with pytest.raises(Exception, match="a process taking the lock"):
+        RunLock(d).__enter__()
+    old = time.time() - 10
+    os.utime(d / ".lock", (old, old))                 # ... unless it died there
+    with RunLock(d):
+        pass

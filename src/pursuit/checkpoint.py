@@ -117,6 +117,15 @@ def _sync_dir(folder: Path) -> None:
         pass
 
 
+def iteration(path: str | Path) -> int | None:
+    """The iteration of the state in ``path``, or None if there is none (or it is unreadable)."""
+    path = Path(path)
+    try:
+        return int(load(path)["iteration"]) if path.is_file() else None
+    except CheckpointError:
+        return None
+
+
 def load(path: str | Path) -> dict:
     """Read a checkpoint written by :func:`save`; CheckpointError if it is not one or is damaged."""
     path = Path(path)

@@ -30,6 +30,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -193,7 +194,8 @@ def _same_model(saved: dict, cfg: Config) -> bool:
 
 
 def train(cfg: Config, out: str | Path, progress: bool = True,
-          textures: list[np.ndarray] | None = None, start_from: str | Path | None = None) -> TrainResult:
+          textures: list[np.ndarray] | None = None, start_from: str | Path | None = None,
+          stop: Callable[[], bool] | None = None) -> TrainResult:
     """Train (or resume) the run in ``out`` up to ``cfg.training.iterations`` iterations.
 
     ``start_from`` (a checkpoint file) branches a new run from another run's full
@@ -202,11 +204,13 @@ def train(cfg: Config, out: str | Path, progress: bool = True,
     continued). The branch's ``initial.npz`` is that state, and its ``metrics.csv``
     starts with the parent's rows up to it, so its curves show before and after.
     A directory that already holds a checkpoint resumes it and ignores ``start_from``.
+    ``stop``, asked after every iteration, ends the run early as SIGINT does (saved,
+    resumable): how a Dask task hears that its sweep was interrupted (:mod:`.cluster`).
 
     BLAS and OpenCV run single-threaded (:func:`timing.single_threaded_libraries`).
     """
     with single_threaded_libraries():
-        return _train(cfg, out, progress, textures, start_from)
+        return _train(cfg, out, progress, textures, start_from, stop)
 
 
 def _resume_state(out: Path) -> dict | None:
@@ -356,12 +360,12 @@ def _numerical(exc: NumericalError, out: Path) -> NumericalError:
     return NumericalError(f"{exc}; training stopped, the last good checkpoint in {out} is kept")
 
 
-def _train(cfg, out, progress, textures, start_from=None) -> TrainResult:
+def _train(cfg, out, progress, textures, start_from=None, stop=None) -> TrainResult:
     run = Run(cfg, out, textures, start_from)
     bar = Progress(run.total, run.resumed_from) if progress else None
     with StopOnSignal() as signals:
         try:
-            while not run.done and not signals.stop:
+            while not run.done and not signals.stop and not (stop is not None and stop()):
                 run.step()
                 if bar:
                     bar(run.trainer.iteration, run.trainer.mae)

@@ -16,9 +16,11 @@ The runs (``DIR/runs/NAME``, each an ordinary run directory)::
 
 Interrupted (Ctrl-C, SIGTERM, a crash), the same command continues: runs resume
 from their checkpoints and finished analyses (``DIR/results/``) are reused.
-Several runs train at once in separate processes (``--workers``; each run's
-result does not depend on it, to rounding: one worker trains each run with two
-threads, several with one each).
+The runs and the tests are Dask tasks (:mod:`pursuit.cluster`): on a
+LocalCluster of ``--workers`` processes on this machine, or on an existing
+scheduler's workers (``--scheduler``), which must share ``DIR``. Each run's
+result does not depend on where it trained, to rounding (one local worker
+trains each run with two threads, several with one each).
 
 The package: :mod:`.plan` (presets and runs), :mod:`.scheduler` (training them),
 :mod:`.analyses` (the tests and fits of each figure), :mod:`.claims` (the paper's
@@ -28,12 +30,12 @@ claims and their rules), :mod:`.report` (the report).
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 
+from ..cluster import client
 from ..config import ConfigError
 from .analyses import (Lab, fig5_accuracy, fig6_examples, fig7_speed, fig8_scales, fig9_weights,
                        fig10_perturbation, fig11_orientations, orientation_shift)
@@ -47,7 +49,7 @@ __all__ = ["ANGLES", "PRESETS", "Claim", "Interrupted", "Preset", "RunFailed", "
 
 
 def reproduce(preset_name: str = "quick", out: str | Path | None = None, workers: int | None = None,
-              log=print) -> Path:
+              log=print, scheduler: str | None = None) -> Path:
     """Train what is missing, analyse, draw and report; returns the path of ``report.md``."""
     from .. import figures
 
@@ -57,9 +59,7 @@ def reproduce(preset_name: str = "quick", out: str | Path | None = None, workers
     out = Path(out or f"runs/reproduce-{preset_name}")
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file, not a directory")
-    if workers is None:
-        workers = max(1, min(os.cpu_count() or 1, 4))
-    if workers < 1:
+    if workers is not None and workers < 1:
         raise ConfigError(f"--workers = {workers} must be >= 1")
     out.mkdir(parents=True, exist_ok=True)
     state_path = out / "reproduce.json"
@@ -86,15 +86,13 @@ def reproduce(preset_name: str = "quick", out: str | Path | None = None, workers
     save_state.t = t0
     log(f"pursuit reproduce, preset '{preset_name}' ({preset.description}), in {out}")
     try:
-        train_runs(out, preset, workers, log, state["training_s"])
-        log("analysing")
-        lab = Lab(out, preset, log, workers)
-        try:
+        with client(scheduler, workers, log) as c:
+            train_runs(out, preset, c, log, state["training_s"])
+            log("analysing")
+            lab = Lab(out, preset, log, c)
             r = {"fig5": fig5_accuracy(lab), "fig6": fig6_examples(lab), "fig7": fig7_speed(lab),
                  "fig8": fig8_scales(lab), "fig9": fig9_weights(lab), "fig10": fig10_perturbation(lab),
                  "fig11": fig11_orientations(lab)}
-        finally:
-            lab.close()
     finally:
         save_state()
     fig_dir = out / "figures"

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 from pathlib import Path
 
 import numpy as np
@@ -18,17 +17,11 @@ class Lab:
     """The tests and fits of a reproduction, each cached in ``DIR/results/`` under a key
     (the model's iteration and the preset's lengths), so that a rerun reuses them."""
 
-    def __init__(self, out: Path, preset: Preset, log=print, workers: int = 1):
+    def __init__(self, out: Path, preset: Preset, log=print, client=None):
         self.out, self.preset, self.log = out, preset, log
         self.results = out / "results"
         self.results.mkdir(parents=True, exist_ok=True)
-        self.workers = workers
-        self._pool = None
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+        self.client = client
 
     def _saved(self, name: str, key):
         """The saved result under ``key`` (already JSON-normalised), or None."""
@@ -67,15 +60,11 @@ class Lab:
         return Controller.load(path)
 
     def map(self, fn, *args) -> list:
-        """``[fn(*a) for a in zip(*args)]``, in ``workers`` processes when there are several
-        calls (each test and each fit is independent and deterministic)."""
-        if self.workers <= 1 or len(args[0]) <= 1:
+        """``[fn(*a) for a in zip(*args)]``, as Dask tasks on the client's workers when there
+        are several calls (each test and each fit is independent and deterministic)."""
+        if self.client is None or len(args[0]) <= 1:
             return [fn(*a) for a in zip(*args)]
-        if self._pool is None:
-            from concurrent.futures import ProcessPoolExecutor
-
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"))
-        return list(self._pool.map(fn, *args))
+        return self.client.gather(self.client.map(fn, *args, pure=False))
 
     def tests(self, jobs: list[tuple[Path, dict]]) -> list:
         """Test protocols ``(model, evaluate keywords)``, with the preset's sequences."""

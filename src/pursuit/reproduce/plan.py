@@ -71,12 +71,7 @@ def run_dir(out: Path, name: str) -> Path:
     return out / "runs" / name
 
 
-def _model_iteration(path: Path) -> int | None:
-    """The iteration of a run's final model, or None if it has none (or an unreadable one)."""
-    try:
-        return int(checkpoint.load(path)["iteration"]) if path.is_file() else None
-    except checkpoint.CheckpointError:
-        return None
+_model_iteration = checkpoint.iteration
 
 
 def _finished(out: Path, spec: RunSpec) -> bool:
