@@ -48,6 +48,20 @@ def test_errors_are_one_line(argv, message, capsys, tmp_path):
     assert message in err and "\n" not in err and err.startswith("pursuit ")
 
 
+def test_sweep_errors_are_one_line(tmp_path, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text("[grid]\n'actor_critic.gamma' = [0.3]\n")
+    f = tmp_path / "file"
+    f.write_text("precious")
+    for argv, message in ((["/no/such.toml", "--out", str(tmp_path / "o")], "cannot read sweep /no/such.toml"),
+                          ([str(spec), "--out", str(tmp_path / "o"), "--workers", "0"], "--workers = 0 must be >= 1"),
+                          ([str(spec), "--out", str(f)], "is a file")):
+        assert main(["sweep", *argv]) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and "\n" not in err and err.startswith("pursuit sweep: error: ")
+    assert f.read_text() == "precious"
+
+
 def test_out_must_be_a_directory(tmp_path, capsys):
     f = tmp_path / "file"
     f.write_text("precious")

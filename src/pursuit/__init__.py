@@ -11,6 +11,7 @@ __version__ = "0.1.0"     # the one place the version is written (pyproject.toml
 from .config import Config, ConfigError
 from .controller import Controller
 from .evaluation import evaluate
+from .sweep import sweep
 from .training import train, train_seeds
 
-__all__ = ["Config", "ConfigError", "Controller", "evaluate", "train", "train_seeds", "__version__"]
+__all__ = ["Config", "ConfigError", "Controller", "evaluate", "sweep", "train", "train_seeds", "__version__"]

@@ -1,4 +1,4 @@
-"""Command line: ``pursuit train``, ``pursuit test``, ``pursuit reproduce`` and ``pursuit plot``."""
+"""Command line: ``pursuit train``, ``pursuit test``, ``pursuit reproduce``, ``pursuit sweep`` and ``pursuit plot``."""
 
 from __future__ import annotations
 
@@ -57,9 +57,28 @@ OUT/figures) and a report (OUT/report.md and OUT/report.html) that checks each
 of the paper's claims by a stated rule. Runs already in OUT are reused; an
 interrupted reproduction, started again, continues where it stopped.
 
+The runs and tests are Dask tasks: on a LocalCluster of --workers processes
+here (its dashboard address is printed), or on the workers of an existing Dask
+scheduler (--scheduler), which must all see OUT at the same path.
+
 examples:
   pursuit reproduce                       # preset quick, into runs/reproduce-quick
   pursuit reproduce --preset paper --out runs/paper-figures
+  pursuit reproduce --preset paper --out /shared/paper --scheduler tcp://head:8786
+"""
+
+SWEEP_HELP = """\
+Train and test a grid (or list) of configuration overrides x seeds, as Dask
+tasks, and gather the results: OUT/results.csv and results.md (swept values,
+seed, MAE and SD per axis on the held-out protocol, iterations, training wall
+time) and OUT/sweep.png (MAE against the swept parameter). Each run is an
+ordinary run directory, OUT/runs/POINT/seed<S>; the same command again reuses
+finished runs and resumes started ones. See docs/sweeps.md for the file format
+and for running on a cluster.
+
+examples:
+  pursuit sweep examples/sweeps/actor_rate.toml --out runs/sweep-actor
+  pursuit sweep SPEC.toml --out /shared/sweep --scheduler tcp://head:8786
 """
 
 
@@ -118,12 +137,41 @@ def _parser() -> argparse.ArgumentParser:
                    help="lengths: quick (default, ~8 min on 2 cores), paper (1M iterations, 4 trials "
                         "to 1.5M: hours), smoke (seconds, a pipeline check)")
     r.add_argument("--out", type=Path, help="output directory (default runs/reproduce-PRESET)")
-    r.add_argument("--workers", type=int, help="runs trained at once, one process each (default: the CPU count, at most 4)")
+    _dask_arguments(r)
+    w = sub.add_parser("sweep", help="train and test a grid of configurations x seeds on Dask",
+                       description=SWEEP_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    w.add_argument("spec", type=Path, help="sweep file (TOML: [sweep], then [grid] or [[point]])")
+    w.add_argument("--out", type=Path, required=True, help="output directory")
+    _dask_arguments(w)
     g = sub.add_parser("plot", help="draw a run's learning curves into DIR/training.png",
                        description="Draw the training MAE, the reconstruction errors and (after "
                        "'pursuit test DIR --snapshots') the test learning curve into DIR/training.png.")
     g.add_argument("run", type=Path, help="run directory")
     return p
+
+
+def _dask_arguments(p) -> None:
+    p.add_argument("--workers", type=int, help="runs trained at once on this machine: the worker processes of "
+                   "a Dask LocalCluster (default: the CPU count, at most 4)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (e.g. tcp://head:8786) "
+                   "instead of a LocalCluster; its workers must share OUT")
+
+
+def _sweep(args) -> int:
+    from .cluster import Interrupted, RunFailed
+    from .sweep import sweep
+
+    try:
+        md = sweep(args.spec, args.out, args.workers, args.scheduler)
+    except Interrupted as exc:
+        print(f"pursuit sweep: {exc}", file=sys.stderr)
+        return 130
+    except RunFailed as exc:
+        print(f"pursuit sweep: error: {exc}", file=sys.stderr)
+        return 1
+    print(md.read_text())
+    print(f"results: {md}, {md.with_suffix('.csv')}, {md.parent / 'sweep.png'}")
+    return 0
 
 
 def _plot(args) -> int:
@@ -140,7 +188,7 @@ def _reproduce(args) -> int:
     from .reproduce import Interrupted, RunFailed, reproduce
 
     try:
-        report = reproduce(args.preset, args.out, args.workers)
+        report = reproduce(args.preset, args.out, args.workers, scheduler=args.scheduler)
     except Interrupted as exc:
         print(f"pursuit reproduce: {exc}", file=sys.stderr)
         return 130
@@ -249,7 +297,8 @@ def _test(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"train": _train, "test": _test, "plot": _plot, "reproduce": _reproduce}[args.command](args)
+        return {"train": _train, "test": _test, "plot": _plot, "reproduce": _reproduce,
+                "sweep": _sweep}[args.command](args)
     except (ConfigError, TextureError, CheckpointError) as exc:
         print(f"pursuit {args.command}: error: {exc}", file=sys.stderr)
         return 2

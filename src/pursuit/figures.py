@@ -245,3 +245,38 @@ def fig11_orientations(r: dict, out: Path) -> Path:
         ax.set(xlabel="orientation (deg)", title=title, xlim=(-90, 90))
     axes[0].set_ylabel("pan weight norm (scaled to [0, 1])")
     return _save(fig, out, "fig11_orientations")
+
+
+def sweep_figure(spec, rows: list[dict], path: Path) -> Path:
+    """A sweep's test MAE per axis against its first swept parameter (one line per value of
+    the second; the mean over seeds, bars one SD of the seeds' MAE); a list of points is
+    drawn point by point."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    params = spec.params
+    x_key = params[0] if params else "point"
+    xs = list(dict.fromkeys(r[x_key] for r in rows))
+    numeric = bool(params) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xs)
+    groups = list(dict.fromkeys(r[params[1]] for r in rows)) if len(params) > 1 else [None]
+    for ax, axis in zip(axes, ("pan", "tilt")):
+        for n, g in enumerate(groups):
+            mean, sd = [], []
+            for x in xs:
+                v = np.array([r[f"mae_{axis}"] for r in rows
+                              if r[x_key] == x and (g is None or r[params[1]] == g)])
+                mean.append(v.mean() if len(v) else np.nan)
+                sd.append(v.std() if len(v) > 1 else 0.0)
+            pos = np.array(xs, float) if numeric else np.arange(len(xs))
+            label = None if g is None else f"{params[1].rsplit('.', 1)[-1]} = {g}"
+            ax.errorbar(pos, mean, yerr=sd, marker="o", capsize=3, color=f"C{n}", label=label)
+        if not numeric:
+            ax.set_xticks(np.arange(len(xs)), [str(x) for x in xs], rotation=20, ha="right")
+        ax.axhline({"pan": 2.6, "tilt": 2.2}[axis], color="k", ls="--", lw=0.8, label="paper" if axis == "pan" else None)
+        ax.set(xlabel=x_key, title=f"{axis} (mean over {len(spec.seeds)} seeds)")
+    axes[0].set_ylabel("test MAE (deg/s)")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
