@@ -19,3 +19,18 @@ def texture():
     from scipy.ndimage import gaussian_filter
 
     return np.clip(gaussian_filter(rng.random((512, 512)), 1.0) * 3 - 1.0, 0, 1).astype(np.float32)
+
+
+@pytest.fixture
+def texture_folder(tmp_path):
+    """A folder of two small smooth-noise photographs (PNG), for world.textures."""
+    import cv2
+    from scipy.ndimage import gaussian_filter
+
+    folder = tmp_path / "tex"
+    folder.mkdir()
+    rng = np.random.default_rng(2)
+    for i in range(2):
+        img = gaussian_filter(rng.random((200, 200)), 1.5)
+        cv2.imwrite(str(folder / f"t{i}.png"), ((img - img.min()) / np.ptp(img) * 255).astype(np.uint8))
+    return folder

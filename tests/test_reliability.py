@@ -169,20 +169,12 @@ train(cfg, sys.argv[1], progress=False)
 
 @pytest.mark.rounding
 @pytest.mark.slow
-def test_sigkill_at_random_points_then_resume_is_bit_identical(tmp_path):
+def test_sigkill_at_random_points_then_resume_is_bit_identical(tmp_path, texture_folder):
     """Kill training with SIGKILL 20 times at random moments (checkpoints every 10 iterations,
     so kills land inside checkpoint writes too), resume each time: the final model equals an
     uninterrupted run, bit for bit, and the run directory is readable after every kill."""
-    import cv2
-
-    folder = tmp_path / "tex"
-    folder.mkdir()
+    folder = texture_folder
     rng = np.random.default_rng(2)
-    from scipy.ndimage import gaussian_filter
-
-    for i in range(2):
-        img = gaussian_filter(rng.random((200, 200)), 1.5)
-        cv2.imwrite(str(folder / f"t{i}.png"), ((img - img.min()) / np.ptp(img) * 255).astype(np.uint8))
     sets = [f"world.textures={folder}", "coding.coarse.n_bases=24", "coding.fine.n_bases=24",
             "training.iterations=10000", "training.checkpoint_every=10", "training.metrics_every=50",
             "training.snapshot_every=0", "training.mae_window=20", "training.threads=1"]

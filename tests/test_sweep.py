@@ -17,19 +17,6 @@ SMALL = ["coding.coarse.n_bases=24", "coding.fine.n_bases=24", "training.metrics
          "training.mae_window=20", "training.snapshot_every=0"]
 
 
-def _textures(tmp_path):
-    import cv2
-    from scipy.ndimage import gaussian_filter
-
-    folder = tmp_path / "tex"
-    folder.mkdir()
-    rng = np.random.default_rng(2)
-    for i in range(2):
-        img = gaussian_filter(rng.random((200, 200)), 1.5)
-        cv2.imwrite(str(folder / f"t{i}.png"), ((img - img.min()) / np.ptp(img) * 255).astype(np.uint8))
-    return folder
-
-
 def _sets(sets) -> str:
     return "set = [" + ", ".join(f"'{s}'" for s in sets) + "]\n"
 
@@ -78,8 +65,8 @@ def test_a_missing_sweep_file_is_named(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_sweep_trains_tests_tables_and_plots_then_reuses(tmp_path):
-    folder = _textures(tmp_path)
+def test_a_sweep_trains_tests_tables_and_plots_then_reuses(tmp_path, texture_folder):
+    folder = texture_folder
     spec = _spec(tmp_path, '[sweep]\niterations = 300\nseeds = [0, 1]\nsequences = 4\n'
                  + _sets([*SMALL, f'world.textures="{folder}"']) + '[grid]\n"actor_critic.alpha_p" = [0.2, 0.4]\n')
     out = tmp_path / "out"
@@ -105,7 +92,7 @@ def test_a_sweep_trains_tests_tables_and_plots_then_reuses(tmp_path):
 
 @pytest.mark.rounding
 @pytest.mark.slow
-def test_a_worker_killed_mid_run_is_retried_from_its_checkpoint(tmp_path):
+def test_a_worker_killed_mid_run_is_retried_from_its_checkpoint(tmp_path, texture_folder):
     """A LocalCluster of 2 workers; the worker training seed 0 is killed (SIGKILL) after
     its run's first checkpoints: Dask retries the task, the retry resumes from the
     checkpoint, and both runs end bit for bit as an uninterrupted training."""
@@ -114,7 +101,7 @@ def test_a_worker_killed_mid_run_is_retried_from_its_checkpoint(tmp_path):
     from pursuit.config import Config
     from pursuit.training import train
 
-    folder = _textures(tmp_path)
+    folder = texture_folder
     sets = [*SMALL, f'world.textures="{folder}"', "training.checkpoint_every=10"]
     spec = _spec(tmp_path, '[sweep]\niterations = 4000\nseeds = [0, 1]\nsequences = 2\n'
                  + _sets(sets) + '[[point]]\nname = "p"\n')

@@ -271,7 +271,7 @@ def sweep_figure(spec, rows: list[dict], path: Path) -> Path:
             ax.errorbar(pos, mean, yerr=sd, marker="o", capsize=3, color=f"C{n}", label=label)
         if not numeric:
             ax.set_xticks(np.arange(len(xs)), [str(x) for x in xs], rotation=20, ha="right")
-        ax.axhline({"pan": 2.6, "tilt": 2.2}[axis], color="k", ls="--", lw=0.8, label="paper" if axis == "pan" else None)
+        ax.axhline({"pan": 2.6, "tilt": 2.2}[axis], color="k", ls="--", lw=0.8, label="paper (1M iterations)" if axis == "pan" else None)
         ax.set(xlabel=x_key, title=f"{axis} (mean over {len(spec.seeds)} seeds)")
     axes[0].set_ylabel("test MAE (deg/s)")
     axes[0].legend(fontsize=8)
