@@ -222,7 +222,10 @@ def write_results(spec: Sweep, rows: list[dict], out: Path) -> Path:
     def cell(v):
         return f"{v:.2f}" if isinstance(v, float) else str(v)
 
-    lines = [f"# Sweep: {len(spec.points)} points x {len(spec.seeds)} seeds, {spec.iterations:,} iterations, "
+    def n(k, what):
+        return f"{k} {what}" + ("s" if k != 1 else "")
+
+    lines = [f"# Sweep: {n(len(spec.points), 'point')} x {n(len(spec.seeds), 'seed')}, {spec.iterations:,} iterations, "
              f"{spec.sequences} test sequences", "",
              "MAE and SD in deg/s on the held-out protocol (`pursuit test`); train_s: training wall time.", "",
              "| " + " | ".join(fields) + " |", "|" + "---|" * len(fields)]
