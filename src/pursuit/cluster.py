@@ -150,6 +150,11 @@ class Job:
         return min(max(0, k - self.start), self.length)
 
 
+def _unfinished(job: Job, seconds: float = 0.0) -> dict:
+    """The result of a task that stopped before its run (and its test) was complete."""
+    return {"name": job.name, "iterations": 0, "seconds": seconds, "finished": False, "after": None}
+
+
 def _train_task(job: Job, stop_event: str, _parent=None) -> dict:
     """On a worker: train (or resume) one run in a child process, stopping it when the
     submitter says so; then ``job.after``. ``_parent`` (the parent's result) only orders a
@@ -162,7 +167,7 @@ def _train_task(job: Job, stop_event: str, _parent=None) -> dict:
     from distributed import Event
 
     if _parent is not None and not _parent["finished"]:     # the parent was interrupted
-        return {"name": job.name, "iterations": 0, "seconds": 0.0, "finished": False, "after": None}
+        return _unfinished(job)
     target = job.cfg.training.iterations
     if checkpoint.iteration(job.out / "model.npz") == target:          # finished before: reused
         return {"name": job.name, "iterations": target, "seconds": 0.0, "finished": True, "reused": True,
@@ -183,6 +188,8 @@ def _train_task(job: Job, stop_event: str, _parent=None) -> dict:
                 proc.send_signal(signal.SIGTERM)            # the run saves its state and stops
                 stopping = True
         data = answer.read()
+    if stopping and (proc.returncode != 0 or not data):     # stopped during its test, say: not a failure
+        return _unfinished(job)
     if proc.returncode != 0 or not data:
         raise RuntimeError(f"the training process of {job.name} ended with status {proc.returncode}"
                            + (f" ({signal.Signals(-proc.returncode).name})" if proc.returncode < 0 else ""))
@@ -208,6 +215,7 @@ def _child(fd: int) -> None:
         last[0] = now
         return os.getppid() != parent
 
+    res = None
     try:
         with RunLock(job.out, wait=RunLock.LEASE):
             res = train(job.cfg, job.out, progress=False, start_from=job.start_from, stop=orphaned)
@@ -215,6 +223,8 @@ def _child(fd: int) -> None:
             extra = job.after(job.out) if finished and job.after and not orphaned() else None
         result = {"name": job.name, "iterations": res.iterations, "seconds": res.seconds,
                   "finished": finished, "after": extra, "resumed_from": res.resumed_from}
+    except KeyboardInterrupt:               # Ctrl-C reached the process group during the test
+        result = _unfinished(job, res.seconds if res is not None else 0.0)
     except Exception as exc:                # the worker raises it: the task fails with it
         result = {"error": exc}
     with os.fdopen(fd, "wb") as f:
