@@ -49,7 +49,7 @@ STOP_POLL_S = 1.0               # how often a task asks whether the submitter wa
 # tests; training runs in a child process, see _train_task): every wake-up of a worker's
 # event loop takes the GIL from that thread between its kernels, and Dask's 20 ms tick,
 # 100 ms memory and 500 ms system monitors and 10 ms statistical profiler made a run
-# trained in the worker's thread 7-18 % slower than in a plain process
+# trained in the worker's thread 1-18 % slower than in a plain process
 # (benchmarks/bench_dask.py). No OMP_NUM_THREADS / OPENBLAS_NUM_THREADS = 1 is set before a
 # worker starts: a run limits its own threads (threadpoolctl, training.threads), as
 # pursuit train does.
@@ -162,7 +162,7 @@ def _train_task(job: Job, stop_event: str, _parent=None) -> dict:
 
     The run trains in a process of its own (:func:`_child`), not in the worker's thread: the
     worker's event loop (heartbeats, monitors, the profiler) would take the GIL from the
-    training loop between its kernels (measured ~7-18 % slower, docs/sweeps.md), and a
+    training loop between its kernels (measured 1-18 % slower, docs/sweeps.md), and a
     crash of compiled code ends the child, not the worker."""
     from distributed import Event
 
