@@ -52,6 +52,19 @@ def test_the_checkpoint_never_goes_missing_while_it_is_replaced(tmp_path, monkey
     assert checkpoint.load(p)["n"] == 3 and checkpoint.load(checkpoint.previous(p))["n"] == 2
 
 
+def test_a_cached_value_is_read_back_only_under_its_key(tmp_path):
+    p = tmp_path / "r.json"
+    assert checkpoint.read_cached(p, [1]) is None                      # missing
+    checkpoint.write_json(p, {"key": [1, "a"], "value": {"mae": 2.5}})
+    assert checkpoint.read_cached(p, [1, "a"]) == ({"mae": 2.5},)
+    assert checkpoint.read_cached(p, [2, "a"]) is None                 # another key
+    p.write_text('{"key": [1, "a"], "val')                             # damaged
+    assert checkpoint.read_cached(p, [1, "a"]) is None
+    p.write_text("[1, 2]")                                             # not a saved value
+    assert checkpoint.read_cached(p, [1, "a"]) is None
+    assert not list(tmp_path.glob("*.tmp"))
+
+
 def test_truncated_or_altered_checkpoint_is_detected(tmp_path):
     p = tmp_path / "c.npz"
     checkpoint.save(p, {"big": np.random.default_rng(0).random(5000)})

@@ -117,6 +117,26 @@ def _sync_dir(folder: Path) -> None:
         pass
 
 
+def write_json(path: str | Path, obj, indent: int | None = None) -> None:
+    """``obj`` as JSON in ``path``, atomically: a temporary file beside it, then a rename
+    (a reader sees the old file or the new one, never half of one)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=indent) + ("\n" if indent is not None else ""))
+    tmp.replace(path)
+
+
+def read_cached(path: str | Path, key):
+    """The value that :func:`write_json` saved in ``path`` as ``{"key": key, "value": ...}``,
+    wrapped as ``(value,)``; None if the file is missing, damaged or saved under another key
+    (``key`` as JSON reads it back: lists, not tuples)."""
+    try:
+        saved = json.loads(Path(path).read_text())
+        return (saved["value"],) if saved["key"] == key else None
+    except (OSError, ValueError, KeyError, TypeError):
+        return None                                   # recompute a missing, damaged or partial file
+
+
 def iteration(path: str | Path) -> int | None:
     """The iteration of the state in ``path``, or None if there is none (or it is unreadable)."""
     path = Path(path)

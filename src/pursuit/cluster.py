@@ -136,6 +136,11 @@ class Job:
     seconds: float = field(default=0.0)     # training wall time so far, over every invocation
 
     @property
+    def finished(self) -> bool:
+        """Its run holds its final model (a run reused, not trained again)."""
+        return checkpoint.iteration(self.out / "model.npz") == self.cfg.training.iterations
+
+    @property
     def length(self) -> int:
         return self.cfg.training.iterations - self.start
 
@@ -168,9 +173,9 @@ def _train_task(job: Job, stop_event: str, _parent=None) -> dict:
 
     if _parent is not None and not _parent["finished"]:     # the parent was interrupted
         return _unfinished(job)
-    target = job.cfg.training.iterations
-    if checkpoint.iteration(job.out / "model.npz") == target:          # finished before: reused
-        return {"name": job.name, "iterations": target, "seconds": 0.0, "finished": True, "reused": True,
+    if job.finished:                                        # finished before: reused
+        return {"name": job.name, "iterations": job.cfg.training.iterations, "seconds": 0.0,
+                "finished": True, "reused": True,
                 "after": job.after(job.out) if job.after else None}
     event = Event(stop_event)
     read, write = os.pipe()
@@ -292,8 +297,8 @@ def run_jobs(c, jobs: list[Job], log=print, every_s: float = 30.0) -> dict[str, 
     total = sum(j.length for j in jobs)
     results: dict[str, dict] = {}
     futures = {}
-    for j in jobs:                          # parents come first in every plan
-        parent = futures.get(j.parent)
+    for j in jobs:                          # parents come first in every plan; a parent not
+        parent = futures.get(j.parent)      # among the jobs is finished: nothing to wait for
         futures[j.name] = c.submit(_train_task, j, stop_event, parent, key=f"train-{j.name}-{uuid.uuid4().hex[:8]}",
                                    pure=False)
     names = {f.key: n for n, f in futures.items()}

@@ -32,6 +32,8 @@ import sys
 import time
 from pathlib import Path
 
+from . import checkpoint
+
 FILE = "environment.json"
 KNOBS = ("OPENBLAS_CORETYPE", "NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES", "NPY_DISABLE_CPU_FEATURES")
 
@@ -126,9 +128,7 @@ def record(out: Path, iteration: int, resumed: bool) -> list[str]:
     if entries and not changed:
         return []
     entries.append(now)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps({"runs": entries}, indent=1) + "\n")
-    tmp.replace(path)
+    checkpoint.write_json(path, {"runs": entries}, indent=1)
     return changed
 
 

@@ -37,6 +37,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import checkpoint
 from .cluster import Job, client, run_jobs, threads_per_run
 from .config import Config, ConfigError, _toml_value
 
@@ -150,25 +151,18 @@ class _Test:
         self.sequences = sequences
 
     def __call__(self, run: Path) -> dict:
-        from . import checkpoint
         from .controller import Controller
         from .engine.timing import single_threaded_libraries
         from .evaluation import evaluate
         from .textures import load_set
 
         key = {"iteration": int(checkpoint.load(run / "model.npz")["iteration"]), "sequences": self.sequences}
-        path = run / "test.json"
-        try:
-            saved = json.loads(path.read_text())
-            if saved["key"] == key:
-                return saved["value"]
-        except (OSError, ValueError, KeyError):
-            pass
+        saved = checkpoint.read_cached(run / "test.json", key)
+        if saved is not None:
+            return saved[0]
         with single_threaded_libraries():
             value = evaluate(Controller.load(run), self.sequences, 0, load_set("test")).summary()
-        tmp = path.with_name("test.json.tmp")
-        tmp.write_text(json.dumps({"key": key, "value": value}))
-        tmp.replace(path)
+        checkpoint.write_json(run / "test.json", {"key": key, "value": value})
         return value
 
 
@@ -197,9 +191,7 @@ def sweep(spec: Sweep | str | Path, out: str | Path, workers: int | None = None,
             results = run_jobs(c, todo, log)
         finally:
             state["training_s"].update({j.name: j.seconds for j in todo})
-            tmp = state_path.with_name("sweep.json.tmp")
-            tmp.write_text(json.dumps(state, indent=1))
-            tmp.replace(state_path)
+            checkpoint.write_json(state_path, state, indent=1)
     rows = []
     for p in spec.points:
         for s in spec.seeds:

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import checkpoint
 from ..cluster import client
 from ..config import ConfigError
 from .analyses import (Lab, fig5_accuracy, fig6_examples, fig7_speed, fig8_scales, fig9_weights,
@@ -79,9 +80,7 @@ def reproduce(preset_name: str = "quick", out: str | Path | None = None, workers
     def save_state():
         state["wall_s"] += time.perf_counter() - save_state.t
         save_state.t = time.perf_counter()
-        tmp = state_path.with_name(state_path.name + ".tmp")
-        tmp.write_text(json.dumps(state, indent=1))
-        tmp.replace(state_path)
+        checkpoint.write_json(state_path, state, indent=1)
 
     save_state.t = t0
     log(f"pursuit reproduce, preset '{preset_name}' ({preset.description}), in {out}")

@@ -10,7 +10,7 @@ import numpy as np
 from .. import checkpoint
 from ..config import Config
 
-from .plan import ANGLES, Preset, _model_iteration, run_dir
+from .plan import ANGLES, Preset, run_dir
 
 
 class Lab:
@@ -23,32 +23,18 @@ class Lab:
         self.results.mkdir(parents=True, exist_ok=True)
         self.client = client
 
-    def _saved(self, name: str, key):
-        """The saved result under ``key`` (already JSON-normalised), or None."""
-        path = self.results / f"{name}.json"
-        if path.exists():
-            try:
-                saved = json.loads(path.read_text())
-                if saved.get("key") == key:
-                    return saved
-            except (OSError, ValueError):
-                pass                                  # recompute a damaged or partial file
-        return None
-
     def is_cached(self, name: str, key) -> bool:
-        return self._saved(name, json.loads(json.dumps(key))) is not None
+        return checkpoint.read_cached(self.results / f"{name}.json", json.loads(json.dumps(key))) is not None
 
     def cached(self, name: str, key, compute):
         key = json.loads(json.dumps(key))             # tuples become lists, as when read back
-        saved = self._saved(name, key)
-        if saved is not None:
-            return saved["value"]
         path = self.results / f"{name}.json"
+        saved = checkpoint.read_cached(path, key)
+        if saved is not None:
+            return saved[0]
         self.log(f"  {name}...")
         value = compute()
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps({"key": key, "value": value}))
-        tmp.replace(path)
+        checkpoint.write_json(path, {"key": key, "value": value})
         return value
 
     def model(self, run: str, file: str = "model.npz") -> Path:
@@ -74,7 +60,7 @@ class Lab:
     def key(self, *paths: Path, **extra) -> dict:
         from ..textures import SETS
 
-        return {"models": [[str(p.relative_to(self.out)), _model_iteration(p)] for p in paths],
+        return {"models": [[str(p.relative_to(self.out)), checkpoint.iteration(p)] for p in paths],
                 "sequences": self.preset.sequences, "sets": SETS, **extra}
 
 
@@ -185,7 +171,7 @@ def fig8_scales(lab: Lab) -> dict:
         def compute(paths=paths):
             unique = {}
             for p in paths:
-                unique.setdefault(_model_iteration(p), p)
+                unique.setdefault(checkpoint.iteration(p), p)
             ks = sorted(unique)
             res = lab.tests([(unique[k], {"constant": True}) for k in ks])
             return [{"iteration": k, **{m: r.summary()[m] for m in ("mae_pan", "sd_pan", "mae_tilt", "sd_tilt")}}

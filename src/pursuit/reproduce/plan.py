@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import checkpoint
 from ..config import Config
 
 ANGLES = (30, 90)               # the perturbations of §3.2.3, deg
@@ -69,10 +68,3 @@ def plan(preset: Preset) -> list[RunSpec]:
 
 def run_dir(out: Path, name: str) -> Path:
     return out / "runs" / name
-
-
-_model_iteration = checkpoint.iteration
-
-
-def _finished(out: Path, spec: RunSpec) -> bool:
-    return _model_iteration(run_dir(out, spec.name) / "model.npz") == spec.iterations

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..cluster import Interrupted, Job, RunFailed, run_jobs, threads_per_run
-from .plan import Preset, _finished, plan, run_dir
+from .plan import Preset, plan, run_dir
 
 __all__ = ["Interrupted", "RunFailed", "jobs", "train_runs"]
 
@@ -27,12 +27,9 @@ def train_runs(out: Path, preset: Preset, client, log=print, timing: dict | None
     updated as runs end, interrupted or not, and returned.
     """
     timing = {} if timing is None else timing
-    todo = [j for j, s in zip(jobs(out, preset, threads_per_run(client)), plan(preset)) if not _finished(out, s)]
-    names = {j.name for j in todo}
+    todo = [j for j in jobs(out, preset, threads_per_run(client)) if not j.finished]
     for j in todo:
         j.seconds = timing.get(j.name, 0.0)
-        if j.parent not in names:            # its parent is finished: nothing to wait for
-            j.parent = None
     if not todo:
         return timing
     try:
