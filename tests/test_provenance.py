@@ -23,11 +23,11 @@ def test_resume_elsewhere_is_recorded_and_said(small_cfg, texture, tmp_path, cap
     assert len(json.loads(path.read_text())["runs"]) == 1
     doc = json.loads(path.read_text())                                  # as if trained elsewhere so far
     doc["runs"][0]["packages"]["numpy"] = "1.26.0"
-    doc["runs"][0]["cpu"]["numba_target"] = "znver3"
+    doc["runs"][0]["cpu"]["numba_target"] = "another-cpu"   # not this host, whatever it is
     path.write_text(json.dumps(doc))
     train(small_cfg.override(["training.iterations=150"]), tmp_path, progress=False, textures=[texture])
     err = capsys.readouterr().err
-    assert "numpy 1.26.0 ->" in err and "numba target znver3 ->" in err and "not bit for bit" in err
+    assert "numpy 1.26.0 ->" in err and "numba target another-cpu ->" in err and "not bit for bit" in err
     runs = json.loads(path.read_text())["runs"]
     assert [r["from_iteration"] for r in runs] == [0, 100]
 

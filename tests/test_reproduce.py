@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from pursuit.reproduce import ANGLES, PRESETS, claims, orientation_shift, plan, reproduce
+from pursuit.reproduce.plan import BODY_CHANGES
 
 
 def test_plan_puts_parents_first():
@@ -21,7 +22,8 @@ def test_plan_puts_parents_first():
                 assert r.parent in names[:i]
                 assert r.iterations == preset.perturbed_iterations
         assert sum(r.name.startswith("two_scale/") for r in runs) == preset.trials
-        assert sum(r.parent is not None for r in runs) == preset.trials * len(ANGLES)
+        branches = len(BODY_CHANGES) if preset.kind == "body" else len(ANGLES)
+        assert sum(r.parent is not None for r in runs) == preset.trials * branches
     paper = PRESETS["paper"]
     assert (paper.iterations, paper.perturbed_iterations, paper.trials, paper.sequences) == (1_000_000, 1_500_000, 4, 200)
 

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
 
 from .model.agent import NumericalError
 from .checkpoint import CheckpointError
-from .config import Config, ConfigError
+from .config import BodyConfig, Config, ConfigError
 from .textures import TextureError
 
 TRAIN_HELP = """\
@@ -42,9 +43,16 @@ and velocity each, reversed at iteration 10), the velocity error measured just
 before each velocity change. Reports MAE and SD per axis for the initial model
 (before training) and the trained one.
 
+The body (--body: the lens and the motors, docs/body.md) is the one the model
+trained in unless given: a model tested in a body it never saw. --servo tests
+the calibrated visual servo instead of a model (calibrated for the ideal body,
+or with --recalibrate for the body it is tested in).
+
 examples:
   pursuit test runs/paper
   pursuit test runs/paper --sequences 50 --json
+  pursuit test runs/paper --body pan_gain=2
+  pursuit test --servo --body focal_scale=2
 """
 
 
@@ -113,7 +121,7 @@ def _parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("test", help="test a trained model", description=TEST_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    e.add_argument("run", type=Path, help="run directory (or a checkpoint file)")
+    e.add_argument("run", type=Path, nargs="?", help="run directory (or a checkpoint file)")
     e.add_argument("--sequences", type=int, default=200, help="test sequences (default 200)")
     e.add_argument("--seed", type=int, default=0, help="seed of the test velocities and textures (default 0)")
     e.add_argument("--textures", default="test", help="'test' (default, held out), 'low_texture' (the held-out "
@@ -128,14 +136,22 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--paper-strict", action="store_true",
                    help="test as the paper's protocol measures: the current actor weights (not their running "
                         "average) and the feature normaliser frozen")
+    e.add_argument("--body", action="append", default=[], metavar="KEY=VALUE",
+                   help="test in a changed body, e.g. --body pan_gain=-1 or --body focal_scale=2 (keys of "
+                        "[body]; repeatable)")
+    e.add_argument("--servo", action="store_true",
+                   help="test the calibrated phase-correlation servo instead of a model (no RUN)")
+    e.add_argument("--recalibrate", action="store_true", help="with --servo: calibrate it for the --body tested")
     e.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     e.add_argument("--snapshots", action="store_true",
                    help="test every snapshot of the run too: the learning curve (written to test_curve.csv)")
     r = sub.add_parser("reproduce", help="regenerate the paper's figures and check its claims",
                        description=REPRODUCE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    r.add_argument("--preset", default="quick", choices=("smoke", "quick", "paper"),
+    r.add_argument("--preset", default="quick", choices=("smoke", "quick", "paper", "body", "body-smoke"),
                    help="lengths: quick (default, ~8 min on 2 cores), paper (1M iterations, 4 trials "
-                        "to 1.5M: hours), smoke (seconds, a pipeline check)")
+                        "to 1.5M: hours), smoke (seconds, a pipeline check); body: the self-calibration "
+                        "tests (the body changed 7 ways after 1M iterations, to 1.25M, against a calibrated "
+                        "servo: hours), body-smoke (its pipeline check)")
     r.add_argument("--out", type=Path, help="output directory (default runs/reproduce-PRESET)")
     _dask_arguments(r)
     w = sub.add_parser("sweep", help="train and test a grid of configurations x seeds on Dask",
@@ -235,6 +251,11 @@ def _test(args) -> int:
         raise ConfigError(f"--sequences = {args.sequences} must be >= 1")
     if args.seed < 0:
         raise ConfigError(f"--seed = {args.seed} must be >= 0")
+    if (args.run is None) != args.servo:
+        raise ConfigError("give a RUN to test, or --servo (not both)")
+    if args.recalibrate and not args.servo:
+        raise ConfigError("--recalibrate is an option of --servo")
+    body = Config().override([f"body.{b.removeprefix('body.')}" for b in args.body]).body if args.body else None
     textures = load_set(args.textures)
     names = set_names(args.textures)
 
@@ -242,10 +263,25 @@ def _test(args) -> int:
         ctrl = Controller.load(path, paper_strict=args.paper_strict)
         print(f"testing {path} ({args.sequences} sequences)...", file=sys.stderr, flush=True)
         r = evaluate(ctrl, args.sequences, args.seed, textures, args.reset_each_sequence,
-                     hold_on_jumps=args.hold_on_jumps)
+                     hold_on_jumps=args.hold_on_jumps, body=body)
         return {**r.summary(), "paper_strict": args.paper_strict,
                 **({"per_texture": r.per_texture(names)} if per_texture else {})}
 
+    if args.servo:
+        from .servo import VisualServo
+
+        servo = VisualServo(Config(), body if args.recalibrate else None)
+        r = evaluate(servo, args.sequences, args.seed, textures, args.reset_each_sequence, body=body)
+        res = {**r.summary(), "calibrated_for": dataclasses.asdict(servo.calibration),
+               "body": dataclasses.asdict(body or BodyConfig())}
+        if args.json:
+            print(json.dumps(res))
+        else:
+            print(f"test of the visual servo ({'recalibrated for the body tested' if args.recalibrate else 'calibrated for the ideal body'}): "
+                  f"{args.sequences} sequences, seed {args.seed}, textures {args.textures}, body {' '.join(args.body) or 'ideal'}")
+            print(f"{'MAE pan':>10}{'SD pan':>10}{'MAE tilt':>10}{'SD tilt':>10}   (deg/s)")
+            print(f"{res['mae_pan']:>10.2f}{res['sd_pan']:>10.2f}{res['mae_tilt']:>10.2f}{res['sd_tilt']:>10.2f}")
+        return 0
     res = {"trained": test(args.run, args.per_texture)}
     run_dir = args.run if args.run.is_dir() else args.run.parent
     if run_dir.name == "snapshots":
@@ -274,7 +310,8 @@ def _test(args) -> int:
         print(f"test of {args.run}: {args.sequences} sequences, seed {args.seed}, textures {args.textures}, "
               f"controller reset {reset}" + ("; command held on the frame pairs across a jump (diagnostic)"
                                              if args.hold_on_jumps else "")
-              + ("; paper-strict: current weights, normaliser frozen" if args.paper_strict else ""))
+              + ("; paper-strict: current weights, normaliser frozen" if args.paper_strict else "")
+              + (f"; body {' '.join(args.body)}" if args.body else ""))
         print(f"{'model':<10}{'MAE pan':>10}{'SD pan':>10}{'MAE tilt':>10}{'SD tilt':>10}   (deg/s)")
         for name in ("initial", "trained"):
             if name in res:

@@ -70,6 +70,30 @@ class WorldConfig:
 
 
 @dataclass
+class BodyConfig:
+    """The eye's optics and motors as they really are, unknown to the model (docs/design.md §2):
+    changes of the body, the self-calibration tests of docs/body.md. The defaults are the
+    body of §1, the one every other setting assumes."""
+
+    focal_scale: float = _f(1.0, "the lens's focal length as a multiple of camera.focal_px (a zoom)",
+                            0.0, 100.0, True)
+    lens_k1: float = _f(0.0, "radial distortion of the lens, r_d = r (1 + k1 r^2) in focal units "
+                        "(< 0: barrel)", -0.3, 1.0)
+    pan_gain: float = _f(1.0, "the pan motor turns the eye by this times its command (< 0: wired "
+                         "backwards)", -100.0, 100.0)
+    tilt_gain: float = _f(1.0, "the tilt motor's gain", -100.0, 100.0)
+    swap_axes: bool = _f(False, "the pan command drives the tilt motor and the tilt command the pan "
+                         "motor (cables swapped)")
+    change_at: int = _f(0, "training iteration from which this body holds (before it: the default "
+                        "body); 0: from the start", 0, 10**10)
+
+    @property
+    def changed(self) -> bool:
+        """Differs from the default body (in anything but when)."""
+        return dataclasses.replace(self, change_at=0) != BodyConfig()
+
+
+@dataclass
 class ScaleConfig:
     """One sparse coder: its foveal window and dictionary (paper §2.2)."""
 
@@ -186,6 +210,7 @@ class Config:
     camera: CameraConfig = field(default_factory=CameraConfig)
     eye: EyeConfig = field(default_factory=EyeConfig)
     world: WorldConfig = field(default_factory=WorldConfig)
+    body: BodyConfig = field(default_factory=BodyConfig)
     coding: CodingConfig = field(default_factory=CodingConfig)
     actor_critic: ActorCriticConfig = field(default_factory=ActorCriticConfig)
     training: TrainingConfig = field(default_factory=TrainingConfig)

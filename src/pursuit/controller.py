@@ -49,8 +49,9 @@ def resolve(path: str | Path) -> Path:
 class Controller:
     """A frozen, greedy model that maps camera frames to eye velocity commands."""
 
-    def __init__(self, agent: Agent):
+    def __init__(self, agent: Agent, iteration: int | None = None):
         self.agent = agent
+        self.iteration = iteration          # of the training the model comes from, if known
         cam = agent.cfg.camera
         self.shape = (cam.height, cam.width)
         self._normaliser = agent.normaliser.state_dict()   # the trained state, restored by reset
@@ -74,7 +75,7 @@ class Controller:
         if paper_strict:
             for policy in agent.ac.policies:
                 policy.W_mean = policy.W.copy()
-        return cls(agent)
+        return cls(agent, int(state["iteration"]))
 
     @property
     def config(self) -> Config:
@@ -101,17 +102,22 @@ class Controller:
         return float(v[0]), float(v[1])
 
     def _check(self, frame) -> np.ndarray:
-        if not isinstance(frame, np.ndarray):
-            raise ValueError(f"frame must be a numpy array, got {type(frame).__name__}")
-        if frame.shape != self.shape:
-            raise ValueError(f"frame has shape {frame.shape}, expected {self.shape} (rows, cols) greyscale")
-        if frame.dtype == np.uint8:
-            return frame.astype(np.float32) / 255.0
-        if frame.dtype not in (np.float32, np.float64):
-            raise ValueError(f"frame has dtype {frame.dtype}, expected uint8 or float32/float64 in [0, 1]")
-        if not np.all(np.isfinite(frame)):
-            raise ValueError("frame contains NaN or infinite values")
-        lo, hi = float(frame.min()), float(frame.max())
-        if lo < -1e-6 or hi > 1 + 1e-6:
-            raise ValueError(f"float frame values span [{lo:.3g}, {hi:.3g}], expected [0, 1]")
-        return frame.astype(np.float32, copy=False)
+        return check_frame(frame, self.shape)
+
+
+def check_frame(frame, shape: tuple[int, int]) -> np.ndarray:
+    """A camera frame as float32 in [0, 1], or a one-line ValueError saying what is wrong with it."""
+    if not isinstance(frame, np.ndarray):
+        raise ValueError(f"frame must be a numpy array, got {type(frame).__name__}")
+    if frame.shape != shape:
+        raise ValueError(f"frame has shape {frame.shape}, expected {shape} (rows, cols) greyscale")
+    if frame.dtype == np.uint8:
+        return frame.astype(np.float32) / 255.0
+    if frame.dtype not in (np.float32, np.float64):
+        raise ValueError(f"frame has dtype {frame.dtype}, expected uint8 or float32/float64 in [0, 1]")
+    if not np.all(np.isfinite(frame)):
+        raise ValueError("frame contains NaN or infinite values")
+    lo, hi = float(frame.min()), float(frame.max())
+    if lo < -1e-6 or hi > 1 + 1e-6:
+        raise ValueError(f"float frame values span [{lo:.3g}, {hi:.3g}], expected [0, 1]")
+    return frame.astype(np.float32, copy=False)

@@ -15,6 +15,11 @@ object velocity"): ``constant=True`` keeps each sequence's velocity for all 20
 iterations and measures once, at its end; ``speed=s`` gives every sequence the
 object velocity ``(+-s, 0)`` deg/s (the sign drawn), the pan axis of Fig. 7.
 
+The body (``cfg.body``: the lens and the motors) is the one the model trained in
+at its checkpoint (a body that changes at ``body.change_at`` holds in the test of a
+model trained past it), or the one given as ``body``: a model tested in a body it
+never saw, or the calibrated servo of :mod:`pursuit.servo` in a changed body.
+
 A diagnostic that is not the paper's protocol: ``hold_on_jumps`` tells the
 controller (``Controller.step(frame, hold=True)``) when the frame pair spans a
 jump of the image, an eye reset or the texture change that starts a sequence,
@@ -29,11 +34,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import Config
+from .config import BodyConfig, Config
 from .controller import Controller
 from .textures import load_set
 from . import engine
-from .model.world import World
+from .model.world import IDEAL_BODY, World
 
 SEQUENCE = 20  # iterations per test sequence
 
@@ -75,24 +80,37 @@ class TestResult:
         return out
 
 
-def test_world(cfg: Config, textures: list[np.ndarray], seed: int, constant: bool = False) -> World:
+def test_world(cfg: Config, textures: list[np.ndarray], seed: int, constant: bool = False,
+               body: BodyConfig | None = None) -> World:
     """A world on the test schedule: a new texture and velocity every sequence, reversed
-    half-way (or, if ``constant``, kept for the whole sequence)."""
+    half-way (or, if ``constant``, kept for the whole sequence), in ``body`` from its first
+    frame (default: ``cfg.body``)."""
     w = dataclasses.replace(cfg.world, texture_interval=SEQUENCE, velocity_interval=SEQUENCE,
                             reversal_interval=SEQUENCE if constant else SEQUENCE // 2)
-    return engine.build_world(dataclasses.replace(cfg, world=w), textures, np.random.default_rng(seed))
+    b = dataclasses.replace(cfg.body if body is None else body, change_at=0)
+    return engine.build_world(dataclasses.replace(cfg, world=w, body=b), textures, np.random.default_rng(seed))
+
+
+def body_of(controller) -> BodyConfig:
+    """The body a controller's model was in at its checkpoint (a controller that does not
+    say its iteration: its config's body)."""
+    body = controller.config.body
+    k = getattr(controller, "iteration", None)
+    return body if k is None or k >= body.change_at else IDEAL_BODY
 
 
 def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
              textures: list[np.ndarray] | None = None, reset_each_sequence: bool = False,
-             constant: bool = False, speed: float | None = None, hold_on_jumps: bool = False) -> TestResult:
+             constant: bool = False, speed: float | None = None, hold_on_jumps: bool = False,
+             body: BodyConfig | None = None) -> TestResult:
     """Run the test protocol with the held-out textures (or the given ones).
 
     ``constant`` and ``speed`` select the variants of Figs. 7-8, ``hold_on_jumps`` the
-    diagnostic (module docstring).
+    diagnostic, ``body`` the eye's optics and motors (module docstring).
     """
     cfg = controller.config
-    world = test_world(cfg, textures if textures is not None else load_set("test"), seed, constant)
+    world = test_world(cfg, textures if textures is not None else load_set("test"), seed, constant,
+                       body_of(controller) if body is None else body)
     signs = np.random.default_rng([seed, 7])          # the sign of a fixed speed, apart from the world's draws
     controller.reset()
     errors, seen = [], []

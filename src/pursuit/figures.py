@@ -280,3 +280,52 @@ def sweep_figure(spec, rows: list[dict], path: Path) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def body_recovery(r: dict, preset, out: Path) -> Path:
+    """The training MAE (mean of pan and tilt) through each change of the body, SD over trials."""
+    plt = _pyplot()
+    changes = r["changes"]
+    cols = 4
+    rows = -(-len(changes) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), sharey=True, squeeze=False)
+    span = preset.perturbed_iterations - preset.iterations
+    for ax, c in zip(axes.flat, changes.values()):
+        k, m, s = (np.array(c[key]) for key in ("iteration", "mean", "sd"))
+        shown = k > preset.iterations - span
+        ax.plot(k[shown], m[shown], color="C0")
+        ax.fill_between(k[shown], (m - s)[shown], (m + s)[shown], color="C0", alpha=0.3)
+        ax.axvline(preset.iterations, color="k", ls="--", lw=0.8)
+        if c["recovery"]["recovered_at"] is not None:
+            ax.axvline(c["recovery"]["recovered_at"], color="C2", lw=0.8)
+        ax.set(title=c["label"], xlabel="training iterations")
+    for ax in axes.flat[len(changes):]:
+        ax.axis("off")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("training MAE (deg/s)")
+    return _save(fig, out, "body_recovery")
+
+
+def body_tests(r: dict, out: Path) -> Path:
+    """Test MAE (mean of pan and tilt) of the model and the servo for each change of the body."""
+    plt = _pyplot()
+    changes = r["changes"]
+
+    def level(tests):
+        tests = tests if isinstance(tests, list) else [tests]
+        return float(np.mean([(t["mae_pan"] + t["mae_tilt"]) / 2 for t in tests]))
+
+    bars = (("model before", lambda c: level(r["nominal"]["tests"]), "C0"),
+            ("model just after", lambda c: level(c["just_after"]), "C3"),
+            ("model recovered", lambda c: level(c["recovered"]), "C2"),
+            ("servo, old calibration", lambda c: level(c["servo_old"]), "C7"),
+            ("servo, recalibrated", lambda c: level(c["servo_new"]), "k"))
+    fig, ax = plt.subplots(figsize=(11, 3.8))
+    x = np.arange(len(changes))
+    w = 0.8 / len(bars)
+    for i, (label, get, color) in enumerate(bars):
+        ax.bar(x + (i - (len(bars) - 1) / 2) * w, [get(c) for c in changes.values()], w, label=label, color=color)
+    ax.set_xticks(x, [c["label"] for c in changes.values()], rotation=15, ha="right", fontsize=8)
+    ax.set(ylabel="test MAE (deg/s)", yscale="log")
+    ax.legend(fontsize=8, ncol=5, loc="upper left")
+    return _save(fig, out, "body_tests")

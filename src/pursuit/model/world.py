@@ -1,4 +1,4 @@
-"""The simulated eye and the moving textured plane (paper §3.1, docs/docs/design.md §1-2), plain NumPy.
+"""The simulated eye and the moving textured plane (paper §3.1, docs/design.md §1-2), plain NumPy.
 
 Geometry
 --------
@@ -17,6 +17,14 @@ Timeline (Fig. 4, eq. 9)
 ``k+1``) and the object ``v_obj(k)``. ``advance(command)`` moves both over
 ``dt``, resets an eye axis that reached its limit angle, makes ``command`` the
 eye velocity ``v(k+1)`` and applies the schedule for frame ``k+1``.
+
+The body (``cfg.body``, docs/design.md §2)
+------------------------------------------
+What the lens and the motors really do, which the model is never told: the
+focal length and a radial distortion ``r_d = r (1 + k1 r^2)`` of the lens, and
+the motors' map from command to eye velocity (a gain per motor, the axes
+swapped). The defaults are the ideal body above; ``body.change_at`` is the
+iteration from which a changed body holds.
 """
 
 from __future__ import annotations
@@ -26,7 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import Config
+from ..config import BodyConfig, Config
+
+IDEAL_BODY = BodyConfig()
 
 
 def rotation(pan_deg: float, tilt_deg: float) -> np.ndarray:
@@ -55,6 +65,19 @@ class View:
     principal: tuple       # principal point (cx, cy), px
     roll: float            # image rotation, deg (perturbation)
     background: float
+    k1: float = 0.0        # the lens's radial distortion (the body)
+
+
+def undistort(r_d, k1: float, steps: int = 8):
+    """The pinhole radius ``r`` that a lens of distortion ``r_d = r (1 + k1 r^2)`` images at
+    ``r_d`` (focal units), by Newton's method from ``r = r_d``; NaN beyond the image of the
+    lens's field (``k1 < 0``: ``r_d`` past the maximum of ``r (1 + k1 r^2)``)."""
+    r_d = np.asarray(r_d, dtype=np.float64)
+    r = r_d.copy()
+    for _ in range(steps):
+        r = r - (r + k1 * r * r * r - r_d) / (1.0 + 3.0 * k1 * r * r)
+    top = 2.0 / (3.0 * math.sqrt(-3.0 * k1)) if k1 < 0 else math.inf
+    return np.where(r_d <= top, r, np.nan)
 
 
 def render(texture: np.ndarray, view: View, row0: int, col0: int, rows: int, cols: int) -> np.ndarray:
@@ -65,7 +88,13 @@ def render(texture: np.ndarray, view: View, row0: int, col0: int, rows: int, col
     cx, cy = view.principal
     jj, ii = np.meshgrid(np.arange(col0, col0 + cols) + 0.5 - cx, -(np.arange(row0, row0 + rows) + 0.5 - cy))
     c, s = math.cos(math.radians(view.roll)), math.sin(math.radians(view.roll))
-    rays = np.stack([(c * jj - s * ii) / view.focal, (s * jj + c * ii) / view.focal, np.ones_like(jj)], -1)
+    x, y = (c * jj - s * ii) / view.focal, (s * jj + c * ii) / view.focal
+    if view.k1:                          # the lens: the ray that its distortion images here
+        r_d = np.hypot(x, y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            scale = np.where(r_d > 0, undistort(r_d, view.k1) / r_d, 1.0)
+        x, y = x * scale, y * scale
+    rays = np.stack([x, y, np.ones_like(jj)], -1)
     d = rays @ view.R.T
     with np.errstate(divide="ignore", invalid="ignore"):
         t = view.distance / d[..., 2]
@@ -151,8 +180,21 @@ class World:
         self.jumped = bool(reset.any()) or placed
 
     def steer(self, command) -> None:
-        """The second half of :meth:`advance`: ``command`` (deg/s, clipped) becomes ``v(k+1)``."""
-        self.eye_velocity = np.clip(np.asarray(command, dtype=float), -self.limits, self.limits)
+        """The second half of :meth:`advance`: ``command`` (deg/s, clipped to the eye's limits)
+        through the motors becomes ``v(k+1)``."""
+        self.eye_velocity = self.motors(np.clip(np.asarray(command, dtype=float), -self.limits, self.limits))
+
+    @property
+    def body(self) -> BodyConfig:
+        """The body at frame ``k``: ``cfg.body`` from iteration ``body.change_at``, before it the ideal one."""
+        b = self.cfg.body
+        return b if self.k >= b.change_at else IDEAL_BODY
+
+    def motors(self, command: np.ndarray) -> np.ndarray:
+        """The eye velocity (deg/s) the body's motors make of a (pan, tilt) command."""
+        b = self.body
+        v = command[::-1] if b.swap_axes else command
+        return v * np.array([b.pan_gain, b.tilt_gain])
 
     @property
     def measuring(self) -> bool:
@@ -171,8 +213,9 @@ class World:
         height = w.plane_width * tex.shape[0] / tex.shape[1]
         d = w.plane_distance
         centre = (d * math.tan(math.radians(self.obj[0])), d * math.tan(math.radians(self.obj[1])))
-        return View(rotation(*self.eye), centre, (w.plane_width, height), d, cam.focal_px,
-                    (cam.width / 2, cam.height / 2), w.rotation, w.background)
+        body = self.body
+        return View(rotation(*self.eye), centre, (w.plane_width, height), d, cam.focal_px * body.focal_scale,
+                    (cam.width / 2, cam.height / 2), w.rotation, w.background, body.lens_k1)
 
     def _window_origin(self, side: int) -> tuple[int, int]:
         """Row and column of the central ``side x side`` window's top-left pixel."""

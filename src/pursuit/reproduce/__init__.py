@@ -14,6 +14,10 @@ The runs (``DIR/runs/NAME``, each an ordinary run directory)::
     rot90/seed{s}       the input images rotated by 30 (90) degrees, training
                         continued (Fig. 10, 11)
 
+The ``body`` presets (:mod:`.body`, docs/body.md) train ``two_scale/seed{s}`` alike
+and branch them into ``body/CHANGE/seed{s}``: the lens or the motors changed,
+training continued; their report sets the model against a calibrated servo.
+
 Interrupted (Ctrl-C, SIGTERM, a crash), the same command continues: runs resume
 from their checkpoints and finished analyses (``DIR/results/``) are reused.
 The runs and the tests are Dask tasks (:mod:`pursuit.cluster`): on a
@@ -40,6 +44,7 @@ from ..cluster import client
 from ..config import ConfigError
 from .analyses import (Lab, fig5_accuracy, fig6_examples, fig7_speed, fig8_scales, fig9_weights,
                        fig10_perturbation, fig11_orientations, orientation_shift)
+from .body import body_changes
 from .claims import Claim, claims
 from .plan import ANGLES, PRESETS, Preset, RunSpec, plan, run_dir
 from .report import write_report
@@ -89,13 +94,21 @@ def reproduce(preset_name: str = "quick", out: str | Path | None = None, workers
             train_runs(out, preset, c, log, state["training_s"])
             log("analysing")
             lab = Lab(out, preset, log, c)
-            r = {"fig5": fig5_accuracy(lab), "fig6": fig6_examples(lab), "fig7": fig7_speed(lab),
-                 "fig8": fig8_scales(lab), "fig9": fig9_weights(lab), "fig10": fig10_perturbation(lab),
-                 "fig11": fig11_orientations(lab)}
+            if preset.kind == "body":
+                r = {"body": body_changes(lab)}
+            else:
+                r = {"fig5": fig5_accuracy(lab), "fig6": fig6_examples(lab), "fig7": fig7_speed(lab),
+                     "fig8": fig8_scales(lab), "fig9": fig9_weights(lab), "fig10": fig10_perturbation(lab),
+                     "fig11": fig11_orientations(lab)}
     finally:
         save_state()
     fig_dir = out / "figures"
     fig_dir.mkdir(exist_ok=True)
+    if preset.kind == "body":
+        figs = {"recovery": figures.body_recovery(r["body"], preset, fig_dir),
+                "tests": figures.body_tests(r["body"], fig_dir)}
+        save_state()
+        return write_report(out, preset, r, figs, state)
     with np.load(lab.results / "fig6_frames.npz") as frames:
         figs = {"fig5": figures.fig5_histograms(r["fig5"], fig_dir),
                 "fig6": figures.fig6_examples(r["fig6"], dict(frames), fig_dir),

@@ -9,6 +9,17 @@ from ..config import Config
 
 ANGLES = (30, 90)               # the perturbations of §3.2.3, deg
 
+# The changes of the body (docs/body.md): name -> (what it is, the config that makes it)
+BODY_CHANGES = {
+    "zoom_out": ("focal length x0.5", ("body.focal_scale=0.5",)),
+    "zoom_in": ("focal length x2", ("body.focal_scale=2.0",)),
+    "barrel": ("barrel lens, k1 = -0.2", ("body.lens_k1=-0.2",)),
+    "weak_pan": ("pan motor gain x0.5", ("body.pan_gain=0.5",)),
+    "strong_pan": ("pan motor gain x2", ("body.pan_gain=2.0",)),
+    "inverted_pan": ("pan motor wired backwards (gain -1)", ("body.pan_gain=-1.0",)),
+    "swapped": ("pan and tilt motors swapped", ("body.swap_axes=true",)),
+}
+
 
 @dataclass(frozen=True)
 class Preset:
@@ -23,6 +34,7 @@ class Preset:
     speeds: tuple = tuple(range(0, 41, 5))   # object speeds of Fig. 7, deg/s
     checkpoint_every: int = 50_000
     description: str = ""
+    kind: str = "paper"         # "paper": the paper's figures; "body": the self-calibration tests
 
 
 PRESETS = {
@@ -33,6 +45,11 @@ PRESETS = {
                                 "so the errors stay well above the paper's"),
     "paper": Preset("paper", 1_000_000, 1_500_000, 4, 200, 100_000,
                     description="the paper's lengths: 1M iterations, 4 trials to 1.5M, 200 test sequences"),
+    "body": Preset("body", 1_000_000, 1_250_000, 4, 200, 100_000,
+                   description="self-calibration: the body changed after 1M iterations (7 ways, 4 trials), "
+                               "training continued to 1.25M, against a calibrated servo", kind="body"),
+    "body-smoke": Preset("body-smoke", 2_000, 3_000, 2, 6, 1_000, (0, 20, 40), 1_000,
+                         "a smoke test of the body pipeline (numbers meaningless)", kind="body"),
 }
 
 
@@ -59,6 +76,10 @@ def plan(preset: Preset) -> list[RunSpec]:
     """The runs a preset needs, parents before their branches."""
     runs = [RunSpec(f"two_scale/seed{s}", s, preset.iterations,
                     snapshot_every=preset.curve_every if s == 0 else 0) for s in range(preset.trials)]
+    if preset.kind == "body":       # each change of the body from the end of the nominal training
+        return runs + [RunSpec(f"body/{name}/seed{s}", s, preset.perturbed_iterations,
+                               (*sets, f"body.change_at={preset.iterations}"), parent=f"two_scale/seed{s}")
+                       for name, (_, sets) in BODY_CHANGES.items() for s in range(preset.trials)]
     runs += [RunSpec(f"{scale}/seed0", 0, preset.iterations, (f'coding.scales="{scale}"',),
                      snapshot_every=preset.curve_every) for scale in ("fine", "coarse")]
     runs += [RunSpec(f"rot{a}/seed{s}", s, preset.perturbed_iterations, (f"world.rotation={a}",),

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..figures import PAPER
+from .body import body_claims, write_body_report
 from .claims import claims
 from .plan import Preset, plan
 
@@ -79,7 +80,9 @@ def write_report(out: Path, preset: Preset, r: dict, figs: dict, state: dict) ->
     from .. import __version__, provenance
 
     rep = Report()
-    rep.h(1, f"Teulière et al. 2015, reproduced: preset '{preset.name}'")
+    body = preset.kind == "body"
+    rep.h(1, f"Self-calibration on the body: preset '{preset.name}'" if body else
+          f"Teulière et al. 2015, reproduced: preset '{preset.name}'")
     rep.p(f"Preset '{preset.name}': {preset.description}. Nominal training {preset.iterations:,} iterations, "
           f"perturbed runs to {preset.perturbed_iterations:,}, {preset.trials} trials (seeds "
           f"{', '.join(str(s) for s in range(preset.trials))}), {preset.sequences} test sequences. "
@@ -87,10 +90,21 @@ def write_report(out: Path, preset: Preset, r: dict, figs: dict, state: dict) ->
           f"{os.cpu_count()} CPU(s) ({provenance.environment()['cpu']['model']}); pursuit {__version__}, "
           f"written {time.strftime('%Y-%m-%d %H:%M')}. Each run's environment.json names the machine and "
           f"package versions it was trained with.")
-    cl = claims(r, preset)
-    rep.h(2, f"Claims: {sum(c.reproduced for c in cl)} of {len(cl)} reproduced")
-    rep.table(["claim", "rule", "found", "reproduced"],
+    cl = body_claims(r["body"], preset) if body else claims(r, preset)
+    rep.h(2, f"Claims: {sum(c.reproduced for c in cl)} of {len(cl)} " + ("hold" if body else "reproduced"))
+    rep.table(["claim", "rule", "found", "holds" if body else "reproduced"],
               [[c.text, c.rule, c.found, "yes" if c.reproduced else "**no**"] for c in cl])
+    if body:
+        write_body_report(rep, r["body"], preset, figs)
+    else:
+        _paper_sections(rep, r, figs)
+    _runs(rep, preset, state)
+    (out / "report.md").write_text(rep.markdown(out))
+    (out / "report.html").write_text(rep.html())
+    return out / "report.md"
+
+
+def _paper_sections(rep: Report, r: dict, figs: dict) -> None:
 
     f5 = r["fig5"]
     rep.h(2, "Fig. 5: test errors, initial and trained")
@@ -153,6 +167,8 @@ def write_report(out: Path, preset: Preset, r: dict, figs: dict, state: dict) ->
     rep.figure(figs["fig11"], "Fig. 11: pan weight norm of each basis (circles: green coarse, blue fine) "
                "against its Gabor orientation; red: mean over 30 deg bins; grey: density of bases.")
 
+
+def _runs(rep: Report, preset: Preset, state: dict) -> None:
     rep.h(2, "Runs")
     rows = []
     for spec in plan(preset):
@@ -160,6 +176,3 @@ def write_report(out: Path, preset: Preset, r: dict, figs: dict, state: dict) ->
         rows.append([spec.name, f"{spec.iterations:,}", spec.parent or "", " ".join(spec.overrides),
                      f"{secs:.0f}" if secs is not None else "(earlier)"])
     rep.table(["run", "iterations", "branched from", "settings", "training s"], rows)
-    (out / "report.md").write_text(rep.markdown(out))
-    (out / "report.html").write_text(rep.html())
-    return out / "report.md"

@@ -1,0 +1,202 @@
+"""Self-calibration on the body (``pursuit reproduce --preset body``, docs/body.md).
+
+After the nominal training each trial's model is branched seven ways: the lens or
+the motors change (:data:`.plan.BODY_CHANGES`, never told to the model) and
+training goes on. For each change this measures
+
+- the training error through the change (mean over trials): its level before,
+  its peak after, its level at the end, and when it came back;
+- the test protocol on each trial: the nominal model in the old body (before),
+  the same model in the new body (just after), the continued model in the new
+  body (recovered);
+- the calibrated visual servo (:mod:`pursuit.servo`), in the old body, in the new
+  body with its old calibration, and recalibrated for the new body.
+
+The training error of a change is the mean of the pan and the tilt MAE (a
+change of one motor moves mostly one axis, a change of the lens both).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+
+import numpy as np
+
+from ..config import BodyConfig, Config
+from .analyses import Lab, _texture_set, _window
+from .claims import Claim
+from .plan import BODY_CHANGES, Preset, run_dir
+
+RECOVERED = 0.9     # "recovers": the end level undoes more than this fraction of the rise
+
+
+def _body(sets: tuple) -> dict:
+    """The body fields a change sets, as a dict of BodyConfig keywords."""
+    return dataclasses.asdict(Config().override(list(sets)).body) | {"change_at": 0}
+
+
+def _model_test(path: str, body: dict | None, sequences: int) -> dict:
+    """The test protocol of one model, in its own body (``None``) or in ``body``."""
+    from ..controller import Controller
+    from ..engine.timing import single_threaded_libraries
+    from ..evaluation import evaluate
+
+    with single_threaded_libraries():
+        r = evaluate(Controller.load(path), sequences, 0, _texture_set("test"),
+                     body=None if body is None else BodyConfig(**body))
+    return r.summary()
+
+
+def _servo_test(calibration: dict, body: dict, sequences: int) -> dict:
+    """The test protocol of the servo calibrated for ``calibration``, run in ``body``."""
+    from ..evaluation import evaluate
+    from ..servo import VisualServo
+
+    r = evaluate(VisualServo(Config(), BodyConfig(**calibration)), sequences, 0, _texture_set("test"),
+                 body=BodyConfig(**body))
+    return r.summary()
+
+
+def _curves(lab: Lab, runs: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Iterations common to the runs' metrics, and the (trials, rows) pan and tilt MAE."""
+    rows = []
+    for r in runs:
+        with open(run_dir(lab.out, r) / "metrics.csv", newline="") as f:
+            rows.append({int(q["iteration"]): (float(q["mae_pan"]), float(q["mae_tilt"])) for q in csv.DictReader(f)})
+    k = np.array(sorted(set.intersection(*(set(r) for r in rows))))
+    pan = np.array([[r[i][0] for i in k] for r in rows])
+    tilt = np.array([[r[i][1] for i in k] for r in rows])
+    return k, pan, tilt
+
+
+def recovery(k: np.ndarray, e: np.ndarray, preset: Preset) -> dict:
+    """Before, peak, end and the recovery of a training-error curve ``e`` (one per row of ``k``)
+    through a change at ``preset.iterations``.
+
+    before: mean over the last 10 % of the nominal training; peak: the maximum in the first
+    half of the continued training; end: the mean over its last fifth; recovered: the end
+    undoes more than 90 % of the rise; recovered_at: the first iteration after the peak
+    whose error is back within 10 % of the rise (None if none is)."""
+    p = preset
+    span = p.perturbed_iterations - p.iterations
+    before = float(e[_window(k, p.iterations - max(p.iterations // 10, 1), p.iterations, last=True)].mean())
+    after = _window(k, p.iterations, p.iterations + max(span // 2, 1))
+    peak = float(e[after].max())
+    end = float(e[_window(k, p.perturbed_iterations - max(span // 5, 1), p.perturbed_iterations, last=True)].mean())
+    rise = peak - before
+    level = before + (1 - RECOVERED) * rise
+    i_peak = int(np.flatnonzero(after)[np.argmax(e[after])])
+    back = np.flatnonzero((np.arange(len(k)) > i_peak) & (e <= level))
+    undone = float((peak - end) / rise) if rise > 0 else None
+    return {"before": before, "peak": peak, "end": end, "undone": undone,
+            "recovered": bool(rise <= 0 or end <= level),
+            "recovered_at": int(k[back[0]]) if len(back) else None}
+
+
+def body_changes(lab: Lab) -> dict:
+    """Every change: its curves, their recovery, the model's and the servo's tests (module docstring)."""
+    p = lab.preset
+    ideal = dataclasses.asdict(BodyConfig())
+    parents = [lab.model(f"two_scale/seed{s}") for s in range(p.trials)]
+    n = p.sequences
+
+    def nominal():
+        tests = lab.map(_model_test, [str(q) for q in parents], [None] * len(parents), [n] * len(parents))
+        servo = _servo_test(ideal, ideal, n)
+        return {"tests": tests, "servo": servo}
+
+    base = lab.cached("body_nominal", lab.key(*parents, servo=1), nominal)
+    out = {"nominal": base, "changes": {}}
+    for name, (label, sets) in BODY_CHANGES.items():
+        runs = [f"body/{name}/seed{s}" for s in range(p.trials)]
+        paths = [lab.model(r) for r in runs]
+        body = _body(sets)
+
+        def compute(runs=runs, paths=paths, body=body):
+            k, pan, tilt = _curves(lab, runs)
+            both = (pan + tilt) / 2
+            m = len(paths)
+            tests = lab.map(_model_test, [str(q) for q in parents + paths], [body] * m + [None] * m, [n] * 2 * m)
+            servo_old, servo_new = lab.map(_servo_test, [ideal, body], [body, body], [n, n])
+            return {"iteration": k.tolist(), "mean": both.mean(0).tolist(), "sd": both.std(0).tolist(),
+                    "pan": pan.mean(0).tolist(), "tilt": tilt.mean(0).tolist(),
+                    "recovery": recovery(k, both.mean(0), p),
+                    "trials": [recovery(k, e, p) for e in both],
+                    "just_after": tests[:m], "recovered": tests[m:],
+                    "servo_old": servo_old, "servo_new": servo_new}
+
+        c = lab.cached(f"body_{name}", lab.key(*parents, *paths, body=body, servo=1), compute)
+        out["changes"][name] = {"label": label, "sets": list(sets), **c}
+    return out
+
+
+def _share(undone: float | None) -> str:
+    return "no rise" if undone is None else f"{undone:.0%}"
+
+
+def _mean(tests: list[dict], key: str) -> float:
+    return float(np.mean([t[key] for t in tests]))
+
+
+def _pt(tests) -> str:
+    """'pan / tilt' MAE of one test summary or the mean of several."""
+    tests = tests if isinstance(tests, list) else [tests]
+    return f"{_mean(tests, 'mae_pan'):.2f} / {_mean(tests, 'mae_tilt'):.2f}"
+
+
+def body_claims(r: dict, preset: Preset) -> list[Claim]:
+    """Per change: does the model recover by itself, and does it end better than the servo that
+    kept its calibration."""
+    out = []
+    for name, c in r["changes"].items():
+        rec = c["recovery"]
+        when = (f"back within 10 % of the rise at {rec['recovered_at']:,}" if rec["recovered_at"] is not None
+                else "never back within 10 % of the rise")
+        undone = "no rise" if rec["undone"] is None else f"{rec['undone']:.0%} undone"
+        out.append(Claim(f"After a change of the body ({c['label']}), training recovers by itself.",
+                         "training MAE (mean of pan and tilt, mean over trials): the level over the last fifth "
+                         f"of the continued training undoes more than {RECOVERED:.0%} of the rise from the "
+                         "level before the change to the peak after it",
+                         f"before {rec['before']:.2f}, peak {rec['peak']:.2f}, end {rec['end']:.2f} deg/s "
+                         f"({undone}; {when}); undone per trial: " + ", ".join(_share(t["undone"]) for t in c["trials"]),
+                         rec["recovered"]))
+        aec = (_mean(c["recovered"], "mae_pan") + _mean(c["recovered"], "mae_tilt")) / 2
+        servo = (c["servo_old"]["mae_pan"] + c["servo_old"]["mae_tilt"]) / 2
+        out.append(Claim(f"With that change ({c['label']}), the model after its recovery tracks better than a "
+                         "servo that keeps its calibration.",
+                         "test MAE, mean of pan and tilt: the continued model (mean over trials) below the "
+                         "servo calibrated for the old body",
+                         f"model {_pt(c['recovered'])}, servo {_pt(c['servo_old'])} deg/s (pan / tilt)",
+                         aec < servo))
+    return out
+
+
+def write_body_report(rep, r: dict, preset: Preset, figs: dict) -> None:
+    """The body section of a report (:class:`.report.Report`)."""
+    nominal = r["nominal"]
+    rep.h(2, "The table: test MAE pan / tilt (deg/s)")
+    rep.p(f"Test protocol, {preset.sequences} sequences of the held-out photographs; the model's columns are the "
+          f"mean over {preset.trials} trials. Before: the nominal model ({preset.iterations:,} iterations) in the "
+          f"body it trained in. Just after: the same model in the changed body. Recovered: trained on in the "
+          f"changed body to {preset.perturbed_iterations:,}, when its training error came back (iteration) if it did. "
+          f"Servo: phase correlation, calibrated for the old body (its error there: {_pt(nominal['servo'])}), then "
+          f"recalibrated for the new one.")
+    rows = []
+    for name, c in r["changes"].items():
+        at = c["recovery"]["recovered_at"]
+        rows.append([c["label"], _pt(nominal["tests"]), _pt(c["just_after"]),
+                     _pt(c["recovered"]) + (f" ({at:,})" if at is not None else " (not back)"),
+                     _pt(c["servo_old"]), _pt(c["servo_new"])])
+    rep.table(["change", "model before", "model just after", "model recovered (iteration)",
+               "servo, old calibration", "servo, recalibrated"], rows)
+    rep.figure(figs["recovery"], "Training MAE (mean of pan and tilt, windows of 1000 measurements) through each "
+               "change of the body, mean and SD over trials; the dashed line marks the change.")
+    rep.figure(figs["tests"], "Test MAE (mean of pan and tilt) of the model and of the servo, for each change.")
+    rep.h(2, "Per trial")
+    rep.table(["change", "trial", "just after", "recovered", "training: before / peak / end", "undone"],
+              [[c["label"], str(s), _pt(a), _pt(b), f"{t['before']:.2f} / {t['peak']:.2f} / {t['end']:.2f}",
+                _share(t["undone"])]
+               for c in r["changes"].values()
+               for s, (a, b, t) in enumerate(zip(c["just_after"], c["recovered"], c["trials"]))])
+

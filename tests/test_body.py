@@ -1,0 +1,197 @@
+"""The body (cfg.body): the lens and the motors the model is never told about, and the servo."""
+
+import math
+
+import numpy as np
+import pytest
+
+from pursuit.config import BodyConfig, Config, ConfigError
+from pursuit.engine.world import CompiledWorld, render
+from pursuit.evaluation import body_of, evaluate
+from pursuit.model.world import World, render as render_reference, undistort
+from pursuit.servo import VisualServo
+from pursuit.reproduce.plan import BODY_CHANGES
+from tests.test_world import _blob_texture, _centroid
+
+
+def _world(sets, texture, cls=CompiledWorld):
+    return cls(Config().override(sets), [texture], np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("sets, command, velocity", [
+    ([], (10.0, -4.0), (10.0, -4.0)),
+    (["body.pan_gain=2.0"], (10.0, -4.0), (20.0, -4.0)),
+    (["body.pan_gain=-1.0"], (10.0, -4.0), (-10.0, -4.0)),
+    (["body.swap_axes=true"], (10.0, -4.0), (-4.0, 10.0)),
+    (["body.swap_axes=true"], (50.0, 0.0), (0.0, 30.0)),      # clipped to the pan command's limit first
+])
+def test_the_motors_turn_the_eye_by_their_gain_times_the_command(texture, sets, command, velocity):
+    world = _world(sets, texture)
+    world.advance(command)
+    np.testing.assert_array_equal(world.eye_velocity, velocity)
+    np.testing.assert_array_equal(world.error, np.array(velocity) - world.obj_velocity)
+
+
+def test_a_body_change_holds_from_its_iteration_on(texture):
+    world = _world(["body.pan_gain=-1.0", "body.change_at=3"], texture)
+    seen = []
+    for _ in range(5):
+        world.advance((5.0, 0.0))            # steered at frame k (after the move to it)
+        seen.append((world.k, world.eye_velocity[0]))
+    assert seen == [(1, 5.0), (2, 5.0), (3, -5.0), (4, -5.0), (5, -5.0)]
+
+
+def test_a_zoom_scales_the_image_about_its_centre():
+    """Doubling the focal length doubles the image shift of a 1 deg turn."""
+    shifts = []
+    for scale in (1.0, 2.0, 0.5):
+        world = _world(["world.background=0.0", f"body.focal_scale={scale}"], _blob_texture(sigma=2.0))
+        x0, _ = _centroid(world.frame())
+        world.eye[0] = 1.0
+        x1, _ = _centroid(world.frame())
+        shifts.append(x0 - x1)
+    px = 257.0 * math.tan(math.radians(1.0))
+    assert shifts == [pytest.approx(px, abs=0.03), pytest.approx(2 * px, abs=0.05), pytest.approx(px / 2, abs=0.03)]
+
+
+def test_undistort_inverts_the_radial_model():
+    r = np.linspace(0.0, 1.2, 50)
+    for k1 in (-0.2, 0.1):
+        r_d = r * (1 + k1 * r * r)
+        np.testing.assert_allclose(undistort(r_d, k1), r, atol=1e-12)
+    # past the image of the field of a barrel lens (r_d beyond the maximum of r (1 + k1 r^2)): no ray
+    assert np.isnan(undistort(np.array([0.87]), -0.2)[0])
+
+
+def test_a_barrel_lens_leaves_the_centre_and_pulls_the_periphery_in():
+    """A point at the image centre stays; a point off-centre images nearer the centre."""
+    ideal = _world(["world.background=0.0"], _blob_texture(sigma=2.0))
+    barrel = _world(["world.background=0.0", "body.lens_k1=-0.2"], _blob_texture(sigma=2.0))
+    assert _centroid(barrel.frame()) == pytest.approx(_centroid(ideal.frame()), abs=0.01)
+    for w in (ideal, barrel):
+        w.obj[:] = [15.0, 0.0]
+    x_ideal, _ = _centroid(ideal.frame())
+    x_barrel, _ = _centroid(barrel.frame())
+    r = (x_ideal - 160.0) / 257.0                          # the pinhole radius, focal units
+    assert x_barrel - 160.0 == pytest.approx(257.0 * r * (1 - 0.2 * r * r), abs=0.1)
+
+
+@pytest.mark.rounding
+def test_the_compiled_lens_equals_the_model(texture):
+    world = _world(["body.lens_k1=-0.2", "world.rotation=20.0"], texture)
+    world.eye[:] = [10.0, -5.0]
+    view = world.view()
+    # the same per-pixel arithmetic in another order (fastmath, float64), rounded to float32
+    np.testing.assert_allclose(render(texture, view, 0, 0, 240, 320),
+                               render_reference(texture, view, 0, 0, 240, 320), atol=1e-5)
+
+
+def test_the_ideal_body_is_the_world_without_a_body(texture):
+    """Every default of [body] leaves the world as it was: the same frames and velocities, bit for bit."""
+    a = _world([], texture, World)
+    b = _world(["body.change_at=2"], texture, World)      # the ideal body changed into itself
+    for command in ([5.0, -3.0], [40.0, 0.0], [-12.0, 25.0]) * 3:
+        np.testing.assert_array_equal(a.frame(), b.frame())
+        a.advance(command)
+        b.advance(command)
+        np.testing.assert_array_equal(a.eye_velocity, b.eye_velocity)
+
+
+def test_body_config_errors_name_the_key():
+    with pytest.raises(ConfigError, match="body.focal_scale"):
+        Config().override(["body.focal_scale=0"])
+    with pytest.raises(ConfigError, match="body.lens_k1"):
+        Config().override(["body.lens_k1=-0.5"])
+    with pytest.raises(ConfigError, match="body.swap_axes"):
+        Config().override(["body.swap_axes=1"])
+    with pytest.raises(ConfigError, match="gain 0"):
+        VisualServo(Config(), BodyConfig(pan_gain=0.0))
+    assert BodyConfig(pan_gain=2.0).changed and not BodyConfig(change_at=5).changed
+
+
+def test_a_model_is_tested_in_the_body_of_its_checkpoint():
+    class Stub:
+        def __init__(self, sets, iteration):
+            self.config, self.iteration = Config().override(sets), iteration
+
+    changed = ["body.pan_gain=2.0", "body.change_at=100"]
+    assert body_of(Stub(changed, 150)).pan_gain == 2.0
+    assert body_of(Stub(changed, 50)) == BodyConfig()          # a snapshot from before the change
+    assert body_of(Stub(changed, None)).pan_gain == 2.0
+
+
+def test_the_servo_measures_the_slip_in_its_calibration(texture):
+    """A pure image shift of n px is n / (px_per_deg dt) deg/s, signed as the object moves."""
+    servo = VisualServo()
+    img = texture[:96, :96].astype(np.float64)
+    moved = np.roll(img, (-2, 3), axis=(0, 1))             # 3 px right, 2 px up
+    slip, response = servo.slip(img, moved)
+    np.testing.assert_allclose(slip, np.array([3.0, 2.0]) / (servo.px_per_deg * 0.1), rtol=0.02)
+    assert response > 0.5
+    assert VisualServo(calibration=BodyConfig(focal_scale=2.0)).px_per_deg == pytest.approx(2 * servo.px_per_deg)
+
+
+def test_the_calibrated_servo_pursues_and_loses_its_calibration(texture):
+    """Through the test protocol: in the body it was calibrated for, it tracks; with the pan
+    motor inverted it cannot; recalibrated, it tracks again."""
+    kw = {"sequences": 12, "textures": [texture]}
+    inverted = BodyConfig(pan_gain=-1.0)
+    calibrated = evaluate(VisualServo(), **kw).mae
+    broken = evaluate(VisualServo(), body=inverted, **kw).mae
+    recalibrated = evaluate(VisualServo(calibration=inverted), body=inverted, **kw).mae
+    assert calibrated[0] < 2.0 and calibrated[1] < 2.0
+    assert broken[0] > 10.0 and broken[1] < 2.0
+    assert recalibrated[0] < 2.0
+
+
+def _curve(levels, preset):
+    """A training curve every 1000 iterations: ``levels`` = (before, peak, end) with the peak
+    right after the change and a linear return."""
+    before, peak, end = levels
+    k = np.arange(1000, preset.perturbed_iterations + 1, 1000)
+    span = preset.perturbed_iterations - preset.iterations
+    t = np.clip((k - preset.iterations) / (0.5 * span), 0, 1)
+    e = np.where(k <= preset.iterations, before, peak + (end - peak) * t)
+    return k, e
+
+
+def test_recovery_follows_its_rule():
+    from pursuit.reproduce.body import recovery
+    from pursuit.reproduce.plan import PRESETS
+
+    p = PRESETS["body"]
+    full = recovery(*_curve((2.0, 10.0, 2.5), p), p)
+    assert full["recovered"] and full["undone"] == pytest.approx(0.9375, abs=0.01)
+    assert p.iterations < full["recovered_at"] <= p.iterations + (p.perturbed_iterations - p.iterations) // 2
+    half = recovery(*_curve((2.0, 10.0, 6.0), p), p)
+    assert not half["recovered"] and half["recovered_at"] is None and half["undone"] == pytest.approx(0.5, abs=0.01)
+    flat = recovery(*_curve((2.0, 1.5, 1.5), p), p)          # no rise: nothing to recover from
+    assert flat["recovered"] and flat["undone"] is None
+
+
+def test_body_claims_follow_their_rules():
+    from pursuit.reproduce.body import body_claims
+    from pursuit.reproduce.plan import PRESETS
+
+    t = {"mae_pan": 3.0, "mae_tilt": 2.0}
+    change = {"label": "pan motor gain x2", "recovery": {"before": 2.0, "peak": 9.0, "end": 2.2, "undone": 0.97,
+                                                         "recovered": True, "recovered_at": 1_100_000},
+              "trials": [{"undone": 0.97}], "recovered": [t], "servo_old": {"mae_pan": 20.0, "mae_tilt": 1.0}}
+    worse = dict(change, recovery=dict(change["recovery"], recovered=False, undone=0.4, recovered_at=None),
+                 servo_old={"mae_pan": 1.0, "mae_tilt": 1.0})
+    c = body_claims({"changes": {"a": change, "b": worse}}, PRESETS["body"])
+    assert [x.reproduced for x in c] == [True, True, False, False]
+    assert "1,100,000" in c[0].found and "never back" in c[2].found
+
+
+@pytest.mark.slow
+def test_body_smoke_preset_end_to_end(tmp_path):
+    from pursuit.reproduce import reproduce
+
+    report = reproduce("body-smoke", tmp_path / "body", workers=2, log=lambda *a: None)
+    md = report.read_text()
+    assert "preset 'body-smoke'" in md and md.count("| yes |") + md.count("| **no** |") == 2 * len(BODY_CHANGES)
+    for change in BODY_CHANGES.values():
+        assert f"| {change[0]} |" in md
+    for fig in ("body_recovery", "body_tests"):
+        assert (tmp_path / "body" / "figures" / f"{fig}.png").stat().st_size > 1000
