@@ -31,6 +31,18 @@ def test_train_test_plot(tmp_path, capsys):
     assert mean_pan == pytest.approx(res["mae_pan"])
     assert main(["test", str(out), "--sequences", "2", "--per-texture"]) == 0
     assert "per texture" in capsys.readouterr().out
+    assert main(["test", str(out), "--sequences", "2", "--body", "pan_gain=-1"]) == 0
+    assert "body pan_gain=-1" in capsys.readouterr().out
+
+
+def test_the_servo_is_tested_calibrated_and_recalibrated(capsys):
+    results = []
+    for extra in ([], ["--body", "pan_gain=-1"], ["--body", "body.pan_gain=-1", "--recalibrate"]):
+        assert main(["test", "--servo", "--sequences", "4", "--json", *extra]) == 0
+        results.append(json.loads(capsys.readouterr().out))
+    assert results[1]["body"]["pan_gain"] == -1 and results[1]["calibrated_for"]["pan_gain"] == 1
+    assert results[2]["calibrated_for"]["pan_gain"] == -1
+    assert results[1]["mae_pan"] > 5 * max(results[0]["mae_pan"], results[2]["mae_pan"])
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -41,6 +53,10 @@ def test_train_test_plot(tmp_path, capsys):
     (["test", "/no/such/run"], "does not exist"),
     (["reproduce", "--workers", "0"], "--workers = 0 must be >= 1"),
     (["train", "--seeds", "3-1"], "--seeds '3-1'"),
+    (["test"], "give a RUN to test, or --servo"),
+    (["test", "--servo", "--body", "pan_gian=2"], "body.pan_gian"),
+    (["test", "--servo", "--body", "focal_scale=-1"], "body.focal_scale"),
+    (["test", "/no/such/run", "--recalibrate"], "--recalibrate is an option of --servo"),
 ])
 def test_errors_are_one_line(argv, message, capsys, tmp_path):
     assert main(argv + (["--out", str(tmp_path / "x")] if argv[0] == "train" else [])) == 2

@@ -283,7 +283,8 @@ def sweep_figure(spec, rows: list[dict], path: Path) -> Path:
 
 
 def body_recovery(r: dict, preset, out: Path) -> Path:
-    """The training MAE (mean of pan and tilt) through each change of the body, SD over trials."""
+    """The pan and tilt training MAE through each change of the body, SD over trials; the
+    change (dashed) and the recovery of their mean (green)."""
     plt = _pyplot()
     changes = r["changes"]
     cols = 4
@@ -291,14 +292,17 @@ def body_recovery(r: dict, preset, out: Path) -> Path:
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), sharey=True, squeeze=False)
     span = preset.perturbed_iterations - preset.iterations
     for ax, c in zip(axes.flat, changes.values()):
-        k, m, s = (np.array(c[key]) for key in ("iteration", "mean", "sd"))
+        k = np.array(c["iteration"])
         shown = k > preset.iterations - span
-        ax.plot(k[shown], m[shown], color="C0")
-        ax.fill_between(k[shown], (m - s)[shown], (m + s)[shown], color="C0", alpha=0.3)
+        for axis, color in (("pan", "C0"), ("tilt", "C1")):
+            m, s = np.array(c[axis]), np.array(c[f"{axis}_sd"])
+            ax.plot(k[shown], m[shown], color=color, label=axis)
+            ax.fill_between(k[shown], (m - s)[shown], (m + s)[shown], color=color, alpha=0.25)
         ax.axvline(preset.iterations, color="k", ls="--", lw=0.8)
         if c["recovery"]["recovered_at"] is not None:
             ax.axvline(c["recovery"]["recovered_at"], color="C2", lw=0.8)
         ax.set(title=c["label"], xlabel="training iterations")
+    axes.flat[0].legend(fontsize=8)
     for ax in axes.flat[len(changes):]:
         ax.axis("off")
     for ax in axes[:, 0]:
@@ -327,5 +331,5 @@ def body_tests(r: dict, out: Path) -> Path:
         ax.bar(x + (i - (len(bars) - 1) / 2) * w, [get(c) for c in changes.values()], w, label=label, color=color)
     ax.set_xticks(x, [c["label"] for c in changes.values()], rotation=15, ha="right", fontsize=8)
     ax.set(ylabel="test MAE (deg/s)", yscale="log")
-    ax.legend(fontsize=8, ncol=5, loc="upper left")
+    ax.legend(fontsize=8, ncol=5, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
     return _save(fig, out, "body_tests")

@@ -120,7 +120,8 @@ def body_changes(lab: Lab) -> dict:
             tests = lab.map(_model_test, [str(q) for q in parents + paths], [body] * m + [None] * m, [n] * 2 * m)
             servo_old, servo_new = lab.map(_servo_test, [ideal, body], [body, body], [n, n])
             return {"iteration": k.tolist(), "mean": both.mean(0).tolist(), "sd": both.std(0).tolist(),
-                    "pan": pan.mean(0).tolist(), "tilt": tilt.mean(0).tolist(),
+                    "pan": pan.mean(0).tolist(), "pan_sd": pan.std(0).tolist(),
+                    "tilt": tilt.mean(0).tolist(), "tilt_sd": tilt.std(0).tolist(),
                     "recovery": recovery(k, both.mean(0), p),
                     "trials": [recovery(k, e, p) for e in both],
                     "just_after": tests[:m], "recovered": tests[m:],
@@ -190,8 +191,9 @@ def write_body_report(rep, r: dict, preset: Preset, figs: dict) -> None:
                      _pt(c["servo_old"]), _pt(c["servo_new"])])
     rep.table(["change", "model before", "model just after", "model recovered (iteration)",
                "servo, old calibration", "servo, recalibrated"], rows)
-    rep.figure(figs["recovery"], "Training MAE (mean of pan and tilt, windows of 1000 measurements) through each "
-               "change of the body, mean and SD over trials; the dashed line marks the change.")
+    rep.figure(figs["recovery"], "Training MAE (windows of 1000 measurements) of pan and tilt through each change "
+               "of the body, mean and SD over trials; dashed: the change; green: where the mean of the two axes "
+               "came back within 10 % of its rise.")
     rep.figure(figs["tests"], "Test MAE (mean of pan and tilt) of the model and of the servo, for each change.")
     rep.h(2, "Per trial")
     rep.table(["change", "trial", "just after", "recovered", "training: before / peak / end", "undone"],
