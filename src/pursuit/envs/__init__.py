@@ -1,0 +1,24 @@
+"""Gymnasium environments (``pip install 'pursuit[gym]'``); importing this registers them::
+
+    import gymnasium as gym
+    import pursuit.envs
+
+    env = gym.make("pursuit/SmoothPursuit-v0", reward="extrinsic", action="continuous")
+
+:class:`SmoothPursuitEnv` is the model's world, with the paper's intrinsic coding
+reward or an extrinsic one (its docstring).
+"""
+
+try:
+    import gymnasium
+except ImportError as exc:  # pragma: no cover - depends on the installation
+    raise ImportError("pursuit.envs needs Gymnasium: pip install 'pursuit[gym]'") from exc
+
+from .smooth_pursuit import SmoothPursuitEnv
+
+ENV_ID = "pursuit/SmoothPursuit-v0"
+
+if ENV_ID not in gymnasium.registry:
+    gymnasium.register(id=ENV_ID, entry_point="pursuit.envs.smooth_pursuit:SmoothPursuitEnv")
+
+__all__ = ["ENV_ID", "SmoothPursuitEnv"]
