@@ -12,6 +12,7 @@ from .model.agent import NumericalError
 from .checkpoint import CheckpointError
 from .config import BodyConfig, Config, ConfigError
 from .textures import TextureError
+from .track import VideoError
 
 TRAIN_HELP = """\
 Train the model online on the bundled training textures (or your own folder).
@@ -53,6 +54,21 @@ examples:
   pursuit test runs/paper --sequences 50 --json
   pursuit test runs/paper --body pan_gain=2
   pursuit test --servo --body focal_scale=2
+"""
+
+
+TRACK_HELP = """\
+Move a virtual eye over a video: the model sees a 320x240 window of each frame
+(the camera), and its velocity commands move the window (deg/s at the camera's
+4.49 px per degree, one model step every 0.1 s of video). Writes OUT, the video
+with the camera window and the coarse and fine foveal windows drawn, and a CSV
+of the gaze per frame. --synthetic makes its own video of known motion from a
+held-out photograph and prints the tracking error, |v_eye - v_obj| before each
+velocity change, as the test protocol measures it.
+
+examples:
+  pursuit track clip.mp4 --run runs/paper --out tracked.mp4
+  pursuit track --synthetic --run runs/paper --out synthetic.mp4
 """
 
 
@@ -159,6 +175,19 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("spec", type=Path, help="sweep file (TOML: [sweep], then [grid] or [[point]])")
     w.add_argument("--out", type=Path, required=True, help="output directory")
     _dask_arguments(w)
+    k = sub.add_parser("track", help="move a virtual eye driven by a trained model over a video",
+                       description=TRACK_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    k.add_argument("video", type=Path, nargs="?", help="video file (anything OpenCV reads)")
+    src = k.add_mutually_exclusive_group(required=True)
+    src.add_argument("--run", type=Path, help="run directory or checkpoint of the model")
+    src.add_argument("--servo", action="store_true", help="the calibrated servo instead of a model")
+    k.add_argument("--out", type=Path, required=True, help="annotated video to write (MP4)")
+    k.add_argument("--csv", type=Path, help="gaze per frame (default: OUT with .csv)")
+    k.add_argument("--scale", type=float, default=1.0, help="resize the video's frames by this first")
+    k.add_argument("--synthetic", action="store_true",
+                   help="instead of VIDEO: write a video of a held-out photograph moving at known velocities "
+                        "(the test protocol's) next to OUT, track it and print the tracking error")
+    k.add_argument("--seed", type=int, default=0, help="with --synthetic: seed of the velocities (default 0)")
     g = sub.add_parser("plot", help="draw a run's learning curves into DIR/training.png",
                        description="Draw the training MAE, the reconstruction errors and (after "
                        "'pursuit test DIR --snapshots') the test learning curve into DIR/training.png.")
@@ -331,12 +360,49 @@ def _test(args) -> int:
     return 0
 
 
+def _track(args) -> int:
+    import numpy as np
+
+    from .track import protocol_velocities, segment_errors, synthetic_video, track
+
+    if (args.video is None) != args.synthetic:
+        raise ConfigError("give a VIDEO to track, or --synthetic (not both)")
+    if not args.scale > 0:
+        raise ConfigError(f"--scale = {args.scale} must be > 0")
+    if args.servo:
+        from .servo import VisualServo
+
+        ctrl = VisualServo()
+    else:
+        from .controller import Controller
+
+        ctrl = Controller.load(args.run)
+    csv_path = args.csv or args.out.with_suffix(".csv")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    video = args.video
+    if args.synthetic:
+        from .textures import TEST, load_set
+
+        video = args.out.with_name(args.out.stem + "_source.mp4")
+        velocities = protocol_velocities(seed=args.seed)
+        truth = synthetic_video(video, load_set("test")[0], velocities, seconds_each=1.0)
+        print(f"wrote {video}: the held-out photograph {TEST[0]} at {len(velocities)} velocities, 1 s each")
+    result = track(video, ctrl, args.out, csv_path, args.scale, log=lambda m: print(m, file=sys.stderr))
+    print(f"tracked {len(result.rows)} frames ({result.fps:g} fps, a model step every {result.frames_per_step}); "
+          f"wrote {args.out} and {csv_path}")
+    if args.synthetic:
+        e = segment_errors(result, truth, round(result.fps))
+        print(f"tracking error before each velocity change ({len(e)}): MAE pan {e[:, 0].mean():.2f}, "
+              f"tilt {e[:, 1].mean():.2f} deg/s; median {np.median(e[:, 0]):.2f} / {np.median(e[:, 1]):.2f}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"train": _train, "test": _test, "plot": _plot, "reproduce": _reproduce,
+        return {"train": _train, "test": _test, "plot": _plot, "reproduce": _reproduce, "track": _track,
                 "sweep": _sweep}[args.command](args)
-    except (ConfigError, TextureError, CheckpointError) as exc:
+    except (ConfigError, TextureError, CheckpointError, VideoError) as exc:
         print(f"pursuit {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except NumericalError as exc:

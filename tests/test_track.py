@@ -1,0 +1,57 @@
+"""pursuit track: a virtual eye over a video."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from pursuit.cli import main
+from pursuit.servo import VisualServo
+from pursuit.track import COLUMNS, VideoError, protocol_velocities, segment_errors, synthetic_video, track
+
+
+def test_the_calibrated_servo_tracks_a_video_of_known_motion(tmp_path, texture):
+    """The geometry and the timeline of the virtual eye: a servo that pursues in the world
+    pursues the same motion in a video (signs, pixels per degree, the command's latency)."""
+    velocities = protocol_velocities(pairs=3, seed=1)
+    truth = synthetic_video(tmp_path / "in.mp4", texture[:200, :300], velocities, seconds_each=1.0, size=(480, 360))
+    result = track(tmp_path / "in.mp4", VisualServo(), tmp_path / "out.mp4", tmp_path / "gaze.csv")
+    assert result.fps == 30 and result.frames_per_step == 3 and len(result.rows) == len(truth) == 180
+    e = segment_errors(result, truth, 30)
+    assert e.shape == (6, 2) and e.mean() < 1.0, e
+    # the eye moves between the steps at its velocity: the gaze follows the photograph
+    with open(tmp_path / "gaze.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == COLUMNS and len(rows) == 180
+    assert (tmp_path / "out.mp4").stat().st_size > 10_000
+
+
+def test_a_window_that_would_leave_the_video_is_put_back_at_its_centre(tmp_path, texture):
+    synthetic_video(tmp_path / "in.mp4", texture[:200, :300], [(25.0, 0.0)], seconds_each=3.0, size=(400, 300))
+    result = track(tmp_path / "in.mp4", VisualServo())
+    resets = [r["frame"] for r in result.rows if r["reset"]]
+    assert resets and all(abs(r["gaze_x_px"] - 200) <= 40 for r in result.rows)   # a 320 px window in 400
+
+
+def test_video_errors_are_one_line(tmp_path, capsys, texture):
+    assert main(["track", str(tmp_path / "none.mp4"), "--servo", "--out", str(tmp_path / "o.mp4")]) == 2
+    assert "cannot read the video" in capsys.readouterr().err
+    synthetic_video(tmp_path / "small.mp4", texture[:50, :50], [(0.0, 0.0)], seconds_each=0.2, size=(200, 150))
+    assert main(["track", str(tmp_path / "small.mp4"), "--servo", "--out", str(tmp_path / "o.mp4")]) == 2
+    assert "smaller than the eye's 320x240 camera" in capsys.readouterr().err
+    assert main(["track", "--servo", "--out", str(tmp_path / "o.mp4")]) == 2
+    assert "give a VIDEO" in capsys.readouterr().err
+    with pytest.raises(VideoError, match="frame rate|cannot read"):
+        (tmp_path / "bad.mp4").write_bytes(b"not a video")
+        track(tmp_path / "bad.mp4", VisualServo())
+
+
+def test_track_synthetic_from_the_command_line(tmp_path, capsys, monkeypatch):
+    import pursuit.track as tr
+
+    monkeypatch.setattr(tr, "protocol_velocities", lambda seed=0: [(10.0, 5.0), (-10.0, -5.0)])
+    assert main(["track", "--synthetic", "--servo", "--out", str(tmp_path / "sub" / "s.mp4")]) == 0
+    out = capsys.readouterr().out
+    assert "tracking error before each velocity change (2)" in out
+    err = [float(x) for x in out.split("MAE pan ")[1].split(" deg/s")[0].replace("tilt ", "").split(", ")]
+    assert np.max(err) < 1.0
