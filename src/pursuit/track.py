@@ -100,7 +100,6 @@ def track(video: str | Path, controller, out: str | Path | None = None, csv_path
                     if not writer.isOpened():
                         raise VideoError(f"cannot write the video {out}")
             step = i % frames_per_step == 0
-            reset = False
             if step:
                 velocity = command.copy() if i > 0 else velocity
                 # the window at the gaze's sub-pixel position (bilinear), as the eye turns continuously
@@ -115,7 +114,7 @@ def track(video: str | Path, controller, out: str | Path | None = None, csv_path
             gaze = gaze + np.array([velocity[0], -velocity[1]]) * px_per_deg / fps
             half = np.array([cam.width, cam.height]) / 2
             if np.any(gaze - half < 0) or np.any(gaze + half > [w, h]):
-                gaze, reset = np.array([w / 2, h / 2]), True       # the eye's reset
+                gaze = np.array([w / 2, h / 2])                     # the eye's reset
                 rows[-1]["reset"] = 1
             i += 1
             if log and i % 300 == 0:
