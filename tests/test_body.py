@@ -195,3 +195,12 @@ def test_body_smoke_preset_end_to_end(tmp_path):
         assert f"| {change[0]} |" in md
     for fig in ("body_recovery", "body_tests"):
         assert (tmp_path / "body" / "figures" / f"{fig}.png").stat().st_size > 1000
+
+
+def test_a_runs_plot_marks_the_change_of_its_body(tmp_path):
+    from pursuit.figures import _body_change
+
+    (tmp_path / "config.toml").write_text(Config().override(["body.pan_gain=-1.0", "body.change_at=500"]).to_toml())
+    assert _body_change(tmp_path) == 500
+    (tmp_path / "config.toml").write_text(Config().override(["body.change_at=500"]).to_toml())
+    assert _body_change(tmp_path) == 0                     # the ideal body "changed" into itself

@@ -49,6 +49,10 @@ def training_figure(run: str | Path, out: str | Path | None = None) -> Path:
         raise ValueError(f"{run / 'metrics.csv'} holds no rows yet")
     curve = _read(run / "test_curve.csv") if (run / "test_curve.csv").exists() else {}
     fig, axes = plt.subplots(1, 3 if curve else 2, figsize=(15 if curve else 10, 3.6))
+    change = _body_change(run)
+    if change:                                       # a change of the body mid-run (docs/body.md)
+        for a in axes:
+            a.axvline(change, color="k", ls="--", lw=0.8)
     ax = axes[0]
     ax.plot(m["iteration"], m["mae_pan"], label="pan")
     ax.plot(m["iteration"], m["mae_tilt"], label="tilt")
@@ -72,6 +76,17 @@ def training_figure(run: str | Path, out: str | Path | None = None) -> Path:
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def _body_change(run: Path) -> int:
+    """The iteration at which a run's body changed (0: none, or from its start)."""
+    from .config import Config, ConfigError
+
+    try:
+        body = Config.from_toml(run / "config.toml").body
+    except ConfigError:
+        return 0
+    return body.change_at if body.changed else 0
 
 
 def overview_figure(frames: tuple[np.ndarray, np.ndarray], cfg, out: str | Path) -> Path:
