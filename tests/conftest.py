@@ -1,7 +1,11 @@
+import os
+
 import numpy as np
 import pytest
 
 from pursuit.config import Config
+
+os.environ.setdefault("MUJOCO_GL", "osmesa")   # before mujoco is first imported (pursuit.icub's default)
 
 
 @pytest.fixture

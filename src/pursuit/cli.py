@@ -35,6 +35,7 @@ examples:
   pursuit train --seeds 0-3 --out runs/trials          # 4 trials: runs/trials/seed0 ... seed3
   pursuit train --iterations 20000 --out runs/short    # a quick look
   pursuit train --config my.toml --set actor_critic.temperature=0.5 --out runs/t05
+  pursuit train --from runs/paper --set world.simulator=icub --iterations 1020000 --out runs/icub
 """
 
 TEST_HELP = """\
@@ -133,6 +134,10 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--textures", help="'train' (default), 'test' or a folder of your own images")
     t.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override any parameter, e.g. --set coding.fine.eta=0.2 (repeatable)")
+    t.add_argument("--from", dest="start_from", type=Path, metavar="RUN",
+                   help="branch from another run's model (a run directory or checkpoint): its full training "
+                        "state and its configuration, changed by --set; --iterations counts from that run's "
+                        "start (e.g. 1020000 for 20,000 more after 1M)")
     t.add_argument("--quiet", action="store_true", help="no progress line")
 
     e = sub.add_parser("test", help="test a trained model", description=TEST_HELP,
@@ -155,6 +160,9 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--body", action="append", default=[], metavar="KEY=VALUE",
                    help="test in a changed body, e.g. --body pan_gain=-1 or --body focal_scale=2 (keys of "
                         "[body]; repeatable)")
+    e.add_argument("--world", choices=("pursuit", "icub"),
+                   help="the world to test in: the project's renderer (default: the run's) or the iCub's eye in "
+                        "MuJoCo (pip install 'pursuit[icub]')")
     e.add_argument("--servo", action="store_true",
                    help="test the calibrated phase-correlation servo instead of a model (no RUN)")
     e.add_argument("--recalibrate", action="store_true", help="with --servo: calibrate it for the --body tested")
@@ -250,7 +258,16 @@ def _reproduce(args) -> int:
 def _train(args) -> int:
     from .training import parse_seeds, train, train_seeds
 
-    cfg = Config.from_toml(args.config) if args.config else Config()
+    start_from = None
+    if args.start_from is not None:
+        from . import checkpoint
+        from .controller import resolve
+
+        if args.seeds is not None:
+            raise ConfigError("--from branches one run: use --seed, not --seeds")
+        start_from = resolve(args.start_from)
+        parent = Config.from_dict(checkpoint.load(start_from)["config"])
+    cfg = Config.from_toml(args.config) if args.config else (parent if start_from else Config())
     sets = list(args.overrides)
     if args.iterations is not None:
         sets.append(f"training.iterations={args.iterations}")
@@ -262,7 +279,7 @@ def _train(args) -> int:
     if args.seeds is not None:
         results = train_seeds(cfg, parse_seeds(args.seeds), args.out, progress=not args.quiet)
     else:
-        results = [train(cfg, args.out, progress=not args.quiet)]
+        results = [train(cfg, args.out, progress=not args.quiet, start_from=start_from)]
     for res in results:
         print(f"{res.iterations:,} iterations in {res.seconds:.0f} s; training MAE pan {res.mae_pan:.2f} "
               f"tilt {res.mae_tilt:.2f} deg/s; run in {res.out}")
@@ -292,7 +309,7 @@ def _test(args) -> int:
         ctrl = Controller.load(path, paper_strict=args.paper_strict)
         print(f"testing {path} ({args.sequences} sequences)...", file=sys.stderr, flush=True)
         r = evaluate(ctrl, args.sequences, args.seed, textures, args.reset_each_sequence,
-                     hold_on_jumps=args.hold_on_jumps, body=body)
+                     hold_on_jumps=args.hold_on_jumps, body=body, simulator=args.world)
         return {**r.summary(), "paper_strict": args.paper_strict,
                 **({"per_texture": r.per_texture(names)} if per_texture else {})}
 
@@ -300,7 +317,8 @@ def _test(args) -> int:
         from .servo import VisualServo
 
         servo = VisualServo(Config(), body if args.recalibrate else None)
-        r = evaluate(servo, args.sequences, args.seed, textures, args.reset_each_sequence, body=body)
+        r = evaluate(servo, args.sequences, args.seed, textures, args.reset_each_sequence, body=body,
+                     simulator=args.world)
         res = {**r.summary(), "calibrated_for": dataclasses.asdict(servo.calibration),
                "body": dataclasses.asdict(body or BodyConfig())}
         if args.json:
@@ -340,7 +358,8 @@ def _test(args) -> int:
               f"controller reset {reset}" + ("; command held on the frame pairs across a jump (diagnostic)"
                                              if args.hold_on_jumps else "")
               + ("; paper-strict: current weights, normaliser frozen" if args.paper_strict else "")
-              + (f"; body {' '.join(args.body)}" if args.body else ""))
+              + (f"; body {' '.join(args.body)}" if args.body else "")
+              + (f"; world {args.world}" if args.world else ""))
         print(f"{'model':<10}{'MAE pan':>10}{'SD pan':>10}{'MAE tilt':>10}{'SD tilt':>10}   (deg/s)")
         for name in ("initial", "trained"):
             if name in res:

@@ -67,6 +67,8 @@ class WorldConfig:
     texture_interval: int = _f(200, "iterations between new textures", 1, 10**9)
     textures: str = _f("train", "'train', 'test' (the bundled split) or a folder of images")
     rotation: float = _f(0.0, "rotation of the input images in deg (perturbation of paper §3.2.3)", -360.0, 360.0)
+    simulator: str = _f("pursuit", "'pursuit': the project's exact renderer; 'icub': the iCub's right eye in "
+                        "MuJoCo (pursuit.icub; pip install 'pursuit[icub]')", choices=("pursuit", "icub"))
 
 
 @dataclass

@@ -81,12 +81,13 @@ class TestResult:
 
 
 def test_world(cfg: Config, textures: list[np.ndarray], seed: int, constant: bool = False,
-               body: BodyConfig | None = None) -> World:
+               body: BodyConfig | None = None, simulator: str | None = None) -> World:
     """A world on the test schedule: a new texture and velocity every sequence, reversed
     half-way (or, if ``constant``, kept for the whole sequence), in ``body`` from its first
-    frame (default: ``cfg.body``)."""
+    frame (default: ``cfg.body``), rendered by ``simulator`` (default: ``cfg.world.simulator``)."""
     w = dataclasses.replace(cfg.world, texture_interval=SEQUENCE, velocity_interval=SEQUENCE,
-                            reversal_interval=SEQUENCE if constant else SEQUENCE // 2)
+                            reversal_interval=SEQUENCE if constant else SEQUENCE // 2,
+                            simulator=simulator or cfg.world.simulator)
     b = dataclasses.replace(cfg.body if body is None else body, change_at=0)
     return engine.build_world(dataclasses.replace(cfg, world=w, body=b), textures, np.random.default_rng(seed))
 
@@ -102,15 +103,16 @@ def body_of(controller) -> BodyConfig:
 def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
              textures: list[np.ndarray] | None = None, reset_each_sequence: bool = False,
              constant: bool = False, speed: float | None = None, hold_on_jumps: bool = False,
-             body: BodyConfig | None = None) -> TestResult:
+             body: BodyConfig | None = None, simulator: str | None = None) -> TestResult:
     """Run the test protocol with the held-out textures (or the given ones).
 
     ``constant`` and ``speed`` select the variants of Figs. 7-8, ``hold_on_jumps`` the
-    diagnostic, ``body`` the eye's optics and motors (module docstring).
+    diagnostic, ``body`` the eye's optics and motors (module docstring), ``simulator`` the
+    world's renderer (``"icub"``: the iCub's eye in MuJoCo, :mod:`pursuit.icub`).
     """
     cfg = controller.config
     world = test_world(cfg, textures if textures is not None else load_set("test"), seed, constant,
-                       body_of(controller) if body is None else body)
+                       body_of(controller) if body is None else body, simulator)
     signs = np.random.default_rng([seed, 7])          # the sign of a fixed speed, apart from the world's draws
     controller.reset()
     errors, seen = [], []

@@ -42,7 +42,12 @@ def build_agent(cfg: Config, seed: np.random.SeedSequence | int, threads: int = 
 
 
 def build_world(cfg: Config, textures: list[np.ndarray], rng: np.random.Generator) -> World:
-    """The world of ``cfg.training.engine``: with the compiled renderer, or the plain one."""
+    """The world of ``cfg.training.engine``: with the compiled renderer, or the plain one; or
+    the iCub's eye in MuJoCo (``world.simulator = "icub"``)."""
+    if cfg.world.simulator == "icub":
+        from ..icub import ICubWorld
+
+        return ICubWorld(cfg, textures, rng)
     if cfg.training.engine == "plain":
         return World(cfg, textures, rng)
     from .world import CompiledWorld
