@@ -174,7 +174,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--preset", default="quick", choices=("smoke", "quick", "paper", "body", "body-smoke"),
                    help="lengths: quick (default, ~8 min on 2 cores), paper (1M iterations, 4 trials "
                         "to 1.5M: hours), smoke (seconds, a pipeline check); body: the self-calibration "
-                        "tests (the body changed 7 ways after 1M iterations, to 1.25M, against a calibrated "
+                        "tests (the body changed 7 ways after 1M iterations, to 1.2M, against a calibrated "
                         "servo: hours), body-smoke (its pipeline check)")
     r.add_argument("--out", type=Path, help="output directory (default runs/reproduce-PRESET)")
     _dask_arguments(r)

@@ -45,9 +45,9 @@ PRESETS = {
                                 "so the errors stay well above the paper's"),
     "paper": Preset("paper", 1_000_000, 1_500_000, 4, 200, 100_000,
                     description="the paper's lengths: 1M iterations, 4 trials to 1.5M, 200 test sequences"),
-    "body": Preset("body", 1_000_000, 1_250_000, 4, 200, 100_000,
+    "body": Preset("body", 1_000_000, 1_200_000, 4, 200, 100_000,
                    description="self-calibration: the body changed after 1M iterations (7 ways, 4 trials), "
-                               "training continued to 1.25M, against a calibrated servo", kind="body"),
+                               "training continued to 1.2M, against a calibrated servo", kind="body"),
     "body-smoke": Preset("body-smoke", 2_000, 3_000, 2, 6, 1_000, (0, 20, 40), 1_000,
                          "a smoke test of the body pipeline (numbers meaningless)", kind="body"),
 }
