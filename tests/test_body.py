@@ -166,7 +166,9 @@ def test_recovery_follows_its_rule():
     half = recovery(*_curve((2.0, 10.0, 6.0), p), p)
     assert not half["recovered"] and half["recovered_at"] is None and half["undone"] == pytest.approx(0.5, abs=0.01)
     flat = recovery(*_curve((2.0, 1.5, 1.5), p), p)          # no rise: nothing to recover from
-    assert flat["recovered"] and flat["undone"] is None
+    assert flat["recovered"] and flat["undone"] is None and not flat["disturbed"]
+    swing = recovery(*_curve((2.0, 2.4, 2.4), p), p)         # within the windows' swing: not a rise either
+    assert swing["recovered"] and not swing["disturbed"]
 
 
 def test_body_claims_follow_their_rules():
@@ -175,13 +177,16 @@ def test_body_claims_follow_their_rules():
 
     t = {"mae_pan": 3.0, "mae_tilt": 2.0}
     change = {"label": "pan motor gain x2", "recovery": {"before": 2.0, "peak": 9.0, "end": 2.2, "undone": 0.97,
-                                                         "recovered": True, "recovered_at": 1_100_000},
+                                                         "disturbed": True, "recovered": True,
+                                                         "recovered_at": 1_100_000},
               "trials": [{"undone": 0.97}], "recovered": [t], "servo_old": {"mae_pan": 20.0, "mae_tilt": 1.0}}
     worse = dict(change, recovery=dict(change["recovery"], recovered=False, undone=0.4, recovered_at=None),
                  servo_old={"mae_pan": 1.0, "mae_tilt": 1.0})
-    c = body_claims({"changes": {"a": change, "b": worse}}, PRESETS["body"])
-    assert [x.reproduced for x in c] == [True, True, False, False]
-    assert "1,100,000" in c[0].found and "never back" in c[2].found
+    calm = dict(change, recovery={"before": 2.0, "peak": 2.3, "end": 2.1, "undone": None, "disturbed": False,
+                                  "recovered": True, "recovered_at": None}, trials=[{"undone": None}])
+    c = body_claims({"changes": {"a": change, "b": worse, "c": calm}}, PRESETS["body"])
+    assert [x.reproduced for x in c] == [True, True, False, False, True, True]
+    assert "1,100,000" in c[0].found and "never back" in c[2].found and "nothing to recover from" in c[4].found
 
 
 @pytest.mark.slow

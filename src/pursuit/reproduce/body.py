@@ -29,6 +29,8 @@ from .claims import Claim
 from .plan import BODY_CHANGES, Preset, run_dir
 
 RECOVERED = 0.9     # "recovers": the end level undoes more than this fraction of the rise
+DISTURBED = 1.25    # a rise counts if the peak exceeds the level before by this factor: the training
+                    # MAE of one window of 1000 measurements swings by ~+-20 % from one to the next
 
 
 def _body(sets: tuple) -> dict:
@@ -77,7 +79,9 @@ def recovery(k: np.ndarray, e: np.ndarray, preset: Preset) -> dict:
     before: mean over the last 10 % of the nominal training; peak: the maximum in the first
     half of the continued training; end: the mean over its last fifth; recovered: the end
     undoes more than 90 % of the rise; recovered_at: the first iteration after the peak
-    whose error is back within 10 % of the rise (None if none is)."""
+    whose error is back within 10 % of the rise (None if none is); disturbed: the peak exceeds
+    the level before by more than the windows' own swing (:data:`DISTURBED`), else there was
+    nothing to recover from."""
     p = preset
     span = p.perturbed_iterations - p.iterations
     before = float(e[_window(k, p.iterations - max(p.iterations // 10, 1), p.iterations, last=True)].mean())
@@ -88,10 +92,11 @@ def recovery(k: np.ndarray, e: np.ndarray, preset: Preset) -> dict:
     level = before + (1 - RECOVERED) * rise
     i_peak = int(np.flatnonzero(after)[np.argmax(e[after])])
     back = np.flatnonzero((np.arange(len(k)) > i_peak) & (e <= level))
-    undone = float((peak - end) / rise) if rise > 0 else None
-    return {"before": before, "peak": peak, "end": end, "undone": undone,
-            "recovered": bool(rise <= 0 or end <= level),
-            "recovered_at": int(k[back[0]]) if len(back) else None}
+    disturbed = peak > DISTURBED * before
+    undone = float((peak - end) / rise) if disturbed else None
+    return {"before": before, "peak": peak, "end": end, "undone": undone, "disturbed": bool(disturbed),
+            "recovered": bool(not disturbed or end <= level),
+            "recovered_at": int(k[back[0]]) if disturbed and len(back) else None}
 
 
 def body_changes(lab: Lab) -> dict:
@@ -113,27 +118,27 @@ def body_changes(lab: Lab) -> dict:
         paths = [lab.model(r) for r in runs]
         body = _body(sets)
 
-        def compute(runs=runs, paths=paths, body=body):
-            k, pan, tilt = _curves(lab, runs)
-            both = (pan + tilt) / 2
+        def compute(paths=paths, body=body):
             m = len(paths)
             tests = lab.map(_model_test, [str(q) for q in parents + paths], [body] * m + [None] * m, [n] * 2 * m)
             servo_old, servo_new = lab.map(_servo_test, [ideal, body], [body, body], [n, n])
-            return {"iteration": k.tolist(), "mean": both.mean(0).tolist(), "sd": both.std(0).tolist(),
-                    "pan": pan.mean(0).tolist(), "pan_sd": pan.std(0).tolist(),
-                    "tilt": tilt.mean(0).tolist(), "tilt_sd": tilt.std(0).tolist(),
-                    "recovery": recovery(k, both.mean(0), p),
-                    "trials": [recovery(k, e, p) for e in both],
-                    "just_after": tests[:m], "recovered": tests[m:],
-                    "servo_old": servo_old, "servo_new": servo_new}
+            return {"just_after": tests[:m], "recovered": tests[m:], "servo_old": servo_old, "servo_new": servo_new}
 
-        c = lab.cached(f"body_{name}", lab.key(*parents, *paths, body=body, servo=1), compute)
+        c = dict(lab.cached(f"body_{name}", lab.key(*parents, *paths, body=body, servo=1), compute))
+        # the curves and their rule from the runs' metrics each time (cheap; the tests are cached)
+        k, pan, tilt = _curves(lab, runs)
+        both = (pan + tilt) / 2
+        c.update({"iteration": k.tolist(), "mean": both.mean(0).tolist(), "sd": both.std(0).tolist(),
+                  "pan": pan.mean(0).tolist(), "pan_sd": pan.std(0).tolist(),
+                  "tilt": tilt.mean(0).tolist(), "tilt_sd": tilt.std(0).tolist(),
+                  "recovery": recovery(k, both.mean(0), p), "trials": [recovery(k, e, p) for e in both]})
         out["changes"][name] = {"label": label, "sets": list(sets), **c}
     return out
 
 
 def _share(undone: float | None) -> str:
     return "no rise" if undone is None else f"{undone:.0%}"
+
 
 
 def _mean(tests: list[dict], key: str) -> float:
@@ -154,13 +159,17 @@ def body_claims(r: dict, preset: Preset) -> list[Claim]:
         rec = c["recovery"]
         when = (f"back within 10 % of the rise at {rec['recovered_at']:,}" if rec["recovered_at"] is not None
                 else "never back within 10 % of the rise")
-        undone = "no rise" if rec["undone"] is None else f"{rec['undone']:.0%} undone"
-        out.append(Claim(f"After a change of the body ({c['label']}), training recovers by itself.",
-                         "training MAE (mean of pan and tilt, mean over trials): the level over the last fifth "
-                         f"of the continued training undoes more than {RECOVERED:.0%} of the rise from the "
-                         "level before the change to the peak after it",
+        if rec["disturbed"]:
+            what = f"{rec['undone']:.0%} of the rise undone; {when}"
+        else:
+            what = f"no rise: the peak is within {DISTURBED:g}x the level before, nothing to recover from"
+        out.append(Claim(f"After a change of the body ({c['label']}), training recovers by itself (or the "
+                         "change does not disturb it).",
+                         "training MAE (mean of pan and tilt, mean over trials): either the peak in the first "
+                         f"half of the continued training stays within {DISTURBED:g}x the level before the "
+                         f"change, or the level over its last fifth undoes more than {RECOVERED:.0%} of the rise",
                          f"before {rec['before']:.2f}, peak {rec['peak']:.2f}, end {rec['end']:.2f} deg/s "
-                         f"({undone}; {when}); undone per trial: " + ", ".join(_share(t["undone"]) for t in c["trials"]),
+                         f"({what}); undone per trial: " + ", ".join(_share(t["undone"]) for t in c["trials"]),
                          rec["recovered"]))
         aec = (_mean(c["recovered"], "mae_pan") + _mean(c["recovered"], "mae_tilt")) / 2
         servo = (c["servo_old"]["mae_pan"] + c["servo_old"]["mae_tilt"]) / 2
@@ -186,8 +195,8 @@ def write_body_report(rep, r: dict, preset: Preset, figs: dict) -> None:
     rows = []
     for name, c in r["changes"].items():
         at = c["recovery"]["recovered_at"]
-        rows.append([c["label"], _pt(nominal["tests"]), _pt(c["just_after"]),
-                     _pt(c["recovered"]) + (f" ({at:,})" if at is not None else " (not back)"),
+        when = f" ({at:,})" if at is not None else " (not back)" if c["recovery"]["disturbed"] else " (no rise)"
+        rows.append([c["label"], _pt(nominal["tests"]), _pt(c["just_after"]), _pt(c["recovered"]) + when,
                      _pt(c["servo_old"]), _pt(c["servo_new"])])
     rep.table(["change", "model before", "model just after", "model recovered (iteration)",
                "servo, old calibration", "servo, recalibrated"], rows)
