@@ -29,8 +29,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .controller import check_frame
-
 COLUMNS = ("frame", "time_s", "gaze_x_px", "gaze_y_px", "v_pan", "v_tilt", "step", "reset")
 
 
@@ -65,6 +63,8 @@ def track(video: str | Path, controller, out: str | Path | None = None, csv_path
     ``scale`` resizes the video's frames first (the eye's window is the model's camera,
     320x240 by default: a video smaller than that must be scaled up). Writes the annotated
     ``out`` (MP4) and the gaze ``csv_path`` if given."""
+    from .controller import check_frame
+
     cfg = controller.config
     cam = cfg.camera
     cap = cv2.VideoCapture(str(video))
