@@ -17,6 +17,7 @@ import numpy as np
 
 from pursuit import Controller
 from pursuit.evaluation import SEQUENCE, test_world
+from pursuit.figures import anaglyph
 from pursuit.model.retina import central
 from pursuit.model.world import gaze_angles
 from pursuit.textures import TEST, load_set
@@ -45,8 +46,7 @@ def main(run: str, out: Path = Path(__file__).parent / "pursuit.gif") -> None:
             frame = world.frame()
             command = ctrl.step(frame)
             eye.append(world.eye_velocity.copy())
-            a, b = central(previous, side), central(frame, side)
-            shots.append((np.stack([a, b, b], -1).clip(0, 1), np.array(eye), np.array(velocity),
+            shots.append((anaglyph(central(previous, side), central(frame, side)), np.array(eye), np.array(velocity),
                           f"{TEST[tex]}: iteration {k}"))
             previous = frame
             world.advance(command)

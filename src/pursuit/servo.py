@@ -26,7 +26,6 @@ protocol (:func:`pursuit.evaluation.evaluate`) measures it as it measures a mode
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import cv2
@@ -35,6 +34,7 @@ import numpy as np
 from .config import BodyConfig, Config, ConfigError
 from .controller import check_frame
 from .model.retina import central
+from .model.world import motor_command, motor_velocity
 
 MIN_RESPONSE = 0.25  # chosen on the training textures (docs/body.md): jump pairs fall below it, slips do not
 
@@ -69,17 +69,6 @@ class VisualServo:
         self._commands = [np.zeros(2), np.zeros(2)]    # the commands of steps k-2 and k-1
         self._object = np.zeros(2)
 
-    def motor_model(self, command: np.ndarray) -> np.ndarray:
-        """The eye velocity the calibration says a command makes (World.motors of its body)."""
-        c = self.calibration
-        v = command[::-1] if c.swap_axes else command
-        return v * np.array([c.pan_gain, c.tilt_gain])
-
-    def inverse_motor_model(self, velocity: np.ndarray) -> np.ndarray:
-        c = self.calibration
-        v = velocity / np.array([c.pan_gain, c.tilt_gain])
-        return v[::-1] if c.swap_axes else v
-
     def slip(self, previous: np.ndarray, current: np.ndarray) -> tuple[np.ndarray, float]:
         """Image motion from ``previous`` to ``current`` (deg/s, (pan, tilt): right and up
         positive) and the correlation peak's strength."""
@@ -93,13 +82,9 @@ class VisualServo:
         if self._previous is not None:
             slip, response = self.slip(self._previous, img)
             if response >= self.min_response:
-                self._object = self.motor_model(self._commands[0]) + slip
+                # the eye velocity its calibration says the command of step k-2 made, plus the slip
+                self._object = motor_velocity(self.calibration, self._commands[0]) + slip
         self._previous = img
-        command = np.clip(self.inverse_motor_model(self._object), -self.limits, self.limits)
+        command = np.clip(motor_command(self.calibration, self._object), -self.limits, self.limits)
         self._commands = [self._commands[1], command]
         return float(command[0]), float(command[1])
-
-
-def recalibrated(cfg: Config, body: BodyConfig) -> VisualServo:
-    """The servo calibrated for ``body`` (the upper bound a recalibration reaches)."""
-    return VisualServo(cfg, dataclasses.replace(body, change_at=0))

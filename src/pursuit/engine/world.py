@@ -34,6 +34,20 @@ def _undistort(r_d, k1):
     return r
 
 
+@numba.njit(cache=True, fastmath=True, nogil=True, inline="always")
+def _bilinear(tex, tu, tv):
+    """The texture sampled bilinearly at ``(tu, tv)`` (texture pixels, centres at integers,
+    within ``[0, w-1] x [0, h-1]``)."""
+    th, tw = tex.shape
+    iu = min(int(tu), tw - 2)
+    iv = min(int(tv), th - 2)
+    fu = tu - iu
+    fv = tv - iv
+    a = tex[iv, iu] * (1.0 - fu) + tex[iv, iu + 1] * fu
+    b = tex[iv + 1, iu] * (1.0 - fu) + tex[iv + 1, iu + 1] * fu
+    return a * (1.0 - fv) + b * fv
+
+
 @numba.njit(cache=True, fastmath=True, nogil=True)
 def _render_kernel(tex, p, row0, col0, out):
     """:func:`model.world.render` of the pixels from ``(row0, col0)`` into ``out``, with the
@@ -74,14 +88,7 @@ def _render_kernel(tex, p, row0, col0, out):
             if tu < 0.0:
                 out[i, j] = bg
                 continue
-            tv = tvs[j]
-            iu = min(int(tu), tw - 2)
-            iv = min(int(tv), th - 2)
-            fu = tu - iu
-            fv = tv - iv
-            a = tex[iv, iu] * (1.0 - fu) + tex[iv, iu + 1] * fu
-            b = tex[iv + 1, iu] * (1.0 - fu) + tex[iv + 1, iu + 1] * fu
-            out[i, j] = a * (1.0 - fv) + b * fv
+            out[i, j] = _bilinear(tex, tu, tvs[j])
 
 
 @numba.njit(cache=True, fastmath=True, nogil=True)
@@ -115,15 +122,7 @@ def _render_distorted(tex, p, row0, col0, out):
             if not (tu >= -0.5 and tu < tw - 0.5 and tv >= -0.5 and tv < th - 0.5):
                 out[i, j] = bg
                 continue
-            tu = min(max(tu, 0.0), tw - 1.0)
-            tv = min(max(tv, 0.0), th - 1.0)
-            iu = min(int(tu), tw - 2)
-            iv = min(int(tv), th - 2)
-            fu = tu - iu
-            fv = tv - iv
-            a = tex[iv, iu] * (1.0 - fu) + tex[iv, iu + 1] * fu
-            b = tex[iv + 1, iu] * (1.0 - fu) + tex[iv + 1, iu + 1] * fu
-            out[i, j] = a * (1.0 - fv) + b * fv
+            out[i, j] = _bilinear(tex, min(max(tu, 0.0), tw - 1.0), min(max(tv, 0.0), th - 1.0))
 
 
 def render(texture: np.ndarray, view: View, row0: int, col0: int, rows: int, cols: int) -> np.ndarray:

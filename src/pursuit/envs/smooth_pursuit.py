@@ -34,6 +34,7 @@ from gymnasium import spaces
 
 from .. import engine
 from ..config import Config
+from ..figures import anaglyph
 from ..model.retina import central
 from ..textures import load_set
 from ..training import seeds
@@ -139,8 +140,7 @@ class SmoothPursuitEnv(gym.Env):
 
     def render(self):
         if self.render_mode == "rgb_array" and self.world is not None:
-            rgb = np.stack([self.previous, self.frame, self.frame], axis=-1).clip(0, 1)   # red k-1, cyan k
-            return (rgb * 255).astype(np.uint8)
+            return (anaglyph(self.previous, self.frame) * 255).astype(np.uint8)   # red k-1, cyan k
         return None
 
     # -------------------------------------------------------------- helpers

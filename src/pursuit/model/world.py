@@ -80,6 +80,18 @@ def undistort(r_d, k1: float, steps: int = 8):
     return np.where(r_d <= top, r, np.nan)
 
 
+def motor_velocity(body: BodyConfig, command: np.ndarray) -> np.ndarray:
+    """The eye velocity (deg/s) a body's motors make of a (pan, tilt) command."""
+    v = command[::-1] if body.swap_axes else command
+    return v * np.array([body.pan_gain, body.tilt_gain])
+
+
+def motor_command(body: BodyConfig, velocity: np.ndarray) -> np.ndarray:
+    """The command that makes a body's motors turn the eye at ``velocity`` (:func:`motor_velocity` inverted)."""
+    v = velocity / np.array([body.pan_gain, body.tilt_gain])
+    return v[::-1] if body.swap_axes else v
+
+
 def render(texture: np.ndarray, view: View, row0: int, col0: int, rows: int, cols: int) -> np.ndarray:
     """Exact projective rendering of the pixels ``[row0:row0+rows, col0:col0+cols]``: each
     pixel's ray rotated by ``R``, intersected with the plane, the texture sampled
@@ -192,9 +204,7 @@ class World:
 
     def motors(self, command: np.ndarray) -> np.ndarray:
         """The eye velocity (deg/s) the body's motors make of a (pan, tilt) command."""
-        b = self.body
-        v = command[::-1] if b.swap_axes else command
-        return v * np.array([b.pan_gain, b.tilt_gain])
+        return motor_velocity(self.body, command)
 
     @property
     def measuring(self) -> bool:

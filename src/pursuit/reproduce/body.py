@@ -140,7 +140,6 @@ def _share(undone: float | None) -> str:
     return "no rise" if undone is None else f"{undone:.0%}"
 
 
-
 def _mean(tests: list[dict], key: str) -> float:
     return float(np.mean([t[key] for t in tests]))
 
@@ -210,4 +209,3 @@ def write_body_report(rep, r: dict, preset: Preset, figs: dict) -> None:
                 _share(t["undone"])]
                for c in r["changes"].values()
                for s, (a, b, t) in enumerate(zip(c["just_after"], c["recovered"], c["trials"]))])
-
