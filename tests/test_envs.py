@@ -12,7 +12,8 @@ from pursuit.envs import ENV_ID, SmoothPursuitEnv  # noqa: E402
 from pursuit.training import Trainer  # noqa: E402
 
 
-@pytest.mark.parametrize("kw", [{}, {"action": "continuous", "reward": "extrinsic", "observation": "windows"}])
+@pytest.mark.parametrize("kw", [{}, {"action": "continuous", "reward": "extrinsic", "observation": "windows"},
+                                {"reward": "extrinsic", "observation": "motion"}])
 def test_the_environment_passes_gymnasiums_checker_without_a_warning(small_cfg, texture, kw):
     from gymnasium.utils.env_checker import check_env
 
@@ -88,3 +89,31 @@ def test_bad_arguments_are_one_line_errors(small_cfg, texture):
     with pytest.raises(ValueError, match="not finite"):
         env.step(np.array([np.nan, 0.0]))
     assert env.render().shape == (240, 320, 3)
+
+
+@pytest.mark.parametrize("reward", ["extrinsic", "coding"])
+def test_the_motion_observation_is_what_a_policy_controller_builds_from_full_frames(small_cfg, texture, reward):
+    """The env renders only the central window for "motion"; a PolicyController driven by the full
+    frames of the same world (the test protocol's way) sees the same observations, and its
+    commands move the world as the env's actions do."""
+    env = SmoothPursuitEnv(small_cfg, action="continuous", reward=reward, observation="motion",
+                           textures=[texture], motion_window=40)
+    obs, _ = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    world = Trainer(small_cfg.override(["training.seed=3"]), textures=[texture]).world
+    actions = np.random.default_rng(1).uniform(-1, 1, (25, 2)).astype(np.float32)
+    seen = []
+
+    def policy(o):
+        seen.append(o)
+        return actions[len(seen) - 1]
+
+    ctrl = pursuit.envs.PolicyController(policy, small_cfg, "continuous", motion_window=40)
+    for a in actions:
+        v = ctrl.step(world.frame())
+        np.testing.assert_array_equal(seen[-1]["frames"], obs["frames"])
+        np.testing.assert_array_equal(seen[-1]["commands"], obs["commands"])
+        obs, _, _, _, info = env.step(a)
+        world.advance(v)
+        np.testing.assert_array_equal(info["eye_velocity"], world.eye_velocity)
+    assert obs["frames"].dtype == np.uint8 and obs["commands"].shape == (4,)

@@ -188,6 +188,25 @@ class ActorCriticConfig:
 
 
 @dataclass
+class JumpsConfig:
+    """Frame pairs that span a jump of the image (docs/design.md §4, docs/jumps.md): the eye's own
+    re-centring, which the agent may know (an efference copy), and a new scene, which it must
+    tell from what it sees. On such a pair the agent takes no action (``v(k+1) = v(k-1)``) and
+    no transition that the pair's reward would close is learned from."""
+
+    efference_copy: bool = _f(False, "the agent is told when the eye was re-centred between two frames "
+                              "(in training by the world, at test by Controller.step(frame, eye_reset=True))")
+    detector: str = _f("off", "'learned': a read-out of the features that learns to tell a new scene from "
+                       "pairs the agent makes of frames far apart (docs/jumps.md); 'off'", choices=("off", "learned"))
+    threshold: float = _f(0.5, "P(jump) above which the learned detector reports a jump", 0.0, 1.0)
+    rate: float = _f(0.05, "learning rate of the detector's read-out", 0.0, 10.0, True)
+    every: int = _f(10, "iterations between the made-up jump pairs the detector learns from (each costs a "
+                    "coding of both scales)", 1, 10**6)
+    memory: int = _f(250, "the remembered frame of a made-up jump pair is between this and twice this many "
+                     "iterations old", 1, 10**6)
+
+
+@dataclass
 class TrainingConfig:
     """The online training loop and what it records."""
 
@@ -215,6 +234,7 @@ class Config:
     body: BodyConfig = field(default_factory=BodyConfig)
     coding: CodingConfig = field(default_factory=CodingConfig)
     actor_critic: ActorCriticConfig = field(default_factory=ActorCriticConfig)
+    jumps: JumpsConfig = field(default_factory=JumpsConfig)
     training: TrainingConfig = field(default_factory=TrainingConfig)
 
     # ------------------------------------------------------------------ I/O

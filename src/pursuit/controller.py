@@ -55,6 +55,7 @@ class Controller:
         cam = agent.cfg.camera
         self.shape = (cam.height, cam.width)
         self._normaliser = agent.normaliser.state_dict()   # the trained state, restored by reset
+        self._detector = agent.detector.state_dict() if agent.detector is not None else None
         self.reset()
 
     @classmethod
@@ -87,9 +88,15 @@ class Controller:
         self.agent.reset()
         self.agent.normaliser.load_state_dict(self._normaliser)
         self.agent.normaliser.restore_prior()
+        if self._detector is not None:
+            self.agent.detector.load_state_dict(self._detector)
 
-    def step(self, frame, hold: bool = False) -> tuple[float, float]:
+    def step(self, frame, hold: bool = False, eye_reset: bool = False) -> tuple[float, float]:
         """The command ``(v_pan, v_tilt)`` in deg/s for the frame after this one.
+
+        ``eye_reset=True``: the eye was re-centred between the previous frame and this one
+        (the driver's efference copy, docs/design.md §6). A model trained with
+        ``jumps.efference_copy`` then takes no action on this frame; others ignore it.
 
         ``hold=True`` (optional, not part of the API of docs/design.md §6) takes no action on this
         frame: the command is the one of two frames back (eq. 9 with ``a = 0``). It is
@@ -98,7 +105,7 @@ class Controller:
         cannot tell from a large slip; the test's ``--hold-on-jumps`` diagnostic uses it.
         """
         img = self._check(frame)
-        v, _ = self.agent.step(central(img, self.agent.window), learn=False, hold=hold)
+        v, _ = self.agent.step(central(img, self.agent.window), learn=False, hold=hold, eye_reset=eye_reset)
         return float(v[0]), float(v[1])
 
     def _check(self, frame) -> np.ndarray:

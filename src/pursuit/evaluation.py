@@ -20,6 +20,10 @@ at its checkpoint (a body that changes at ``body.change_at`` holds in the test o
 model trained past it), or the one given as ``body``: a model tested in a body it
 never saw, or the calibrated servo of :mod:`pursuit.servo` in a changed body.
 
+The protocol tells a controller when the eye was re-centred between two frames
+(``step(frame, eye_reset=True)``, the robot's efference copy, docs/design.md §6), if its
+``step`` takes that argument; what a model does with it is its own (``[jumps]``).
+
 A diagnostic that is not the paper's protocol: ``hold_on_jumps`` tells the
 controller (``Controller.step(frame, hold=True)``) when the frame pair spans a
 jump of the image, an eye reset or the texture change that starts a sequence,
@@ -30,6 +34,7 @@ those pairs cost.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 from dataclasses import dataclass
 
 import numpy as np
@@ -115,6 +120,7 @@ def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
                        body_of(controller) if body is None else body, simulator)
     signs = np.random.default_rng([seed, 7])          # the sign of a fixed speed, apart from the world's draws
     controller.reset()
+    efference = "eye_reset" in inspect.signature(controller.step).parameters
     errors, seen = [], []
     for i in range(sequences * SEQUENCE):
         if i % SEQUENCE == 0:
@@ -122,10 +128,11 @@ def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
                 world.obj_velocity = np.array([speed * (1.0 if signs.random() < 0.5 else -1.0), 0.0])
             if reset_each_sequence and i > 0:
                 controller.reset()
+        told = {"eye_reset": True} if efference and world.recentred else {}
         if hold_on_jumps and world.jumped:
-            v = controller.step(world.frame(), hold=True)
-        else:                            # the API of docs/design.md §6 alone
-            v = controller.step(world.frame())
+            v = controller.step(world.frame(), hold=True, **told)
+        else:                            # the API of docs/design.md §6
+            v = controller.step(world.frame(), **told)
         if world.measuring:
             errors.append(world.error.copy())
             seen.append(world.texture_index)

@@ -107,7 +107,8 @@ class Trainer:
             if self._frames is not None:
                 info = self._step_ahead()
             else:
-                cmd, info = self.agent.step(world.window(self.agent.window), learn=True)
+                cmd, info = self.agent.step(world.window(self.agent.window), learn=True,
+                                            eye_reset=world.recentred)
                 world.advance(cmd)
         except NumericalError as exc:
             raise NumericalError(f"{exc} at iteration {k:,}") from None
@@ -133,12 +134,13 @@ class Trainer:
             window = world.window(self.agent.window)
             if timer:
                 timer.lap("render")
+        recentred = world.recentred                    # between frames k-1 and k: before the move
         world.move()
         self._frames.reverse()                         # never the buffer of the window in use
         job = world.window_job(self.agent.window, self._frames[0])
         if timer:
             timer.lap("bookkeeping")
-        cmd, info = self.agent.step(window, learn=True, render=job)
+        cmd, info = self.agent.step(window, learn=True, eye_reset=recentred, render=job)
         world.steer(cmd)
         self._window = job[-1]
         return info

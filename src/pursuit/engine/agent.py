@@ -86,7 +86,7 @@ class CompiledAgent(Agent):
         return CompiledSparseCoder(scale, rng, self.cfg.coding.gram_refresh, np.dtype(self.cfg.coding.precision),
                                    rule)
 
-    def step(self, window: np.ndarray, learn: bool = True, hold: bool = False,
+    def step(self, window: np.ndarray, learn: bool = True, hold: bool = False, eye_reset: bool = False,
              render: tuple | None = None) -> tuple[np.ndarray, StepInfo]:
         """:meth:`model.agent.Agent.step`, and the ``render`` job (:meth:`CompiledWorld.window_job`:
         the next frame, which does not depend on this step's command) run during it: beside
@@ -94,7 +94,7 @@ class CompiledAgent(Agent):
         timer = self.timer
         self._job = render
         try:
-            command, info = super().step(window, learn, hold)
+            command, info = super().step(window, learn, hold, eye_reset)
             if timer:
                 timer.lap("actor-critic")
             if self._job is not None:               # not rendered beside the coding

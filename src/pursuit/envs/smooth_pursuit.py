@@ -41,7 +41,32 @@ from ..training import seeds
 
 ACTIONS = ("discrete", "continuous")
 REWARDS = ("coding", "extrinsic")
-OBSERVATIONS = ("frame", "windows")
+OBSERVATIONS = ("frame", "windows", "motion")
+
+
+def motion_observation(previous: np.ndarray, frame: np.ndarray, history: np.ndarray, limits: np.ndarray,
+                       side: int) -> dict:
+    """The ``"motion"`` observation: the central ``side x side`` pixels of frames ``k-1`` and ``k``
+    as a ``uint8`` image of two channels (the image layout convolutional policies expect) and
+    the eye's last two velocity commands ``v(k-1), v(k)`` in units of its limits, the
+    efference copy an agent needs to turn the slip it sees into a velocity to command."""
+    pair = np.stack([central(previous, side), central(frame, side)])
+    return {"frames": np.round(np.clip(pair, 0.0, 1.0) * 255.0).astype(np.uint8),
+            "commands": (history / limits).astype(np.float32).reshape(4)}
+
+
+def command_of(action, action_type: str, history: np.ndarray, increments, limits: np.ndarray) -> np.ndarray:
+    """The eye velocity (deg/s, clipped) an action sets: eq. (9)'s ``v(k+1) = v(k-1) + a(k)`` for
+    discrete indices into ``increments``, ``action * limits`` for continuous ones."""
+    if action_type == "discrete":
+        a = np.asarray(action).reshape(2)
+        v = history[0] + [increments[0][int(a[0])], increments[1][int(a[1])]]
+    else:
+        v = np.asarray(action, dtype=float).reshape(2)
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"action {action!r} is not finite")
+        v = v * limits
+    return np.clip(v, -limits, limits)
 
 
 class SmoothPursuitEnv(gym.Env):
@@ -56,15 +81,19 @@ class SmoothPursuitEnv(gym.Env):
         ``tilt_actions`` (deg/s increments, eq. 9), or a ``Box(-1, 1, (2,))`` of eye
         velocities as fractions of the eye's limits (the normalised range RL libraries expect).
     reward : "coding" or "extrinsic"
-    observation : "frame" or "windows"
-        The camera frame ``(240, 320)`` float32 in [0, 1], or a dict of the frame and the
-        central windows the coarse and the fine scale see.
+    observation : "frame", "windows" or "motion"
+        The camera frame ``(240, 320)`` float32 in [0, 1]; a dict of the frame and the
+        central windows the coarse and the fine scale see; or (``"motion"``, for policies
+        that learn from pixels) :func:`motion_observation`, frames ``k-1, k`` of the central
+        ``motion_window`` pixels and the last two commands.
     textures : list of arrays, optional
         The photographs (default: the config's set, ``world.textures``).
     episode_steps : int
         Steps after which an episode is truncated.
     learn_bases : bool
         With the coding reward, the coders learn their bases online (eq. 3).
+    motion_window : int
+        The side of the ``"motion"`` observation's window, in pixels.
     render_mode : "rgb_array" or None
         ``render()`` returns the anaglyph of frames ``k-1`` (red) and ``k`` (cyan).
     """
@@ -73,7 +102,8 @@ class SmoothPursuitEnv(gym.Env):
 
     def __init__(self, config: Config | None = None, action: str = "discrete", reward: str = "coding",
                  observation: str = "frame", textures: list[np.ndarray] | None = None,
-                 episode_steps: int = 200, learn_bases: bool = True, render_mode: str | None = None):
+                 episode_steps: int = 200, learn_bases: bool = True, render_mode: str | None = None,
+                 motion_window: int = 64):
         for name, value, allowed in (("action", action, ACTIONS), ("reward", reward, REWARDS),
                                      ("observation", observation, OBSERVATIONS)):
             if value not in allowed:
@@ -83,10 +113,13 @@ class SmoothPursuitEnv(gym.Env):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode = {render_mode!r} is not 'rgb_array' or None")
         self.cfg = config or Config()
+        cam = self.cfg.camera
+        if not 8 <= motion_window <= min(cam.height, cam.width):
+            raise ValueError(f"motion_window = {motion_window} must be within [8, {min(cam.height, cam.width)}] pixels")
         self.action_type, self.reward_type, self.observation_type = action, reward, observation
         self.textures = textures if textures is not None else load_set(self.cfg.world.textures)
         self.episode_steps, self.learn_bases, self.render_mode = episode_steps, learn_bases, render_mode
-        cam, eye, ac = self.cfg.camera, self.cfg.eye, self.cfg.actor_critic
+        eye, ac = self.cfg.eye, self.cfg.actor_critic
         self.limits = np.array([eye.max_pan_velocity, eye.max_tilt_velocity])
         self.increments = (np.asarray(ac.pan_actions, float), np.asarray(ac.tilt_actions, float))
         if action == "discrete":
@@ -94,8 +127,13 @@ class SmoothPursuitEnv(gym.Env):
         else:
             self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         frame = spaces.Box(0.0, 1.0, (cam.height, cam.width), np.float32)
+        self.motion_window = motion_window
         if observation == "frame":
             self.observation_space = frame
+        elif observation == "motion":
+            self.observation_space = spaces.Dict(
+                {"frames": spaces.Box(0, 255, (2, motion_window, motion_window), np.uint8),
+                 "commands": spaces.Box(-1.0, 1.0, (4,), np.float32)})
         else:
             self.windows = {s: getattr(self.cfg.coding, s).window for s in self.cfg.coding.active}
             self.observation_space = spaces.Dict(
@@ -114,7 +152,7 @@ class SmoothPursuitEnv(gym.Env):
             self.coder.reset()
         self.history = np.zeros((2, 2))               # v(k-1), v(k) as commanded
         self.steps = 0
-        self.frame = self.world.frame()
+        self.frame = self._render()
         self.previous = self.frame
         if self.coder is not None:
             self.coder.see(central(self.frame, self.coder.window))
@@ -126,7 +164,7 @@ class SmoothPursuitEnv(gym.Env):
         command = self._command(action)
         world = self.world
         world.advance(command)                         # frame k -> k+1 under v(k); v(k+1) = command
-        self.previous, self.frame = self.frame, world.frame()
+        self.previous, self.frame = self.frame, self._render()
         info = self._info(world.jumped)
         if self.reward_type == "coding":
             self.coder.see(central(self.frame, self.coder.window))
@@ -144,18 +182,18 @@ class SmoothPursuitEnv(gym.Env):
         return None
 
     # -------------------------------------------------------------- helpers
+    def _render(self) -> np.ndarray:
+        """The camera frame; for the ``"motion"`` observation only its central window, and
+        the coders' with the coding reward (the same pixels: each is rendered from its ray)."""
+        if self.observation_type == "motion":
+            side = max(self.motion_window, self.cfg.max_window) if self.reward_type == "coding" else self.motion_window
+            return self.world.window(side)
+        return self.world.frame()
+
     def _command(self, action) -> np.ndarray:
-        if self.action_type == "discrete":
-            a = np.asarray(action).reshape(2)
-            if not self.action_space.contains(a.astype(np.int64)):
-                raise ValueError(f"action {action!r} is not in {self.action_space}")
-            v = self.history[0] + [self.increments[0][int(a[0])], self.increments[1][int(a[1])]]   # eq. (9)
-        else:
-            v = np.asarray(action, dtype=float).reshape(2)
-            if not np.all(np.isfinite(v)):
-                raise ValueError(f"action {action!r} is not finite")
-            v = v * self.limits
-        v = np.clip(v, -self.limits, self.limits)
+        if self.action_type == "discrete" and not self.action_space.contains(np.asarray(action).reshape(2).astype(np.int64)):
+            raise ValueError(f"action {action!r} is not in {self.action_space}")
+        v = command_of(action, self.action_type, self.history, self.increments, self.limits)
         self.history = np.array([self.history[1], v])
         return v
 
@@ -163,6 +201,8 @@ class SmoothPursuitEnv(gym.Env):
         frame = self.frame.astype(np.float32, copy=False)
         if self.observation_type == "frame":
             return frame
+        if self.observation_type == "motion":
+            return motion_observation(self.previous, frame, self.history, self.limits, self.motion_window)
         return {"frame": frame, **{s: np.ascontiguousarray(central(frame, w)) for s, w in self.windows.items()}}
 
     def _info(self, jumped: bool) -> dict:

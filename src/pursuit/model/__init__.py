@@ -36,7 +36,7 @@ def loop(world: World, agent: Agent, iterations: int,
     """
     for _ in range(iterations):
         frame = world.window(agent.window)
-        command, info = agent.step(frame, learn=True)
+        command, info = agent.step(frame, learn=True, eye_reset=world.recentred)
         if observe is not None:
             observe(world, info)
         world.advance(command)

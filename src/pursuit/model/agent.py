@@ -14,6 +14,9 @@ One :meth:`Agent.step` is one iteration ``k`` of the model, seen from the eye:
 
 The features reach the actor-critic through the running z-score of
 :mod:`pursuit.model.features` (this project's addition; ``actor_critic.feature_norm``).
+A frame pair known to span a jump (:mod:`pursuit.model.jumps`, ``[jumps]``: the eye's
+own reset, told by an efference copy, or a new scene the agent detects) gets no action
+and closes no transition (another addition; off by default).
 The reward is a rule (``actor_critic.reward``: :data:`REWARDS` or ``module:function``).
 """
 
@@ -29,6 +32,7 @@ from ..config import Config
 from . import retina
 from .actor_critic import NaturalActorCritic
 from .features import FeatureNormaliser
+from .jumps import JumpDetector
 from .rules import resolve
 from .sparse import BASIS_RULES, SparseCoder
 
@@ -53,7 +57,8 @@ class StepInfo:
 
     errors: dict            # scale name -> normalised reconstruction error e
     reward: float | None    # r(k), None on the first frame
-    actions: tuple          # action indices (pan, tilt), None on the first frame
+    actions: tuple          # action indices (pan, tilt), None on the first frame or a jump
+    jump: bool = False      # the pair (k-1, k) was taken to span a jump ([jumps])
 
 
 class Agent:
@@ -91,6 +96,10 @@ class Agent:
         self.ac = self.ActorCritic(n_features, ac, gens[2])
         self.reward = resolve(ac.reward, REWARDS, "actor_critic.reward")
         self.explore = gens[3]
+        j = cfg.jumps
+        self.detector = JumpDetector(n_features, j.rate, j.threshold) if j.detector == "learned" else None
+        self.remembered = {}                       # the detector's frames: "older", "newer" patches per scale
+        self.steps = 0                             # training steps, for the detector's schedule
         self.limits = np.array([cfg.eye.max_pan_velocity, cfg.eye.max_tilt_velocity])
         self.window = cfg.max_window
         self.reset()
@@ -107,16 +116,19 @@ class Agent:
                   for name, sc in self.scales.items()}
         self.primed = False                        # is p(k-1) there yet?
         self.history = np.zeros((2, 2))            # rows: v(k-1), v(k), deg/s
-        self.pending = deque(maxlen=2)             # (x, actions, probs) of steps k-2, k-1
+        self.pending = deque(maxlen=2)             # (x, actions, probs) of steps k-2, k-1; None: no action
 
     # ------------------------------------------------------------------ step
-    def step(self, window: np.ndarray, learn: bool = True, hold: bool = False) -> tuple[np.ndarray, StepInfo]:
+    def step(self, window: np.ndarray, learn: bool = True, hold: bool = False,
+             eye_reset: bool = False) -> tuple[np.ndarray, StepInfo]:
         """One iteration on the central window of frame ``k``; returns ``(v(k+1), info)``.
 
         ``window`` is at least ``cfg.max_window`` pixels square (float32 in [0, 1]).
         With ``learn=False`` nothing is updated and actions are greedy (test mode).
         ``hold`` (test mode only) takes no action: ``v(k+1) = v(k-1)``, the command
         eq. (9) gives with ``a(k) = 0``, for a frame pair known to span a jump.
+        ``eye_reset``: the eye was re-centred between frames ``k-1`` and ``k`` (the
+        efference copy; heeded if ``jumps.efference_copy``): the pair is a jump.
         """
         if hold and learn:
             raise ValueError("hold is a test-mode option (learn=False)")
@@ -129,10 +141,36 @@ class Agent:
         errors = {name: e for name, (_, e) in results.items()}
         reward = self.reward(errors)                               # eq. (5)
         x = self.normaliser.normalise(f, learn or self.cfg.actor_critic.adapt_at_test, learn).copy()
-        if learn:
+        told = eye_reset and self.cfg.jumps.efference_copy
+        jump = told or (self.detector is not None and self.detector.is_jump(x, errors))
+        if learn and not jump:                                     # a jump's r(k) measures no action
             self.credit(reward, x)
-        actions = self.act(x, learn, hold)                         # eqs. (7)-(8)
-        return self.command(actions), StepInfo(errors, reward, actions)   # eq. (9)
+        if learn and self.detector is not None:
+            self.practise(x, errors, told)
+        actions = self.act(x, learn, hold or jump)                 # eqs. (7)-(8)
+        return self.command(actions), StepInfo(errors, reward, actions, jump)   # eq. (9)
+
+    def practise(self, x: np.ndarray, errors: dict[str, float], told: bool) -> None:
+        """The jump detector's lesson (:mod:`.jumps`): every ``jumps.every`` steps the real pair
+        (no jump, unless the efference copy says so) and a pair made of a remembered frame and
+        this one (a jump); every ``jumps.memory`` steps the remembered frames move on."""
+        j, det = self.cfg.jumps, self.detector
+        self.steps += 1
+        current = {name: self.X[name][:, sc.patch ** 2:] for name, sc in self.scales.items()}   # p(k)
+        if self.steps % j.memory == 0:
+            self.remembered = {"older": self.remembered.get("newer"),
+                               "newer": {n: p.copy() for n, p in current.items()}}
+        older = self.remembered.get("older")
+        if older is None or self.steps % j.every:
+            return
+        made, made_errors = [], {}
+        for name, coder in self.coders.items():
+            f, e = coder.step(np.concatenate([older[name], current[name]], axis=1), learn=False)   # [p(k-m) | p(k)]
+            made.append(f.copy())
+            made_errors[name] = e
+        x_made = self.normaliser.normalise(np.concatenate(made), False).copy()
+        det.learn(det.inputs(x_made, made_errors), True)
+        det.learn(det.inputs(x, errors), told)
 
     def see(self, window: np.ndarray) -> None:
         """Eq. (1): per scale, shift p(k) into the p(k-1) half of x and extract the new p(k)."""
@@ -160,14 +198,17 @@ class Agent:
     def credit(self, reward: float, x: np.ndarray) -> None:
         """The two-step credit assignment (Fig. 4): ``r(k)`` and ``x(k)`` close the
         transition of the action taken at ``k-2``, the oldest pending one."""
-        if len(self.pending) == 2:
+        if len(self.pending) == 2 and self.pending[0] is not None:
             x_old, a_old, pi_old = self.pending[0]
             self.ac.update(x_old, a_old, pi_old, reward, x)
 
     def act(self, x: np.ndarray, learn: bool, hold: bool) -> tuple | None:
         """Eqs. (7)-(8): an action per axis, sampled (training, and kept pending until its
-        reward arrives) or greedy (test); none if ``hold``."""
+        reward arrives) or greedy (test); none if ``hold`` (in training: a jump)."""
         policies = self.ac.policies
+        if learn and hold:
+            self.pending.append(None)
+            return None
         if learn:
             probs = [p.probabilities(x) for p in policies]
             actions = tuple(p.sample(pi, self.explore) for p, pi in zip(policies, probs))
@@ -195,7 +236,10 @@ class Agent:
                 "normaliser": self.normaliser.state_dict(), "ac": self.ac.state_dict(),
                 "explore": self.explore.bit_generator.state, "history": self.history.copy(),
                 "X": {n: X.copy() for n, X in self.X.items()}, "primed": self.primed,
-                "pending": [(x.copy(), list(a), [p.copy() for p in pi]) for x, a, pi in self.pending]}
+                "pending": [None if p is None else (p[0].copy(), list(p[1]), [q.copy() for q in p[2]])
+                            for p in self.pending],
+                **({"detector": self.detector.state_dict(), "steps": self.steps,
+                    "remembered": self.remembered} if self.detector is not None else {})}
 
     def load_state_dict(self, s: dict) -> None:
         for n, c in self.coders.items():
@@ -206,5 +250,11 @@ class Agent:
         self.history = np.array(s["history"], float)
         self.X = {n: np.array(s["X"][n], self.coders[n].D.dtype) for n in self.scales}
         self.primed = bool(s["primed"])
-        self.pending = deque(((np.array(x), tuple(int(v) for v in a), [np.array(p) for p in pi])
-                              for x, a, pi in s["pending"]), maxlen=2)
+        self.pending = deque((None if p is None else
+                              (np.array(p[0]), tuple(int(v) for v in p[1]), [np.array(q) for q in p[2]])
+                              for p in s["pending"]), maxlen=2)
+        if self.detector is not None and "detector" in s:
+            self.detector.load_state_dict(s["detector"])
+            self.steps = int(s["steps"])
+            self.remembered = {k: None if v is None else {n: np.array(p, self.X[n].dtype) for n, p in v.items()}
+                               for k, v in s["remembered"].items()}

@@ -155,6 +155,7 @@ class World:
         self.obj_velocity = np.zeros(2)   # v_obj(k), deg/s
         self.texture_index = 0
         self.jumped = False               # did the last advance re-centre the eye or place a new object?
+        self.recentred = False            # did it re-centre the eye (what the robot itself knows)?
         self._schedule()
 
     # -------------------------------------------------------------- schedule
@@ -189,7 +190,8 @@ class World:
         self.k += 1
         placed = self._schedule()
         # the frame pair (k-1, k) then spans a jump of the image (a diagnostic; not in the state)
-        self.jumped = bool(reset.any()) or placed
+        self.recentred = bool(reset.any())
+        self.jumped = self.recentred or placed
 
     def steer(self, command) -> None:
         """The second half of :meth:`advance`: ``command`` (deg/s, clipped to the eye's limits)
@@ -250,7 +252,8 @@ class World:
     def state_dict(self) -> dict:
         return {"k": self.k, "eye": self.eye.copy(), "eye_velocity": self.eye_velocity.copy(),
                 "obj": self.obj.copy(), "obj_velocity": self.obj_velocity.copy(),
-                "texture_index": self.texture_index, "rng": self.rng.bit_generator.state}
+                "texture_index": self.texture_index, "rng": self.rng.bit_generator.state,
+                "recentred": self.recentred}
 
     def load_state_dict(self, s: dict) -> None:
         self.k = int(s["k"])
@@ -259,4 +262,5 @@ class World:
         self.obj = np.array(s["obj"], float)
         self.obj_velocity = np.array(s["obj_velocity"], float)
         self.texture_index = int(s["texture_index"])
+        self.recentred = bool(s.get("recentred", False))     # absent before the efference copy existed
         self.rng.bit_generator.state = s["rng"]
