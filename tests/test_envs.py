@@ -117,3 +117,20 @@ def test_the_motion_observation_is_what_a_policy_controller_builds_from_full_fra
         world.advance(v)
         np.testing.assert_array_equal(info["eye_velocity"], world.eye_velocity)
     assert obs["frames"].dtype == np.uint8 and obs["commands"].shape == (4,)
+
+
+def test_the_ppo_baseline_example_learns_and_tests_through_the_protocol(tmp_path):
+    """examples/ppo_baseline.py end to end at a toy length (needs the [rl] extra: skipped without it)."""
+    pytest.importorskip("stable_baselines3")
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "examples" / "ppo_baseline.py"
+    out = subprocess.run([sys.executable, str(script), "--timesteps", "1024", "--eval-every", "512",
+                          "--sequences", "3", "--envs", "2", "--out", str(tmp_path)],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = (tmp_path / "curve.csv").read_text().splitlines()
+    assert rows[0] == "samples,train_seconds,mae_pan,mae_tilt" and len(rows) == 3
+    assert (tmp_path / "ppo.zip").is_file()
