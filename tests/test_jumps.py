@@ -81,7 +81,7 @@ def test_the_controller_holds_on_eye_reset_if_the_model_heeds_it():
         told = ctrl.step(frames[4], eye_reset=True)
         ctrl.reset()
         plain = [ctrl.step(f) for f in frames]
-        assert out == plain[:4]
+        assert out == plain[:4] and plain[4] != out[2]
         assert (told == out[2]) if heeds else (told == plain[4])
 
 
@@ -148,3 +148,17 @@ def test_the_made_up_pairs_teach_the_detector_and_not_the_bases(texture, engine)
         np.testing.assert_array_equal(plain.coders[name].D, with_detector.coders[name].D)
     # 39 steps after the priming one; made-up pairs from step 10 (an older memory exists), every 2nd: 2 examples each
     assert with_detector.detector.examples == 2 * len(range(10, 40, 2)) and np.any(with_detector.detector.u)
+
+
+def test_paper_strict_ignores_the_drivers_eye_reset(small_cfg, texture, tmp_path):
+    train(small_cfg.override(["jumps.efference_copy=true", "training.iterations=30"]), tmp_path,
+          progress=False, textures=[texture])
+    frames = [np.random.default_rng(20 + i).random((240, 320)) for i in range(5)]
+    for strict in (False, True):
+        ctrl = Controller.load(tmp_path, paper_strict=strict)
+        out = [ctrl.step(f) for f in frames[:4]]
+        told = ctrl.step(frames[4], eye_reset=True)
+        ctrl.reset()
+        plain = [ctrl.step(f) for f in frames]
+        assert plain[4] != out[2]                   # else the check below could not fail
+        assert told == (plain[4] if strict else out[2])

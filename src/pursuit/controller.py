@@ -61,9 +61,11 @@ class Controller:
     @classmethod
     def load(cls, path: str | Path, paper_strict: bool = False) -> "Controller":
         """The model in a run directory or checkpoint file. ``paper_strict``: as the paper's
-        protocol measures a model, without this project's two test-time additions: the
-        greedy policy reads the current actor weights (not their running average) and the
-        feature normaliser is frozen (at the long-memory state ``reset`` restores). An
+        protocol measures a model, without this project's test-time additions: the
+        greedy policy reads the current actor weights (not their running average), the
+        feature normaliser is frozen (at the long-memory state ``reset`` restores), and an
+        ``eye_reset`` from the driver is ignored (a learned jump detector is the model's
+        own and stays). An
         untrained model's normaliser has seen nothing to freeze (it would map every frame
         to zero features): it adapts, as by default."""
         state = checkpoint.load(resolve(path))
@@ -71,6 +73,8 @@ class Controller:
         trained_normaliser = int(state["agent"]["normaliser"]["t"]) > 0
         if paper_strict and trained_normaliser:
             cfg = cfg.override(["actor_critic.adapt_at_test=false"])
+        if paper_strict:                   # the paper's protocol tells a model nothing of its resets
+            cfg = cfg.override(["jumps.efference_copy=false"])
         agent = engine.build_agent(cfg, 0)
         agent.load_state_dict(state["agent"])
         if paper_strict:
