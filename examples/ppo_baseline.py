@@ -25,14 +25,19 @@ import csv
 import time
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
-import torch
-from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import VecNormalize
+
+try:
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+    from stable_baselines3.common.vec_env import VecNormalize
+except ImportError as exc:
+    raise SystemExit(f"examples/ppo_baseline.py needs the rl extra ({exc.name} is missing): "
+                     "pip install -e '.[rl]'") from None
 
 import pursuit.envs
 from pursuit.config import Config
