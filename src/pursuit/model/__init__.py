@@ -11,6 +11,7 @@ threads, timers, workspaces or render jobs in it (those are the engine's,
     actor_critic.py   natural actor-critic, softmax policies; eqs. (5)-(8)
     agent.py          one iteration: the two scales, the reward, the two-step credit
                       assignment and the command; eqs. (5), (9)
+    jumps.py          the learned detector of frame pairs across a new scene
     rules.py          the rules a configuration may replace (basis step, reward)
 
 Data flows one way, world -> retina -> sparse coders -> agent -> world:
