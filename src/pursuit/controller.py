@@ -71,10 +71,9 @@ class Controller:
         state = checkpoint.load(resolve(path))
         cfg = Config.from_dict(state["config"])
         trained_normaliser = int(state["agent"]["normaliser"]["t"]) > 0
-        if paper_strict and trained_normaliser:
-            cfg = cfg.override(["actor_critic.adapt_at_test=false"])
         if paper_strict:                   # the paper's protocol tells a model nothing of its resets
-            cfg = cfg.override(["jumps.efference_copy=false"])
+            cfg = cfg.override(["jumps.efference_copy=false"]
+                               + (["actor_critic.adapt_at_test=false"] if trained_normaliser else []))
         agent = engine.build_agent(cfg, 0)
         agent.load_state_dict(state["agent"])
         if paper_strict:

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..config import Config
 from ..controller import check_frame
-from .smooth_pursuit import ACTIONS, command_of, motion_observation
+from .smooth_pursuit import ACTIONS, action_map, command_of, motion_observation
 
 
 class PolicyController:
@@ -46,9 +46,7 @@ class PolicyController:
         if action not in ACTIONS:
             raise ValueError(f"action = {action!r} is not one of {', '.join(map(repr, ACTIONS))}")
         self.policy, self.cfg, self.action, self.side = policy, config, action, motion_window
-        eye, ac = config.eye, config.actor_critic
-        self.limits = np.array([eye.max_pan_velocity, eye.max_tilt_velocity])
-        self.increments = (np.asarray(ac.pan_actions, float), np.asarray(ac.tilt_actions, float))
+        self.limits, self.increments = action_map(config)
         self.shape = (config.camera.height, config.camera.width)
         self.reset()
 

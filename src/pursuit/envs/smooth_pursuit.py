@@ -55,6 +55,14 @@ def motion_observation(previous: np.ndarray, frame: np.ndarray, history: np.ndar
             "commands": (history / limits).astype(np.float32).reshape(4)}
 
 
+def action_map(cfg: Config) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """What :func:`command_of` needs of a configuration: the eye's velocity limits (deg/s) and the
+    discrete increments per axis (``actor_critic.pan_actions`` / ``tilt_actions``)."""
+    eye, ac = cfg.eye, cfg.actor_critic
+    return (np.array([eye.max_pan_velocity, eye.max_tilt_velocity]),
+            (np.asarray(ac.pan_actions, float), np.asarray(ac.tilt_actions, float)))
+
+
 def command_of(action, action_type: str, history: np.ndarray, increments, limits: np.ndarray) -> np.ndarray:
     """The eye velocity (deg/s, clipped) an action sets: eq. (9)'s ``v(k+1) = v(k-1) + a(k)`` for
     discrete indices into ``increments``, ``action * limits`` for continuous ones."""
@@ -119,9 +127,7 @@ class SmoothPursuitEnv(gym.Env):
         self.action_type, self.reward_type, self.observation_type = action, reward, observation
         self.textures = textures if textures is not None else load_set(self.cfg.world.textures)
         self.episode_steps, self.learn_bases, self.render_mode = episode_steps, learn_bases, render_mode
-        eye, ac = self.cfg.eye, self.cfg.actor_critic
-        self.limits = np.array([eye.max_pan_velocity, eye.max_tilt_velocity])
-        self.increments = (np.asarray(ac.pan_actions, float), np.asarray(ac.tilt_actions, float))
+        self.limits, self.increments = action_map(self.cfg)
         if action == "discrete":
             self.action_space = spaces.MultiDiscrete([len(self.increments[0]), len(self.increments[1])])
         else:
