@@ -204,3 +204,128 @@ def test_compiled_actor_critic_equals_the_model():
     for pf, pp in zip(fast.policies, plain.policies):          # pan and tilt
         for name in ("W", "w", "W_mean"):
             np.testing.assert_allclose(getattr(pf, name), getattr(pp, name), rtol=0, atol=1e-12, err_msg=name)
+
+
+# ------------------------------------------------------------------ Gaussian policy
+GAUSS = dict(policy="gaussian", gaussian_rule="natural", sigma_init=4.0, sigma_min=0.5, sigma_max=16.0,
+             gaussian_decay=0.01)
+
+
+@pytest.mark.rounding
+def test_gaussian_update_against_hand_computation():
+    """One natural-gradient step of the Gaussian policy with 2 features, written out by hand."""
+    from pursuit.model.actor_critic import GaussianPolicy
+
+    cfg = ActorCriticConfig(**GAUSS, actor_init=0.0)
+    pol = GaussianPolicy((-8.0, 8.0), 2, cfg, np.random.default_rng(0))
+    pol.W[:] = pol.W_mean[:] = [[2.0, -1.0]]
+    pol.w[:] = [0.1, 0.2, -0.3]
+    x = np.array([1.0, 0.5])
+    mu, sigma = pol.distribution(x)
+    assert (mu, sigma) == pytest.approx((1.5, 4.0))
+    a, delta = 3.5, 0.25
+    pol.update(x, a, np.array([mu, sigma]), delta, cfg, mean_rate=0.5)
+
+    eps = (3.5 - 1.5) / 4.0
+    g = (eps ** 2 - 1) / np.sqrt(2)
+    resid = delta - (eps * (0.1 * 1 + 0.2 * 0.5) + g * -0.3)
+    assert eps ** 2 * 1.25 + g ** 2 < 2                            # a plain LMS step: no normalisation
+    w = np.array([0.1, 0.2, -0.3]) + 0.4 * resid * np.array([eps * 1.0, eps * 0.5, g])
+    np.testing.assert_allclose(pol.w, w)
+    W = np.array([2.0, -1.0]) * (1 - 0.4 * 0.01) + 0.4 * 4.0 * w[:2]
+    np.testing.assert_allclose(pol.W[0], W)
+    np.testing.assert_allclose(pol.W_mean[0], np.array([2.0, -1.0]) + 0.5 * (W - [2.0, -1.0]))
+    assert pol.log_sigma == pytest.approx(np.log(4.0) + 0.4 * w[2] / np.sqrt(2))
+
+
+@pytest.mark.parametrize("delta", [0.25, -0.25])
+def test_cacla_update_against_hand_computation(delta):
+    """CACLA: a better-than-expected action pulls the mean and sigma towards it (the action
+    clipped to the increments' range first); a worse one teaches nothing."""
+    from pursuit.model.actor_critic import GaussianPolicy
+
+    cfg = ActorCriticConfig(**{**GAUSS, "gaussian_rule": "cacla"}, cacla_rate=0.1, sigma_rate=0.01, actor_init=0.0)
+    pol = GaussianPolicy((-8.0, 8.0), 2, cfg, np.random.default_rng(0))
+    pol.W[:] = pol.W_mean[:] = [[2.0, -1.0]]
+    x = np.array([1.0, 0.5])
+    pol.update(x, 11.5, np.array([1.5, 4.0]), delta, cfg, mean_rate=0.5)   # done: 8.0
+    if delta < 0:
+        np.testing.assert_array_equal(pol.W, [[2.0, -1.0]])
+        assert pol.log_sigma == pytest.approx(np.log(4.0))
+        return
+    W = np.array([2.0, -1.0]) * (1 - 0.1 * 0.01) + 0.1 * (8.0 - 1.5) * x
+    np.testing.assert_allclose(pol.W[0], W)
+    np.testing.assert_allclose(pol.W_mean[0], np.array([2.0, -1.0]) + 0.5 * (W - [2.0, -1.0]))
+    assert np.exp(pol.log_sigma) ** 2 == pytest.approx(16 + 0.01 * (6.5 ** 2 - 16))
+
+
+def test_gaussian_samples_greedy_and_limits():
+    from pursuit.model.actor_critic import GaussianPolicy
+
+    cfg = ActorCriticConfig(**GAUSS)
+    pol = GaussianPolicy((-32.0, 0.0, 16.0), 3, cfg, np.random.default_rng(1))
+    rng = np.random.default_rng(2)
+    dist = np.array([3.0, 4.0])
+    a = np.array([pol.sample(dist, rng) for _ in range(20000)])
+    assert abs(a.mean() - 3.0) < 0.1 and abs(a.std() - 4.0) < 0.1
+    pol.W_mean[:] = [[1.0, 2.0, 0.0]]
+    assert pol.greedy(np.array([1.0, 1.0, 5.0])) == pytest.approx(3.0)
+    assert pol.increment(40.0) == 32.0 and pol.increment(-50.0) == -32.0 and pol.increment(1.5) == 1.5
+    # sigma stays in [sigma_min, sigma_max] whatever the steps say; a draw far in the tail
+    # (eps = 100) moves the fit by a bounded step: w's change along psi is at most 2 alpha_n
+    x = np.array([0.0, 0.6, 0.8])
+    for delta in (1e3, -1e3):
+        for _ in range(200):
+            pol.update(x, 100.0, np.array([0.0, 1.0]), delta, cfg)
+        assert pol.distribution(x)[1] == pytest.approx(16.0 if delta > 0 else 0.5)
+        assert np.all(np.isfinite(pol.w)) and np.abs(pol.w).max() < 1e3 / 100
+
+
+@pytest.mark.rounding
+@pytest.mark.parametrize("rule", ["natural", "cacla"])
+def test_compiled_gaussian_actor_critic_equals_the_model(rule):
+    """The Gaussian policy's kernels against the model's NumPy steps over 50 transitions: the
+    same weights, averages and sigma to 1e-12 (sums in another order)."""
+    from pursuit.model.actor_critic import NaturalActorCritic as PlainActorCritic
+
+    cfg = ActorCriticConfig(**{**GAUSS, "gaussian_rule": rule}, sigma_rate=0.05, policy_average_rate=0.05)
+    fast = NaturalActorCritic(40, cfg, np.random.default_rng(3))
+    plain = PlainActorCritic(40, cfg, np.random.default_rng(3))
+    assert type(fast.policies[0]).__name__ == "CompiledGaussianPolicy"
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        x, x_next = rng.normal(size=40) / 6, rng.normal(size=40) / 6
+        dists = [p.distribution(x) for p in plain.policies]
+        for pf, d in zip(fast.policies, dists):
+            np.testing.assert_allclose(pf.distribution(x), d, rtol=1e-12, atol=1e-12)
+        actions = tuple(float(d[0] + d[1] * rng.normal()) for d in dists)
+        r = float(rng.normal())
+        assert fast.update(x, actions, dists, r, x_next) == pytest.approx(
+            plain.update(x, actions, dists, r, x_next), rel=1e-12, abs=1e-15)
+    for pf, pp in zip(fast.policies, plain.policies):
+        for name in ("W", "w", "W_mean"):
+            np.testing.assert_allclose(getattr(pf, name), getattr(pp, name), rtol=0, atol=1e-12, err_msg=name)
+        assert pf.log_sigma == pytest.approx(pp.log_sigma, rel=1e-12)
+
+
+@pytest.mark.parametrize("rule", ["natural", "cacla"])
+def test_gaussian_policy_learns_a_contextual_bandit(rule):
+    """Two contexts, each with its best velocity change (+10 and -6 deg/s), reward
+    -((a - best) / 10)^2, no future (gamma 0): from a zero mean the greedy action comes
+    within 1 deg/s of each best action, and sigma shrinks from 8, with either rule."""
+    cfg = ActorCriticConfig(policy="gaussian", gaussian_rule=rule, gamma=0.0, xi_J=0.01, actor_init=0.0,
+                            critic_init=0.0, sigma_init=8.0, sigma_min=0.5, policy_average_rate=0.0)
+    ac = NaturalActorCritic(3, cfg, np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    contexts = [np.array([1.0, 0.0, 1.0]) / np.sqrt(2), np.array([0.0, 1.0, 1.0]) / np.sqrt(2)]
+    best = [10.0, -6.0]
+    pan = ac.policies[0]
+    for _ in range(20000):
+        c = int(rng.integers(2))
+        x = contexts[c]
+        dists = [p.distribution(x) for p in ac.policies]
+        actions = tuple(p.sample(d, rng) for p, d in zip(ac.policies, dists))
+        ac.update(x, actions, dists, -((pan.increment(actions[0]) - best[c]) / 10) ** 2, x)
+    for c in range(2):
+        assert pan.greedy(contexts[c]) == pytest.approx(best[c], abs=1.0)
+    assert pan.distribution(contexts[0])[1] < 4.0

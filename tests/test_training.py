@@ -16,7 +16,7 @@ def _agent_arrays(state):
     a = state["agent"]
     out = {f"D_{n}": c["D"] for n, c in a["coders"].items()}
     out.update({f"G_{n}": c["G"] for n, c in a["coders"].items()})
-    out.update({k: v for k, v in a["ac"].items() if isinstance(v, np.ndarray)})
+    out.update({k: np.asarray(v) for k, v in a["ac"].items() if isinstance(v, (np.ndarray, float))})   # J, log_sigma
     return out
 
 
@@ -52,7 +52,9 @@ def test_averaged_actor_weights_leave_training_untouched(small_cfg, texture):
 
 
 @pytest.mark.rounding
-def test_resume_equals_uninterrupted(small_cfg, texture, tmp_path):
+@pytest.mark.parametrize("policy", ["softmax", "gaussian"])
+def test_resume_equals_uninterrupted(small_cfg, texture, tmp_path, policy):
+    small_cfg = small_cfg.override([f"actor_critic.policy={policy}"])
     full = small_cfg.override(["training.iterations=300"])
     train(full, tmp_path / "a", progress=False, textures=[texture])
     train(small_cfg.override(["training.iterations=170"]), tmp_path / "b", progress=False, textures=[texture])
@@ -198,6 +200,29 @@ def test_fast_path_matches_the_plain_numpy_reference(small_cfg, texture, precisi
         np.testing.assert_array_equal(a.world.eye_velocity, b.world.eye_velocity)
     for (k, x), (_, y) in zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()):
         assert np.abs(x - y).max() <= tol * max(np.abs(y).max(), 1e-12), k
+
+
+@pytest.mark.rounding
+def test_gaussian_fast_path_matches_the_plain_numpy_reference(small_cfg, texture):
+    """The same with the Gaussian policy in float64, the two agents shown the same frames.
+    Its actions are continuous: in closed loop a difference of rounding in a command moves
+    the eye by as much, the next frames differ by a sub-pixel shift and the early z-score
+    amplifies it (measured: 1e-11 deg/s at step 15, the trajectories apart by step 45), so
+    the frames come from one world and the commands and arrays agree to rounding."""
+    cfg = small_cfg.override(["actor_critic.policy=gaussian"])
+    a = Trainer(cfg.override(["coding.precision=float64"]), [texture]).agent
+    world = Trainer(cfg.override(["training.engine=plain"]), [texture])
+    b = world.agent
+    for _ in range(60):
+        window = world.world.window(b.window)
+        cmd_a, _ = a.step(window, learn=True, eye_reset=world.world.recentred)
+        cmd_b, _ = b.step(window, learn=True, eye_reset=world.world.recentred)
+        np.testing.assert_allclose(cmd_a, cmd_b, rtol=0, atol=1e-8)
+        world.world.advance(cmd_b)
+    assert np.abs(cmd_b).max() > 0
+    for (k, x), (_, y) in zip(_agent_arrays({"agent": a.state_dict()}).items(),
+                              _agent_arrays({"agent": b.state_dict()}).items()):
+        assert np.abs(x - y).max() <= 1e-8 * max(np.abs(y).max(), 1e-12), k
 
 
 @pytest.mark.rounding

@@ -169,7 +169,22 @@ class ActorCriticConfig:
     alpha_n: float = _f(0.4, "natural-gradient learning rate", 0.0, 100.0)
     alpha_p: float = _f(0.4, "actor (policy) learning rate", 0.0, 100.0)
     weight_decay: float = _f(0.01, "actor weight decay lambda", 0.0, 1.0)
+    policy: str = _f("softmax", "'softmax': the paper's discrete policy over pan_actions / tilt_actions "
+                     "(eqs. 7-8); 'gaussian': a continuous velocity change per axis, N(W x, sigma^2), "
+                     "mean and sigma learned (docs/design.md §4)", choices=("softmax", "gaussian"))
     temperature: float = _f(1.0, "softmax temperature T of eq. (8)", 0.0, 1e6, True)
+    sigma_init: float = _f(8.0, "Gaussian policy: the exploration sigma it starts from, deg/s", 0.0, 1e3, True)
+    sigma_min: float = _f(1.0, "Gaussian policy: the least sigma it may learn, deg/s", 0.0, 1e3, True)
+    sigma_max: float = _f(16.0, "Gaussian policy: the largest sigma it may learn, deg/s", 0.0, 1e3, True)
+    gaussian_rule: str = _f("cacla", "Gaussian policy: how the actor learns: 'cacla', towards actions that did "
+                            "better than expected (van Hasselt & Wiering 2007); 'natural', the natural gradient "
+                            "of Algorithm 3 (measured to diverge: docs/continuous.md)", choices=("cacla", "natural"))
+    cacla_rate: float = _f(0.1, "Gaussian policy, CACLA: rate of the mean's step towards a good action", 0.0, 10.0)
+    sigma_rate: float = _f(1e-3, "Gaussian policy, CACLA: rate of sigma^2's step towards a good action's squared "
+                           "deviation (0: sigma stays at sigma_init)", 0.0, 1.0)
+    gaussian_decay: float = _f(0.0, "Gaussian policy: the decay lambda of the mean's weights (weight_decay is "
+                               "the softmax's: on a mean it is a pull towards a = 0 that the natural step, "
+                               "which shrinks with sigma, cannot hold against)", 0.0, 1.0)
     pan_actions: tuple = _f((-32.0, -16.0, -8.0, -4.0, 0.0, 4.0, 8.0, 16.0, 32.0), "pan velocity changes, deg/s")
     tilt_actions: tuple = _f((-24.0, -16.0, -8.0, -4.0, 0.0, 4.0, 8.0, 16.0, 24.0), "tilt velocity changes, deg/s")
     actor_init: float = _f(0.4, "actor weights start uniform in +-this", 0.0, 100.0)
@@ -307,6 +322,9 @@ class Config:
             acts = getattr(ac, key)
             if len(acts) < 2 or not all(isinstance(a, (int, float)) and math.isfinite(a) for a in acts):
                 raise ConfigError(f"actor_critic.{key} must be a list of at least 2 finite numbers")
+        if not ac.sigma_min <= ac.sigma_init <= ac.sigma_max:
+            raise ConfigError(f"actor_critic.sigma_init = {ac.sigma_init} is outside [sigma_min, sigma_max] = "
+                              f"[{ac.sigma_min}, {ac.sigma_max}]")
         from .model.agent import REWARDS
         from .model.sparse import BASIS_RULES
         from .textures import SETS

@@ -2,17 +2,21 @@
 
 :func:`_softmax_kernel` equals :meth:`model.actor_critic.SoftmaxPolicy.probabilities`
 (eq. 8), :func:`_inverse_cdf` :func:`model.actor_critic.inverse_cdf`,
-:func:`_critic_update` :meth:`model.actor_critic.NaturalActorCritic.critic` and
+:func:`_critic_update` :meth:`model.actor_critic.NaturalActorCritic.critic`,
 :func:`_policy_update` :func:`model.actor_critic.policy_update` (without forming
-``psi``); the tests compare each pair.
+``psi``), :func:`_gaussian_update` :func:`model.actor_critic.gaussian_update` and
+:func:`_cacla_update` :func:`model.actor_critic.cacla_update`;
+the tests compare each pair.
 """
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
-from ..model.actor_critic import NaturalActorCritic, SoftmaxPolicy
+from ..model.actor_critic import GaussianPolicy, NaturalActorCritic, SoftmaxPolicy
 
 
 @numba.njit(cache=True, nogil=True)
@@ -90,6 +94,59 @@ def _policy_update(W, w, W_mean, x, a, pi, delta, T, alpha_n, alpha_p, decay, me
             W_mean[b, j] += mean_rate * (W[b, j] - W_mean[b, j])
 
 
+@numba.njit(cache=True, nogil=True)
+def _gaussian_update(W, w, W_mean, x, a, mu, sigma, log_sigma, delta, alpha_n, alpha_p, decay, mean_rate,
+                     lo, hi):
+    """The natural-gradient and actor steps of one Gaussian axis, in place; returns the new
+    ``log sigma``, kept in ``[lo, hi]``. Equals :func:`model.actor_critic.gaussian_update`."""
+    n = x.shape[0]
+    eps = (a - mu) / sigma
+    g = (eps * eps - 1.0) / math.sqrt(2.0)
+    wx, xx = 0.0, 0.0
+    for j in range(n):
+        wx += w[j] * x[j]
+        xx += x[j] * x[j]
+    c = alpha_n * (delta - (eps * wx + g * w[n])) / max(1.0, (eps * eps * xx + g * g) / 2.0)
+    keep = 1.0 - alpha_p * decay
+    for j in range(n):
+        w[j] += c * eps * x[j]
+        W[0, j] = W[0, j] * keep + alpha_p * sigma * w[j]
+        W_mean[0, j] += mean_rate * (W[0, j] - W_mean[0, j])
+    w[n] += c * g
+    return min(max(log_sigma + alpha_p * w[n] / math.sqrt(2.0), lo), hi)
+
+
+@numba.njit(cache=True, nogil=True)
+def _cacla_update(W, W_mean, x, a, mu, sigma, log_sigma, delta, rate, sigma_rate, decay, mean_rate, lo, hi):
+    """CACLA's actor step of one Gaussian axis, in place; returns the new ``log sigma``. Equals
+    :func:`model.actor_critic.cacla_update`."""
+    if delta > 0.0:
+        keep = 1.0 - rate * decay
+        c = rate * (a - mu)
+        for j in range(x.shape[0]):
+            W[0, j] = W[0, j] * keep + c * x[j]
+        var = sigma * sigma + sigma_rate * ((a - mu) ** 2 - sigma * sigma)
+        log_sigma = 0.5 * math.log(max(var, math.exp(2.0 * lo)))
+    for j in range(x.shape[0]):
+        W_mean[0, j] += mean_rate * (W[0, j] - W_mean[0, j])
+    return min(max(log_sigma, lo), hi)
+
+
+class CompiledGaussianPolicy(GaussianPolicy):
+    """:class:`model.actor_critic.GaussianPolicy` on kernels."""
+
+    def update(self, x, a, dist, delta, cfg, mean_rate: float = 1.0) -> None:
+        lo, hi = math.log(cfg.sigma_min), math.log(cfg.sigma_max)
+        if cfg.gaussian_rule == "cacla":
+            self.log_sigma = _cacla_update(self.W, self.W_mean, x, self.increment(a), float(dist[0]), float(dist[1]),
+                                           self.log_sigma, delta, cfg.cacla_rate, cfg.sigma_rate, cfg.gaussian_decay,
+                                           mean_rate, lo, hi)
+            return
+        self.log_sigma = _gaussian_update(self.W, self.w, self.W_mean, x, float(a), float(dist[0]), float(dist[1]),
+                                          self.log_sigma, delta, cfg.alpha_n, cfg.alpha_p, cfg.gaussian_decay,
+                                          mean_rate, lo, hi)
+
+
 class CompiledPolicy(SoftmaxPolicy):
     """:class:`model.actor_critic.SoftmaxPolicy` on the kernels."""
 
@@ -107,7 +164,7 @@ class CompiledPolicy(SoftmaxPolicy):
 class CompiledActorCritic(NaturalActorCritic):
     """:class:`model.actor_critic.NaturalActorCritic` on the kernels."""
 
-    Policy = CompiledPolicy
+    POLICIES = {"softmax": CompiledPolicy, "gaussian": CompiledGaussianPolicy}
 
     def critic(self, x: np.ndarray, x_next: np.ndarray, r: float) -> float:
         c = self.cfg

@@ -1,4 +1,8 @@
-"""Natural actor-critic with one softmax policy per eye axis (paper §2.3, eqs. 5-8), plain NumPy.
+"""Natural actor-critic with one policy per eye axis (paper §2.3, eqs. 5-8), plain NumPy.
+
+The paper's policy is a softmax over a discrete set of velocity changes
+(:class:`SoftmaxPolicy`); ``actor_critic.policy = "gaussian"`` puts the continuous
+policy of the paper's future work (§3.2) in its place (:class:`GaussianPolicy`).
 
 Bhatnagar et al. 2009, Algorithm 3, as the lab's reference code applies it.
 With features ``x`` before the action, ``x'`` after it and reward ``r``::
@@ -34,6 +38,8 @@ same protocol shown them): 1e-5 2.61 / 1.85, 2e-5 2.95 / 1.98, 5e-5 2.87 / 1.99,
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -85,6 +91,19 @@ class SoftmaxPolicy:
         """Eq. (8): ``softmax(W x / T)``."""
         return softmax(self.W @ x / self.T)
 
+    def distribution(self, x: np.ndarray) -> np.ndarray:
+        """What :meth:`sample` and :meth:`update` need of the policy at ``x``: eq. (8)'s ``pi``."""
+        return self.probabilities(x)
+
+    def increment(self, a: int) -> float:
+        """The velocity change of action ``a``, deg/s (eq. 9)."""
+        return float(self.actions[a])
+
+    @staticmethod
+    def action_of(value) -> int:
+        """An action as a checkpoint stores it, back as this policy's type."""
+        return int(value)
+
     def sample(self, pi: np.ndarray, rng: np.random.Generator) -> int:
         """An action index drawn from ``pi`` (inverse CDF, one uniform draw)."""
         return inverse_cdf(pi, rng.random())
@@ -97,19 +116,140 @@ class SoftmaxPolicy:
                mean_rate: float = 1.0) -> None:
         policy_update(self.W, self.w, self.W_mean, x, a, pi, delta, cfg, mean_rate)
 
+    def state_dict(self) -> dict:
+        return {"W": self.W.copy(), "w": self.w.copy(), "W_mean": self.W_mean.copy()}
+
+    def load_state_dict(self, s: dict) -> None:
+        self.W = np.array(s["W"], float)
+        self.w = np.array(s["w"], float)
+        # models saved before the averaged weights existed: their greedy policy used W
+        self.W_mean = np.array(s.get("W_mean", self.W), float)
+
+
+def gaussian_update(W, w, W_mean, x, a, mu, sigma, log_sigma, delta, cfg: ActorCriticConfig,
+                    mean_rate: float) -> float:
+    """The natural-gradient and actor steps of one Gaussian axis, in place (``W``: ``(1, n)``,
+    ``w``: ``(n + 1,)``, the last entry for ``log sigma``); returns the new ``log sigma``.
+
+    ``mu``, ``sigma``: the policy when ``a`` was drawn. With ``eps = (a - mu) / sigma``
+    the compatible features are ``grad log pi = [eps / sigma x, eps^2 - 1]``; ``w`` fits
+    ``delta`` on them scaled to unit variance, ``psi = [eps x, (eps^2 - 1) / sqrt 2]``
+    (so that ``alpha_n`` means for this policy what it means for the softmax, whose
+    ``psi`` has about unit norm too), and the actor steps along the natural gradient in
+    the parameters' own units, ``[sigma w_mu, w_sigma / sqrt 2]``. ``|psi|^2`` is 2 on
+    average but grows as ``eps^4`` in the tails, where a plain LMS step would overshoot
+    the fit: the step is divided by ``max(1, |psi|^2 / 2)`` (normalised LMS there).
+    """
+    eps = (a - mu) / sigma
+    g = (eps * eps - 1.0) / _SQRT2
+    n = x.shape[0]
+    psi_norm2 = eps * eps * float(x @ x) + g * g             # 2 on average
+    step = cfg.alpha_n * (delta - (eps * float(w[:n] @ x) + g * w[n])) / max(1.0, psi_norm2 / 2.0)
+    w[:n] += step * eps * x
+    w[n] += step * g
+    W *= 1.0 - cfg.alpha_p * cfg.gaussian_decay
+    W[0] += cfg.alpha_p * sigma * w[:n]
+    W_mean += mean_rate * (W - W_mean)
+    log_sigma += cfg.alpha_p * w[n] / _SQRT2
+    return min(max(log_sigma, math.log(cfg.sigma_min)), math.log(cfg.sigma_max))
+
+
+_SQRT2 = math.sqrt(2.0)
+
+
+def cacla_update(W, W_mean, x, a, mu, sigma, log_sigma, delta, cfg: ActorCriticConfig, mean_rate: float) -> float:
+    """CACLA's actor step of one Gaussian axis (van Hasselt & Wiering 2007), in place; returns
+    the new ``log sigma``. ``a``: the increment done (clipped), ``mu``, ``sigma``: the policy
+    when it was drawn.
+
+    Only an action that did better than expected (``delta > 0``) teaches: the mean moves
+    towards it, ``W += cacla_rate (a - mu) x``, and the variance towards its squared
+    deviation, ``sigma^2 += sigma_rate ((a - mu)^2 - sigma^2)``: the exploration narrows
+    as the deviations that pay off do.
+    """
+    if delta > 0.0:
+        W *= 1.0 - cfg.cacla_rate * cfg.gaussian_decay
+        W[0] += cfg.cacla_rate * (a - mu) * x
+        var = sigma * sigma + cfg.sigma_rate * ((a - mu) ** 2 - sigma * sigma)
+        log_sigma = 0.5 * math.log(max(var, cfg.sigma_min ** 2))
+    W_mean += mean_rate * (W - W_mean)
+    return min(max(log_sigma, math.log(cfg.sigma_min)), math.log(cfg.sigma_max))
+
+
+class GaussianPolicy:
+    """One axis, continuous (``actor_critic.policy = "gaussian"``; the paper's §3.2): the
+    velocity change ``a ~ N(mu, sigma^2)`` with the mean ``mu = W x`` and one learned
+    ``sigma`` per axis (``log_sigma``, kept in ``[sigma_min, sigma_max]``); greedy: ``a =
+    W_mean x``, the mean with the averaged weights. Increments are clipped to the range of
+    the discrete set (``+-max |pan_actions|``, ``tilt_actions``) before eq. (9). The actor
+    learns by CACLA (default) or by the natural gradient (``actor_critic.gaussian_rule``;
+    ``w`` is the latter's estimate, unused by CACLA)."""
+
+    def __init__(self, actions, n_features: int, cfg: ActorCriticConfig, rng: np.random.Generator):
+        self.limit = float(np.max(np.abs(actions)))    # deg/s
+        self.W = rng.uniform(-cfg.actor_init, cfg.actor_init, (1, n_features))
+        self.w = np.zeros(n_features + 1)
+        self.W_mean = self.W.copy()
+        self.log_sigma = math.log(cfg.sigma_init)
+
+    def mean(self, x: np.ndarray) -> float:
+        return float(self.W[0] @ x)
+
+    def distribution(self, x: np.ndarray) -> np.ndarray:
+        """``(mu, sigma)`` at ``x``."""
+        return np.array([self.mean(x), math.exp(self.log_sigma)])
+
+    def sample(self, dist: np.ndarray, rng: np.random.Generator) -> float:
+        """``mu + sigma z``, one standard normal draw."""
+        return float(dist[0] + dist[1] * rng.standard_normal())
+
+    def greedy(self, x: np.ndarray) -> float:
+        """The mean with the averaged weights: the test-time action."""
+        return float(self.W_mean[0] @ x)
+
+    def increment(self, a: float) -> float:
+        return min(max(float(a), -self.limit), self.limit)
+
+    @staticmethod
+    def action_of(value) -> float:
+        return float(value)
+
+    def update(self, x: np.ndarray, a: float, dist: np.ndarray, delta: float, cfg: ActorCriticConfig,
+               mean_rate: float = 1.0) -> None:
+        """The actor step of ``actor_critic.gaussian_rule``: :func:`cacla_update` or
+        :func:`gaussian_update` (the natural gradient)."""
+        mu, sigma = float(dist[0]), float(dist[1])
+        if cfg.gaussian_rule == "cacla":
+            self.log_sigma = cacla_update(self.W, self.W_mean, x, self.increment(a), mu, sigma, self.log_sigma,
+                                          delta, cfg, mean_rate)
+        else:
+            self.log_sigma = gaussian_update(self.W, self.w, self.W_mean, x, a, mu, sigma, self.log_sigma, delta,
+                                             cfg, mean_rate)
+
+    def state_dict(self) -> dict:
+        return {"W": self.W.copy(), "w": self.w.copy(), "W_mean": self.W_mean.copy(),
+                "log_sigma": self.log_sigma}
+
+    def load_state_dict(self, s: dict) -> None:
+        self.W = np.array(s["W"], float)
+        self.w = np.array(s["w"], float)
+        self.W_mean = np.array(s["W_mean"], float)
+        self.log_sigma = float(s["log_sigma"])
+
 
 class NaturalActorCritic:
-    """Shared linear critic, one :class:`SoftmaxPolicy` per axis (pan, tilt)."""
+    """Shared linear critic, one policy per axis (pan, tilt): a :class:`SoftmaxPolicy` or a
+    :class:`GaussianPolicy` (``actor_critic.policy``)."""
 
-    Policy = SoftmaxPolicy
+    POLICIES = {"softmax": SoftmaxPolicy, "gaussian": GaussianPolicy}
 
     def __init__(self, n_features: int, cfg: ActorCriticConfig, rng: np.random.Generator):
         self.cfg = cfg
         self.v = rng.uniform(-cfg.critic_init, cfg.critic_init, n_features)   # critic weights
         self.J = 0.0                                                           # average reward
         self.updates = 0                                                       # transitions learned from
-        self.policies = [self.Policy(cfg.pan_actions, n_features, cfg, rng),
-                         self.Policy(cfg.tilt_actions, n_features, cfg, rng)]
+        Policy = self.POLICIES[cfg.policy]
+        self.policies = [Policy(cfg.pan_actions, n_features, cfg, rng), Policy(cfg.tilt_actions, n_features, cfg, rng)]
 
     def value(self, x: np.ndarray) -> float:
         """Eq. (6)."""
@@ -136,18 +276,15 @@ class NaturalActorCritic:
     def state_dict(self) -> dict:
         s = {"v": self.v.copy(), "J": self.J, "updates": self.updates}
         for name, p in zip(("pan", "tilt"), self.policies):
-            s[f"W_{name}"] = p.W.copy()
-            s[f"w_{name}"] = p.w.copy()
-            s[f"W_mean_{name}"] = p.W_mean.copy()
+            s.update({f"{key}_{name}": value for key, value in p.state_dict().items()})
         return s
 
     def load_state_dict(self, s: dict) -> None:
         self.v = np.array(s["v"], float)
         self.J = float(s["J"])
-        # models saved before the averaged weights existed: their greedy policy used W, and
-        # the average starts afresh when such a run resumes
+        # models saved before the averaged weights existed: the average starts afresh when such a
+        # run resumes
         self.updates = int(s.get("updates", 0))
         for name, p in zip(("pan", "tilt"), self.policies):
-            p.W = np.array(s[f"W_{name}"], float)
-            p.w = np.array(s[f"w_{name}"], float)
-            p.W_mean = np.array(s.get(f"W_mean_{name}", p.W), float)
+            suffix = f"_{name}"
+            p.load_state_dict({k[:-len(suffix)]: v for k, v in s.items() if k.endswith(suffix)})

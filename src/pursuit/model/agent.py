@@ -57,7 +57,8 @@ class StepInfo:
 
     errors: dict            # scale name -> normalised reconstruction error e
     reward: float | None    # r(k), None on the first frame
-    actions: tuple          # action indices (pan, tilt), None on the first frame or a jump
+    actions: tuple          # actions (pan, tilt): indices (softmax) or deg/s (Gaussian); None on the
+                            # first frame or a jump
     jump: bool = False      # the pair (k-1, k) was taken to span a jump ([jumps])
 
 
@@ -210,7 +211,7 @@ class Agent:
             self.pending.append(None)
             return None
         if learn:
-            probs = [p.probabilities(x) for p in policies]
+            probs = [p.distribution(x) for p in policies]
             actions = tuple(p.sample(pi, self.explore) for p, pi in zip(policies, probs))
             self.pending.append((x, actions, probs))
             return actions
@@ -224,7 +225,7 @@ class Agent:
         v = h[0].copy()
         for axis in range(2):
             if actions is not None:
-                v[axis] += self.ac.policies[axis].actions[actions[axis]]
+                v[axis] += self.ac.policies[axis].increment(actions[axis])
             v[axis] = min(max(v[axis], -self.limits[axis]), self.limits[axis])
         h[0] = h[1]
         h[1] = v
@@ -251,7 +252,8 @@ class Agent:
         self.X = {n: np.array(s["X"][n], self.coders[n].D.dtype) for n in self.scales}
         self.primed = bool(s["primed"])
         self.pending = deque((None if p is None else
-                              (np.array(p[0]), tuple(int(v) for v in p[1]), [np.array(q) for q in p[2]])
+                              (np.array(p[0]), tuple(pol.action_of(v) for pol, v in zip(self.ac.policies, p[1])),
+                               [np.array(q) for q in p[2]])
                               for p in s["pending"]), maxlen=2)
         if self.detector is not None and "detector" in s:
             self.detector.load_state_dict(s["detector"])
