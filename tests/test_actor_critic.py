@@ -308,13 +308,13 @@ def test_compiled_gaussian_actor_critic_equals_the_model(rule):
         assert pf.log_sigma == pytest.approx(pp.log_sigma, rel=1e-12)
 
 
-@pytest.mark.parametrize("rule", ["natural", "cacla"])
-def test_gaussian_policy_learns_a_contextual_bandit(rule):
+@pytest.mark.parametrize("rule, mean", [("natural", "linear"), ("cacla", "linear"), ("cacla", "mixture")])
+def test_gaussian_policy_learns_a_contextual_bandit(rule, mean):
     """Two contexts, each with its best velocity change (+10 and -6 deg/s), reward
     -((a - best) / 10)^2, no future (gamma 0): from a zero mean the greedy action comes
-    within 1 deg/s of each best action, and sigma shrinks from 8, with either rule."""
-    cfg = ActorCriticConfig(policy="gaussian", gaussian_rule=rule, gamma=0.0, xi_J=0.01, actor_init=0.0,
-                            critic_init=0.0, sigma_init=8.0, sigma_min=0.5, policy_average_rate=0.0)
+    within 1 deg/s of each best action, and sigma shrinks from 8, with each rule and mean."""
+    cfg = ActorCriticConfig(policy="gaussian", gaussian_rule=rule, gaussian_mean=mean, gamma=0.0, xi_J=0.01,
+                            actor_init=0.0, critic_init=0.0, sigma_init=8.0, sigma_min=0.5, policy_average_rate=0.0)
     ac = NaturalActorCritic(3, cfg, np.random.default_rng(0))
     rng = np.random.default_rng(1)
     contexts = [np.array([1.0, 0.0, 1.0]) / np.sqrt(2), np.array([0.0, 1.0, 1.0]) / np.sqrt(2)]
@@ -329,3 +329,24 @@ def test_gaussian_policy_learns_a_contextual_bandit(rule):
     for c in range(2):
         assert pan.greedy(contexts[c]) == pytest.approx(best[c], abs=1.0)
     assert pan.distribution(contexts[0])[1] < 4.0
+
+
+def test_cacla_mixture_step_against_hand_computation():
+    """The mixture mean's CACLA step: the gradient of -(a - mu)^2 / 2 through the softmax."""
+    from pursuit.model.actor_critic import GaussianPolicy
+
+    cfg = ActorCriticConfig(policy="gaussian", gaussian_mean="mixture", cacla_rate=0.1, sigma_rate=0.0,
+                            sigma_init=4.0, actor_init=0.0, temperature=2.0)
+    pol = GaussianPolicy((-8.0, 0.0, 8.0), 2, cfg, np.random.default_rng(0))
+    pol.W[:] = pol.W_mean[:] = [[0.5, 0.0], [0.0, 0.0], [0.0, 1.0]]
+    x = np.array([1.0, 2.0])
+    pi = softmax(np.array([0.5, 0.0, 2.0]) / 2.0)
+    mu = float(np.array([-8.0, 0.0, 8.0]) @ pi)
+    assert pol.mean(x) == pytest.approx(mu)
+    W0 = pol.W.copy()
+    pol.update(x, mu + 3.0, np.array([mu, 4.0]), 0.1, cfg, mean_rate=1.0)
+    g = pi * (np.array([-8.0, 0.0, 8.0]) - mu) / (2.0 * 8.0)
+    np.testing.assert_allclose(pol.W, W0 + 0.1 * 3.0 * np.outer(g, x))
+    assert pol.mean(x) > mu                                   # towards the good action
+    np.testing.assert_array_equal(pol.W_mean, pol.W)
+    assert pol.greedy(x) == pytest.approx(pol.mean(x))

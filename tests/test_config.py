@@ -31,6 +31,10 @@ def test_toml_round_trip(tmp_path):
     ({"world": {"textures": "/no/such/folder"}}, "world.textures"),
     ({"actor_critic": {"pan_actions": [1.0]}}, "actor_critic.pan_actions"),
     ({"eye": {"max_pan_velocity": float("nan")}}, "eye.max_pan_velocity"),
+    ({"actor_critic": {"policy": "beta"}}, "actor_critic.policy"),
+    ({"actor_critic": {"sigma_init": 20.0}}, "actor_critic.sigma_init"),
+    ({"actor_critic": {"policy": "gaussian", "gaussian_mean": "mixture", "gaussian_rule": "natural"}},
+     "actor_critic.gaussian_mean"),
 ])
 def test_bad_values_name_the_key(data, match):
     with pytest.raises(ConfigError, match=match):

@@ -179,6 +179,9 @@ class ActorCriticConfig:
     gaussian_rule: str = _f("cacla", "Gaussian policy: how the actor learns: 'cacla', towards actions that did "
                             "better than expected (van Hasselt & Wiering 2007); 'natural', the natural gradient "
                             "of Algorithm 3 (measured to diverge: docs/continuous.md)", choices=("cacla", "natural"))
+    gaussian_mean: str = _f("linear", "Gaussian policy: its mean, 'linear' (W x) or 'mixture' (the expected "
+                            "increment of a softmax over pan_actions / tilt_actions; CACLA only)",
+                            choices=("linear", "mixture"))
     cacla_rate: float = _f(0.1, "Gaussian policy, CACLA: rate of the mean's step towards a good action", 0.0, 10.0)
     sigma_rate: float = _f(1e-3, "Gaussian policy, CACLA: rate of sigma^2's step towards a good action's squared "
                            "deviation (0: sigma stays at sigma_init)", 0.0, 1.0)
@@ -322,6 +325,9 @@ class Config:
             acts = getattr(ac, key)
             if len(acts) < 2 or not all(isinstance(a, (int, float)) and math.isfinite(a) for a in acts):
                 raise ConfigError(f"actor_critic.{key} must be a list of at least 2 finite numbers")
+        if ac.policy == "gaussian" and ac.gaussian_mean == "mixture" and ac.gaussian_rule != "cacla":
+            raise ConfigError("actor_critic.gaussian_mean = 'mixture' learns by CACLA only "
+                              "(actor_critic.gaussian_rule = 'cacla')")
         if not ac.sigma_min <= ac.sigma_init <= ac.sigma_max:
             raise ConfigError(f"actor_critic.sigma_init = {ac.sigma_init} is outside [sigma_min, sigma_max] = "
                               f"[{ac.sigma_min}, {ac.sigma_max}]")

@@ -136,6 +136,8 @@ class CompiledGaussianPolicy(GaussianPolicy):
     """:class:`model.actor_critic.GaussianPolicy` on kernels."""
 
     def update(self, x, a, dist, delta, cfg, mean_rate: float = 1.0) -> None:
+        if self.mixture:                      # a softmax and an outer product: NumPy's speed
+            return super().update(x, a, dist, delta, cfg, mean_rate)
         lo, hi = math.log(cfg.sigma_min), math.log(cfg.sigma_max)
         if cfg.gaussian_rule == "cacla":
             self.log_sigma = _cacla_update(self.W, self.W_mean, x, self.increment(a), float(dist[0]), float(dist[1]),

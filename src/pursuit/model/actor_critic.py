@@ -157,6 +157,30 @@ def gaussian_update(W, w, W_mean, x, a, mu, sigma, log_sigma, delta, cfg: ActorC
 _SQRT2 = math.sqrt(2.0)
 
 
+def cacla_mixture_update(policy, x, a, mu, sigma, delta, cfg: ActorCriticConfig, mean_rate: float) -> float:
+    """CACLA with the mixture mean ``mu = sum_b a_b pi_b``, ``pi = softmax(W x / T)``: if
+    ``delta > 0`` a gradient step of ``-(a - mu)^2 / 2`` in ``W``, ``W_b += cacla_rate (a - mu)
+    pi_b (a_b - mu) / (T L) x`` (``L``: the increments' range, so that the step on ``mu`` is
+    of the linear mean's order), and sigma as :func:`cacla_update`; returns the new ``log sigma``."""
+    W = policy.W
+    if delta > 0.0:
+        pi = softmax(W @ x / policy.T)
+        now = float(policy.actions @ pi)
+        g = pi * (policy.actions - now) / (policy.T * policy.limit)
+        W *= 1.0 - cfg.cacla_rate * cfg.gaussian_decay
+        W += np.outer(cfg.cacla_rate * (a - now) * g, x)
+    return cacla_sigma(policy.W_mean, W, a, mu, sigma, policy.log_sigma, delta, cfg, mean_rate)
+
+
+def cacla_sigma(W_mean, W, a, mu, sigma, log_sigma, delta, cfg: ActorCriticConfig, mean_rate: float) -> float:
+    """CACLA's variance step (:func:`cacla_update`) and the running average of ``W``."""
+    if delta > 0.0:
+        var = sigma * sigma + cfg.sigma_rate * ((a - mu) ** 2 - sigma * sigma)
+        log_sigma = 0.5 * math.log(max(var, cfg.sigma_min ** 2))
+    W_mean += mean_rate * (W - W_mean)
+    return min(max(log_sigma, math.log(cfg.sigma_min)), math.log(cfg.sigma_max))
+
+
 def cacla_update(W, W_mean, x, a, mu, sigma, log_sigma, delta, cfg: ActorCriticConfig, mean_rate: float) -> float:
     """CACLA's actor step of one Gaussian axis (van Hasselt & Wiering 2007), in place; returns
     the new ``log sigma``. ``a``: the increment done (clipped), ``mu``, ``sigma``: the policy
@@ -170,10 +194,7 @@ def cacla_update(W, W_mean, x, a, mu, sigma, log_sigma, delta, cfg: ActorCriticC
     if delta > 0.0:
         W *= 1.0 - cfg.cacla_rate * cfg.gaussian_decay
         W[0] += cfg.cacla_rate * (a - mu) * x
-        var = sigma * sigma + cfg.sigma_rate * ((a - mu) ** 2 - sigma * sigma)
-        log_sigma = 0.5 * math.log(max(var, cfg.sigma_min ** 2))
-    W_mean += mean_rate * (W - W_mean)
-    return min(max(log_sigma, math.log(cfg.sigma_min)), math.log(cfg.sigma_max))
+    return cacla_sigma(W_mean, W, a, mu, sigma, log_sigma, delta, cfg, mean_rate)
 
 
 class GaussianPolicy:
@@ -186,14 +207,23 @@ class GaussianPolicy:
     ``w`` is the latter's estimate, unused by CACLA)."""
 
     def __init__(self, actions, n_features: int, cfg: ActorCriticConfig, rng: np.random.Generator):
+        self.actions = np.asarray(actions, float)
         self.limit = float(np.max(np.abs(actions)))    # deg/s
-        self.W = rng.uniform(-cfg.actor_init, cfg.actor_init, (1, n_features))
+        self.mixture = cfg.gaussian_mean == "mixture"
+        self.T = cfg.temperature
+        rows = len(self.actions) if self.mixture else 1
+        self.W = rng.uniform(-cfg.actor_init, cfg.actor_init, (rows, n_features))
         self.w = np.zeros(n_features + 1)
         self.W_mean = self.W.copy()
         self.log_sigma = math.log(cfg.sigma_init)
 
-    def mean(self, x: np.ndarray) -> float:
-        return float(self.W[0] @ x)
+    def mean(self, x: np.ndarray, W: np.ndarray | None = None) -> float:
+        """``W x`` ("linear"), or ``sum_b a_b softmax(W x / T)_b`` ("mixture": the softmax's
+        classifier, its output the expected increment, continuous)."""
+        W = self.W if W is None else W
+        if self.mixture:
+            return float(self.actions @ softmax(W @ x / self.T))
+        return float(W[0] @ x)
 
     def distribution(self, x: np.ndarray) -> np.ndarray:
         """``(mu, sigma)`` at ``x``."""
@@ -205,7 +235,7 @@ class GaussianPolicy:
 
     def greedy(self, x: np.ndarray) -> float:
         """The mean with the averaged weights: the test-time action."""
-        return float(self.W_mean[0] @ x)
+        return self.mean(x, self.W_mean)
 
     def increment(self, a: float) -> float:
         return min(max(float(a), -self.limit), self.limit)
@@ -219,7 +249,9 @@ class GaussianPolicy:
         """The actor step of ``actor_critic.gaussian_rule``: :func:`cacla_update` or
         :func:`gaussian_update` (the natural gradient)."""
         mu, sigma = float(dist[0]), float(dist[1])
-        if cfg.gaussian_rule == "cacla":
+        if self.mixture:
+            self.log_sigma = cacla_mixture_update(self, x, self.increment(a), mu, sigma, delta, cfg, mean_rate)
+        elif cfg.gaussian_rule == "cacla":
             self.log_sigma = cacla_update(self.W, self.W_mean, x, self.increment(a), mu, sigma, self.log_sigma,
                                           delta, cfg, mean_rate)
         else:
