@@ -8,7 +8,7 @@ threads, timers, workspaces or render jobs in it (those are the engine's,
     retina.py         foveal windows, pyramid, patches; eq. (1)
     sparse.py         matching pursuit, error, basis rule, pooled features; eqs. (2)-(4)
     features.py       the running z-score of the features (this project's addition)
-    actor_critic.py   natural actor-critic, softmax policies; eqs. (5)-(8)
+    actor_critic.py   natural actor-critic, softmax (eqs. 5-8) or Gaussian policies
     agent.py          one iteration: the two scales, the reward, the two-step credit
                       assignment and the command; eqs. (5), (9)
     jumps.py          the learned detector of frame pairs across a new scene

@@ -126,6 +126,9 @@ class SoftmaxPolicy:
         self.W_mean = np.array(s.get("W_mean", self.W), float)
 
 
+_SQRT2 = math.sqrt(2.0)
+
+
 def gaussian_update(W, w, W_mean, x, a, mu, sigma, log_sigma, delta, cfg: ActorCriticConfig,
                     mean_rate: float) -> float:
     """The natural-gradient and actor steps of one Gaussian axis, in place (``W``: ``(1, n)``,
@@ -152,9 +155,6 @@ def gaussian_update(W, w, W_mean, x, a, mu, sigma, log_sigma, delta, cfg: ActorC
     W_mean += mean_rate * (W - W_mean)
     log_sigma += cfg.alpha_p * w[n] / _SQRT2
     return min(max(log_sigma, math.log(cfg.sigma_min)), math.log(cfg.sigma_max))
-
-
-_SQRT2 = math.sqrt(2.0)
 
 
 def cacla_mixture_update(policy, x, a, mu, sigma, delta, cfg: ActorCriticConfig, mean_rate: float) -> float:
@@ -246,7 +246,8 @@ class GaussianPolicy:
 
     def update(self, x: np.ndarray, a: float, dist: np.ndarray, delta: float, cfg: ActorCriticConfig,
                mean_rate: float = 1.0) -> None:
-        """The actor step of ``actor_critic.gaussian_rule``: :func:`cacla_update` or
+        """The actor step: :func:`cacla_mixture_update` for the mixture mean; for the linear
+        one that of ``actor_critic.gaussian_rule``, :func:`cacla_update` or
         :func:`gaussian_update` (the natural gradient)."""
         mu, sigma = float(dist[0]), float(dist[1])
         if self.mixture:
