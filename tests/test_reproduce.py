@@ -13,7 +13,7 @@ from pursuit.reproduce.plan import BODY_CHANGES
 
 
 def test_plan_puts_parents_first():
-    for preset in PRESETS.values():
+    for preset in (p for p in PRESETS.values() if p.kind != "beyond"):
         runs = plan(preset)
         names = [r.name for r in runs]
         assert len(set(names)) == len(names)

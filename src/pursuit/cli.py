@@ -171,11 +171,15 @@ def _parser() -> argparse.ArgumentParser:
                    help="test every snapshot of the run too: the learning curve (written to test_curve.csv)")
     r = sub.add_parser("reproduce", help="regenerate the paper's figures and check its claims",
                        description=REPRODUCE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    r.add_argument("--preset", default="quick", choices=("smoke", "quick", "paper", "body", "body-smoke"),
+    r.add_argument("--preset", default="quick", choices=("smoke", "quick", "paper", "body", "body-smoke", "beyond", "beyond-quick",
+                                                       "beyond-smoke"),
                    help="lengths: quick (default, ~8 min on 2 cores), paper (1M iterations, 4 trials "
                         "to 1.5M: hours), smoke (seconds, a pipeline check); body: the self-calibration "
                         "tests (the body changed 7 ways after 1M iterations, to 1.2M, against a calibrated "
-                        "servo: hours), body-smoke (its pipeline check)")
+                        "servo: hours), body-smoke (its pipeline check); beyond: the table beyond the "
+                        "paper (discrete / continuous policies, the eye's resets told or not, paper-strict "
+                        "beside each, 4 trials x 1M, 1,000 test sequences: many hours), beyond-quick (the "
+                        "same at 200,000 iterations), beyond-smoke (its pipeline check)")
     r.add_argument("--out", type=Path, help="output directory (default runs/reproduce-PRESET)")
     _dask_arguments(r)
     w = sub.add_parser("sweep", help="train and test a grid of configurations x seeds on Dask",

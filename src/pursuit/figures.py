@@ -348,3 +348,35 @@ def body_tests(r: dict, out: Path) -> Path:
     ax.set(ylabel="test MAE (deg/s)", yscale="log")
     ax.legend(fontsize=8, ncol=5, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
     return _save(fig, out, "body_tests")
+
+
+def beyond_curves(r: dict, out: Path) -> Path:
+    """Test MAE along training of every variant of the table beyond the paper, pan and tilt,
+    mean and SD over trials; the paper's 1M level dashed."""
+    from .reproduce.beyond import mean_curve
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
+    for ax, axis in zip(axes, ("pan", "tilt")):
+        for i, c in enumerate(r["variants"].values()):
+            k, m, s = (np.array(x) for x in mean_curve(c["curves"], f"mae_{axis}"))
+            ax.plot(k, m, "o-", ms=3, color=f"C{i}", label=c["label"])
+            ax.fill_between(k, m - s, m + s, color=f"C{i}", alpha=0.2)
+        ax.axhline(PAPER[f"mae_{axis}"], color="k", ls="--", lw=0.8, label="the paper at 1M")
+        ax.set(xlabel="training iterations", ylabel=f"{axis} test MAE (deg/s)", yscale="log", title=axis)
+    axes[0].legend(fontsize=8)
+    return _save(fig, out, "beyond_curves")
+
+
+def fig7_variants(r: dict, out: Path) -> Path:
+    """Fig. 7 of every variant in one figure (pan MAE against a constant object speed)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for i, c in enumerate(r["variants"].values()):
+        rows = c["fig7"]
+        ax.errorbar([q["speed"] for q in rows], [q["mae"] for q in rows], [q["sd"] for q in rows],
+                    fmt="o-", capsize=3, color=f"C{i}", label=c["label"], alpha=0.85)
+    ax.axvline(20, color="k", ls="--", lw=0.8, label="paper: degrades from ~20 deg/s")
+    ax.set(xlabel="object speed (deg/s)", ylabel="pan MAE (deg/s)", title="constant-velocity test sequences")
+    ax.legend(fontsize=7)
+    return _save(fig, out, "fig7_variants")

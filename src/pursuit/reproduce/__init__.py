@@ -17,6 +17,9 @@ The runs (``DIR/runs/NAME``, each an ordinary run directory)::
 The ``body`` presets (:mod:`.body`, docs/body.md) train ``two_scale/seed{s}`` alike
 and branch them into ``body/CHANGE/seed{s}``: the lens or the motors changed,
 training continued; their report sets the model against a calibrated servo.
+The ``beyond`` presets (:mod:`.beyond`, docs/beyond.md) train ``VARIANT/seed{s}``
+for each variant of :data:`.plan.VARIANTS` (discrete or continuous policy, the eye's
+resets told or not) and report them in one table, paper-strict beside each.
 
 Interrupted (Ctrl-C, SIGTERM, a crash), the same command continues: runs resume
 from their checkpoints and finished analyses (``DIR/results/``) are reused.
@@ -44,6 +47,7 @@ from ..cluster import client
 from ..config import ConfigError
 from .analyses import (Lab, fig5_accuracy, fig6_examples, fig7_speed, fig8_scales, fig9_weights,
                        fig10_perturbation, fig11_orientations, orientation_shift)
+from .beyond import beyond_table
 from .body import body_changes
 from .claims import Claim, claims
 from .plan import ANGLES, PRESETS, Preset, RunSpec, plan, run_dir
@@ -96,6 +100,8 @@ def reproduce(preset_name: str = "quick", out: str | Path | None = None, workers
             lab = Lab(out, preset, log, c)
             if preset.kind == "body":
                 r = {"body": body_changes(lab)}
+            elif preset.kind == "beyond":
+                r = {"beyond": beyond_table(lab)}
             else:
                 r = {"fig5": fig5_accuracy(lab), "fig6": fig6_examples(lab), "fig7": fig7_speed(lab),
                      "fig8": fig8_scales(lab), "fig9": fig9_weights(lab), "fig10": fig10_perturbation(lab),
@@ -104,9 +110,13 @@ def reproduce(preset_name: str = "quick", out: str | Path | None = None, workers
         save_state()
     fig_dir = out / "figures"
     fig_dir.mkdir(exist_ok=True)
-    if preset.kind == "body":
-        figs = {"recovery": figures.body_recovery(r["body"], preset, fig_dir),
-                "tests": figures.body_tests(r["body"], fig_dir)}
+    if preset.kind in ("body", "beyond"):
+        if preset.kind == "body":
+            figs = {"recovery": figures.body_recovery(r["body"], preset, fig_dir),
+                    "tests": figures.body_tests(r["body"], fig_dir)}
+        else:
+            figs = {"curves": figures.beyond_curves(r["beyond"], fig_dir),
+                    "fig7": figures.fig7_variants(r["beyond"], fig_dir)}
         save_state()
         return write_report(out, preset, r, figs, state)
     with np.load(lab.results / "fig6_frames.npz") as frames:

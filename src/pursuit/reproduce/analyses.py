@@ -77,15 +77,17 @@ def _texture_set(which: str) -> list[np.ndarray]:
 
 
 def _test_job(path: str, kw: dict):
-    """One test protocol on one model, on the held-out textures (``kw["set"]``, default 'test')."""
+    """One test protocol on one model, on the held-out textures (``kw["set"]``, default 'test'),
+    paper-strict if ``kw["paper_strict"]`` (:meth:`pursuit.controller.Controller.load`)."""
     from ..controller import Controller
     from ..evaluation import evaluate
     from ..engine.timing import single_threaded_libraries
 
     kw = dict(kw)
     textures = _texture_set(kw.pop("set", "test"))
+    strict = kw.pop("paper_strict", False)
     with single_threaded_libraries():
-        return evaluate(Controller.load(path), textures=textures, seed=0, **kw)
+        return evaluate(Controller.load(path, paper_strict=strict), textures=textures, seed=0, **kw)
 
 
 def fig5_accuracy(lab: Lab) -> dict:

@@ -20,6 +20,28 @@ BODY_CHANGES = {
     "swapped": ("pan and tilt motors swapped", ("body.swap_axes=true",)),
 }
 
+# The rows of the table beyond the paper (docs/beyond.md): name -> (what it is, its config).
+# Each spells out every key it takes from the paper's setup, so that a change of the
+# defaults leaves the rows what they say. Jump handling is the efference copy of the eye's
+# resets; the learned new-scene detector is left out: it cost more than it saved
+# (docs/jumps.md).
+def _variant(*changes: str) -> tuple:
+    keys = {"actor_critic.policy": '"softmax"', "jumps.efference_copy": "false", "jumps.detector": '"off"'}
+    for c in changes:
+        k, _, v = c.partition("=")
+        keys[k] = v
+    return tuple(f"{k}={v}" for k, v in keys.items())
+
+
+GAUSSIAN = ('actor_critic.policy="gaussian"', 'actor_critic.gaussian_mean="mixture"',
+            'actor_critic.gaussian_rule="cacla"')
+VARIANTS = {
+    "discrete": ("discrete (the paper's softmax)", _variant()),
+    "discrete_jumps": ("discrete + the eye's resets told (efference copy)", _variant("jumps.efference_copy=true")),
+    "continuous": ("continuous (Gaussian, mixture mean, CACLA)", _variant(*GAUSSIAN)),
+    "continuous_jumps": ("continuous + the eye's resets told", _variant(*GAUSSIAN, "jumps.efference_copy=true")),
+}
+
 
 @dataclass(frozen=True)
 class Preset:
@@ -34,7 +56,9 @@ class Preset:
     speeds: tuple = tuple(range(0, 41, 5))   # object speeds of Fig. 7, deg/s
     checkpoint_every: int = 50_000
     description: str = ""
-    kind: str = "paper"         # "paper": the paper's figures; "body": the self-calibration tests
+    kind: str = "paper"         # "paper": the paper's figures; "body": the self-calibration tests;
+                                # "beyond": the table beyond the paper (VARIANTS)
+    curve_sequences: int = 0    # "beyond": test sequences of each snapshot of the learning curves
 
 
 PRESETS = {
@@ -50,6 +74,17 @@ PRESETS = {
                                "training continued to 1.2M, against a calibrated servo", kind="body"),
     "body-smoke": Preset("body-smoke", 2_000, 3_000, 2, 6, 1_000, (0, 20, 40), 1_000,
                          "a smoke test of the body pipeline (numbers meaningless)", kind="body"),
+    "beyond": Preset("beyond", 1_000_000, 1_000_000, 4, 1_000, 100_000, checkpoint_every=50_000,
+                     description="beyond the paper: discrete and continuous policies, with and without the eye's "
+                                 "resets told, 4 trials of 1M iterations, 1,000 test sequences, paper-strict beside "
+                                 "each, against a calibrated servo", kind="beyond", curve_sequences=200),
+    "beyond-quick": Preset("beyond-quick", 200_000, 200_000, 4, 200, 25_000, checkpoint_every=25_000,
+                           description="the table beyond the paper at 200,000 iterations (the 'faster learning' "
+                                       "horizon), 4 trials, 200 test sequences", kind="beyond",
+                           curve_sequences=100),
+    "beyond-smoke": Preset("beyond-smoke", 1_000, 1_000, 1, 4, 500, (0, 40), 500,
+                           "a smoke test of the beyond pipeline (numbers meaningless)", kind="beyond",
+                           curve_sequences=2),
 }
 
 
@@ -76,6 +111,9 @@ def plan(preset: Preset) -> list[RunSpec]:
     """The runs a preset needs, parents before their branches."""
     runs = [RunSpec(f"two_scale/seed{s}", s, preset.iterations,
                     snapshot_every=preset.curve_every if s == 0 else 0) for s in range(preset.trials)]
+    if preset.kind == "beyond":     # every variant, every trial, each with its learning curve
+        return [RunSpec(f"{name}/seed{s}", s, preset.iterations, sets, snapshot_every=preset.curve_every)
+                for name, (_, sets) in VARIANTS.items() for s in range(preset.trials)]
     if preset.kind == "body":       # each change of the body from the end of the nominal training
         return runs + [RunSpec(f"body/{name}/seed{s}", s, preset.perturbed_iterations,
                                (*sets, f"body.change_at={preset.iterations}"), parent=f"two_scale/seed{s}")

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..figures import PAPER
+from .beyond import beyond_claims, write_beyond_report
 from .body import body_claims, write_body_report
 from .claims import claims
 from .plan import Preset, plan
@@ -81,21 +82,27 @@ def write_report(out: Path, preset: Preset, r: dict, figs: dict, state: dict) ->
 
     rep = Report()
     body = preset.kind == "body"
-    rep.h(1, f"Self-calibration on the body: preset '{preset.name}'" if body else
-          f"Teulière et al. 2015, reproduced: preset '{preset.name}'")
-    rep.p(f"Preset '{preset.name}': {preset.description}. Nominal training {preset.iterations:,} iterations, "
-          f"perturbed runs to {preset.perturbed_iterations:,}, {preset.trials} trials (seeds "
+    titles = {"body": "Self-calibration on the body", "beyond": "Beyond the paper",
+              "paper": "Teulière et al. 2015, reproduced"}
+    rep.h(1, f"{titles[preset.kind]}: preset '{preset.name}'")
+    lengths = (f"Training {preset.iterations:,} iterations" if preset.kind == "beyond" else
+               f"Nominal training {preset.iterations:,} iterations, perturbed runs to {preset.perturbed_iterations:,}")
+    rep.p(f"Preset '{preset.name}': {preset.description}. {lengths}, {preset.trials} trials (seeds "
           f"{', '.join(str(s) for s in range(preset.trials))}), {preset.sequences} test sequences. "
           f"Wall time {state['wall_s'] / 60:.1f} min in all ({state['invocations']} invocation(s)) on "
           f"{os.cpu_count()} CPU(s) ({provenance.environment()['cpu']['model']}); pursuit {__version__}, "
           f"written {time.strftime('%Y-%m-%d %H:%M')}. Each run's environment.json names the machine and "
           f"package versions it was trained with.")
-    cl = body_claims(r["body"], preset) if body else claims(r, preset)
-    rep.h(2, f"Claims: {sum(c.reproduced for c in cl)} of {len(cl)} " + ("hold" if body else "reproduced"))
-    rep.table(["claim", "rule", "found", "holds" if body else "reproduced"],
+    own = preset.kind != "paper"        # claims of this project, not the paper's
+    cl = {"body": lambda: body_claims(r["body"], preset), "beyond": lambda: beyond_claims(r["beyond"], preset),
+          "paper": lambda: claims(r, preset)}[preset.kind]()
+    rep.h(2, f"Claims: {sum(c.reproduced for c in cl)} of {len(cl)} " + ("hold" if own else "reproduced"))
+    rep.table(["claim", "rule", "found", "holds" if own else "reproduced"],
               [[c.text, c.rule, c.found, "yes" if c.reproduced else "**no**"] for c in cl])
     if body:
         write_body_report(rep, r["body"], preset, figs)
+    elif preset.kind == "beyond":
+        write_beyond_report(rep, r["beyond"], preset, figs)
     else:
         _paper_sections(rep, r, figs)
     _runs(rep, preset, state)

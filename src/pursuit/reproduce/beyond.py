@@ -1,0 +1,212 @@
+"""Beyond the paper (``pursuit reproduce --preset beyond``, docs/beyond.md).
+
+Each variant of :data:`.plan.VARIANTS` (the paper's discrete policy, a continuous
+one, each with and without the eye's resets told) is trained ``trials`` times. For
+each this measures
+
+- the test protocol on every trial, as this project tests a model (the averaged actor
+  weights, the normaliser adapting, the resets told where the model takes them) and
+  **paper-strict** (the current weights, the normaliser frozen, nothing told): what the
+  paper's protocol measures of the same model, so that each addition shows what it buys;
+- besides MAE and SD per axis, the median error and the share of measurements that err
+  by more than :data:`TAIL` deg/s: the failure episodes that carry the mean;
+- the learning curve: every snapshot of every trial, tested with ``curve_sequences``;
+- Fig. 7 (pan MAE against a constant object speed) of trial 0, all variants in one figure;
+
+and once the calibrated visual servo (:mod:`pursuit.servo`), the engineered baseline.
+The targets of each addition are checked as claims by stated rules (:func:`beyond_claims`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import checkpoint
+from ..config import Config
+from ..figures import PAPER
+from .analyses import Lab, _texture_set
+from .claims import Claim
+from .plan import VARIANTS, Preset, run_dir
+
+TAIL = 8.0                  # deg/s: an error beyond this is a failure, not imprecision
+TARGET_CONTINUOUS = (0.8, 0.8)                  # MAE pan / tilt below the discrete actions' floor
+TARGET_JUMPS = {"mae": (1.5, 1.3), "sd": (PAPER["sd_pan"], PAPER["sd_tilt"])}
+FAST = 200_000              # "faster learning": the paper's MAE reached by this iteration
+
+
+def default_variant() -> str | None:
+    """The variant whose configuration is ``pursuit train``'s default, if one is."""
+    base = Config().to_dict()
+    return next((n for n, (_, sets) in VARIANTS.items() if Config().override(list(sets)).to_dict() == base), None)
+
+
+def _stats(r) -> dict:
+    """A test's summary with the median error and the tail share per axis."""
+    e = np.abs(r.errors)
+    med, tail = np.median(e, axis=0), np.mean(e > TAIL, axis=0)
+    return r.summary() | {"median_pan": float(med[0]), "median_tilt": float(med[1]),
+                          "tail_pan": float(tail[0]), "tail_tilt": float(tail[1])}
+
+
+def _snapshots(lab: Lab, run: str) -> list:
+    """The run's models along training, one per iteration: initial, snapshots, final."""
+    d = run_dir(lab.out, run)
+    unique = {}
+    for p in [d / "initial.npz", *sorted((d / "snapshots").glob("model_*.npz")), d / "model.npz"]:
+        unique.setdefault(checkpoint.iteration(p), p)
+    return [unique[k] for k in sorted(unique)]
+
+
+def _servo(sequences: int) -> dict:
+    from ..config import BodyConfig
+    from ..evaluation import evaluate
+    from ..servo import VisualServo
+
+    return _stats(evaluate(VisualServo(Config(), BodyConfig()), sequences, 0, _texture_set("test")))
+
+
+def beyond_table(lab: Lab) -> dict:
+    """Every variant's tests, curves and Fig. 7; the servo (module docstring)."""
+    p = lab.preset
+    out = {"variants": {}, "default": default_variant()}
+    for name, (label, sets) in VARIANTS.items():
+        runs = [f"{name}/seed{s}" for s in range(p.trials)]
+        paths = [lab.model(r) for r in runs]
+        n = len(paths)
+
+        def tests(paths=paths, n=n):
+            res = lab.tests([(q, {}) for q in paths] + [(q, {"paper_strict": True}) for q in paths])
+            return {"tests": [_stats(r) for r in res[:n]], "strict": [_stats(r) for r in res[n:]]}
+
+        c = dict(lab.cached(f"beyond_{name}", lab.key(*paths), tests))
+        curves = [_snapshots(lab, r) for r in runs]
+        flat = [q for c_ in curves for q in c_]
+
+        def curve(curves=curves, flat=flat):
+            res = iter(lab.tests([(q, {"sequences": p.curve_sequences}) for q in flat]))
+            return [[{"iteration": checkpoint.iteration(q), **_stats(next(res))} for q in c_] for c_ in curves]
+
+        c["curves"] = lab.cached(f"beyond_curve_{name}", lab.key(*flat, curve_sequences=p.curve_sequences), curve)
+
+        def speed(path=paths[0]):
+            res = lab.tests([(path, {"constant": True, "speed": float(s)}) for s in p.speeds])
+            return [{"speed": float(s), "mae": float(np.abs(r.errors[:, 0]).mean()),
+                     "sd": float(np.abs(r.errors[:, 0]).std())} for s, r in zip(p.speeds, res)]
+
+        c["fig7"] = lab.cached(f"beyond_fig7_{name}", lab.key(paths[0], speeds=list(p.speeds)), speed)
+        out["variants"][name] = {"label": label, "sets": list(sets), **c}
+    out["servo"] = lab.cached("beyond_servo", {"sequences": p.sequences, "servo": 1}, lambda: _servo(p.sequences))
+    return out
+
+
+def mean_curve(curves: list[list[dict]], key: str) -> tuple[list[int], list[float], list[float]]:
+    """The iterations every trial has, and the mean and SD over trials of ``key`` there."""
+    common = sorted(set.intersection(*({q["iteration"] for q in c} for c in curves)))
+    v = np.array([[next(q[key] for q in c if q["iteration"] == k) for k in common] for c in curves])
+    return common, v.mean(0).tolist(), v.std(0).tolist()
+
+
+def onset(rows: list[dict]) -> float | None:
+    """Fig. 7's onset, the rule of the paper's claim (:mod:`.claims`): the first speed whose pan
+    MAE exceeds twice (and by 1 deg/s) the mean MAE at speeds <= 10 deg/s."""
+    low = [q["mae"] for q in rows if q["speed"] <= 10]
+    base = float(np.mean(low)) if low else rows[0]["mae"]
+    return next((q["speed"] for q in rows if q["mae"] > max(2 * base, base + 1.0)), None)
+
+
+def _mean(tests: list[dict], key: str) -> float:
+    return float(np.mean([t[key] for t in tests]))
+
+
+def _reached(v: dict, k_max: int) -> int | None:
+    """The first iteration (<= k_max) whose mean test MAE over trials is at the paper's on both axes."""
+    k, pan, _ = mean_curve(v["curves"], "mae_pan")
+    _, tilt, _ = mean_curve(v["curves"], "mae_tilt")
+    return next((i for i, a, b in zip(k, pan, tilt) if i <= k_max and a <= PAPER["mae_pan"]
+                 and b <= PAPER["mae_tilt"]), None)
+
+
+def beyond_claims(r: dict, preset: Preset) -> list[Claim]:
+    """The targets of each addition, each by a stated rule."""
+    v = r["variants"]
+    out = []
+    best = min((n for n in v if n.startswith("continuous")),
+               key=lambda n: _mean(v[n]["tests"], "mae_pan") + _mean(v[n]["tests"], "mae_tilt"))
+    pan, tilt = _mean(v[best]["tests"], "mae_pan"), _mean(v[best]["tests"], "mae_tilt")
+    out.append(Claim("A continuous policy tracks below the discrete actions' floor.",
+                     f"mean test MAE over the trials of the better continuous variant <= "
+                     f"{TARGET_CONTINUOUS[0]:g} pan and <= {TARGET_CONTINUOUS[1]:g} tilt",
+                     f"{v[best]['label']}: {pan:.2f} / {tilt:.2f} deg/s",
+                     pan <= TARGET_CONTINUOUS[0] and tilt <= TARGET_CONTINUOUS[1]))
+    j = v["discrete_jumps"]["tests"]
+    m = [_mean(j, k) for k in ("mae_pan", "mae_tilt", "sd_pan", "sd_tilt")]
+    out.append(Claim("Told of its own resets, the discrete model has no failure episodes: its error is "
+                     "small and its spread the paper's.",
+                     f"mean over trials: MAE <= {TARGET_JUMPS['mae'][0]:g} / {TARGET_JUMPS['mae'][1]:g} and SD <= "
+                     f"{TARGET_JUMPS['sd'][0]:g} / {TARGET_JUMPS['sd'][1]:g} deg/s (pan / tilt)",
+                     f"MAE {m[0]:.2f} / {m[1]:.2f}, SD {m[2]:.2f} / {m[3]:.2f} deg/s; errors > {TAIL:g} deg/s: "
+                     f"{_mean(j, 'tail_pan'):.1%} / {_mean(j, 'tail_tilt'):.1%}",
+                     m[0] <= TARGET_JUMPS["mae"][0] and m[1] <= TARGET_JUMPS["mae"][1]
+                     and m[2] <= TARGET_JUMPS["sd"][0] and m[3] <= TARGET_JUMPS["sd"][1]))
+    name = r["default"] or "discrete"
+    at = _reached(v[name], FAST)
+    out.append(Claim(f"The default configuration reaches the paper's accuracy by {FAST:,} iterations.",
+                     f"the learning curve of the default ({v[name]['label']}), mean over trials: MAE <= "
+                     f"{PAPER['mae_pan']:g} / {PAPER['mae_tilt']:g} at a snapshot <= {FAST:,}",
+                     f"reached at {at:,}" if at is not None else "not reached by then", at is not None))
+    onsets = {n: onset(c["fig7"]) for n, c in v.items()}
+    top = max(onsets, key=lambda n: np.inf if onsets[n] is None else onsets[n])
+    out.append(Claim("The range of pursuit is wider than the paper's: Fig. 7's error grows from 30 deg/s "
+                     "or more.",
+                     "the onset of Fig. 7 (the paper's rule, trial 0) of the widest variant >= 30 deg/s",
+                     "; ".join(f"{c['label']}: " + (f"{o:g}" if o is not None else f"none up to "
+                                                    f"{c['fig7'][-1]['speed']:g}") + " deg/s"
+                               for (n, c), o in zip(v.items(), onsets.values())),
+                     onsets[top] is None or onsets[top] >= 30))
+    return out
+
+
+def _pt(tests: list[dict], a: str, b: str, digits: int = 2) -> str:
+    return f"{_mean(tests, a):.{digits}f} / {_mean(tests, b):.{digits}f}"
+
+
+def _row(label: str, tests: list[dict]) -> list[str]:
+    return [label, _pt(tests, "mae_pan", "mae_tilt"), _pt(tests, "sd_pan", "sd_tilt"),
+            _pt(tests, "median_pan", "median_tilt"),
+            f"{_mean(tests, 'tail_pan'):.1%} / {_mean(tests, 'tail_tilt'):.1%}",
+            ", ".join(f"{t['mae_pan']:.2f}/{t['mae_tilt']:.2f}" for t in tests)]
+
+
+def write_beyond_report(rep, r: dict, preset: Preset, figs: dict) -> None:
+    """The beyond section of a report (:class:`.report.Report`)."""
+    v = r["variants"]
+    rep.h(2, "The table: test MAE, SD, median (pan / tilt, deg/s)")
+    rep.p(f"Test protocol, {preset.sequences} sequences of the held-out photographs per trial, mean over "
+          f"{preset.trials} trials ({preset.iterations:,} iterations each). Each variant as this project tests it "
+          f"(the averaged actor weights, the feature normaliser adapting, the eye's resets told to a model that "
+          f"takes them) and paper-strict (the current weights, the normaliser frozen, nothing told). Tail: the "
+          f"share of measurements that err by more than {TAIL:g} deg/s. The servo: phase correlation between the "
+          f"frames, calibrated for the body (no learning). The default of pursuit train: "
+          f"{v[r['default']]['label'] if r['default'] else 'none of these'}.")
+    rows = []
+    for name, c in v.items():
+        rows.append(_row(c["label"], c["tests"]))
+        rows.append(_row(f"{c['label']}, paper-strict", c["strict"]))
+    rows.append(_row("calibrated servo", [r["servo"]]))
+    rows.append(["the paper (1M iterations)", f"{PAPER['mae_pan']:g} / {PAPER['mae_tilt']:g}",
+                 f"{PAPER['sd_pan']:g} / {PAPER['sd_tilt']:g}", "", "", ""])
+    rep.table(["model", "MAE", "SD", "median", f"tail > {TAIL:g}", "MAE per trial"], rows)
+    rep.figure(figs["curves"], "Learning curves: test MAE (pan, tilt) of every snapshot, "
+               f"{preset.curve_sequences} sequences each, mean and SD over trials; dashed: the paper at 1M.")
+    rep.h(2, "Learning curves (mean over trials)")
+    ks = sorted(set().union(*(mean_curve(c["curves"], "mae_pan")[0] for c in v.values())))
+    cols = {n: dict(zip(*mean_curve(c["curves"], "mae_pan")[:2])) for n, c in v.items()}
+    tilt = {n: dict(zip(*mean_curve(c["curves"], "mae_tilt")[:2])) for n, c in v.items()}
+    rep.table(["iteration", *(c["label"] for c in v.values())],
+              [[f"{k:,}", *(f"{cols[n][k]:.2f} / {tilt[n][k]:.2f}" if k in cols[n] else "" for n in v)]
+               for k in ks])
+    rep.h(2, "Fig. 7: error against object speed, every variant")
+    rep.table(["speed (deg/s)", *(f"{q['speed']:g}" for q in next(iter(v.values()))["fig7"])],
+              [[c["label"], *(f"{q['mae']:.2f}" for q in c["fig7"])] for c in v.values()])
+    rep.figure(figs["fig7"], "Fig. 7 for every variant (trial 0): pan MAE of constant-velocity test sequences "
+               "against the object speed; error bars one SD.")

@@ -1,0 +1,81 @@
+"""The table beyond the paper (pursuit.reproduce.beyond): its runs, its rules, its pipeline."""
+
+import pytest
+
+from pursuit.config import Config
+from pursuit.reproduce import PRESETS, plan, reproduce
+from pursuit.reproduce.beyond import FAST, TAIL, beyond_claims, default_variant, mean_curve, onset
+from pursuit.reproduce.plan import VARIANTS
+
+
+def test_every_variant_trains_every_trial_from_scratch_with_its_curve():
+    for preset in (p for p in PRESETS.values() if p.kind == "beyond"):
+        runs = plan(preset)
+        assert [r.name for r in runs] == [f"{v}/seed{s}" for v in VARIANTS for s in range(preset.trials)]
+        assert all(r.parent is None and r.iterations == preset.iterations for r in runs)
+        assert all(r.snapshot_every == preset.curve_every for r in runs)
+        for r in runs:
+            r.config(preset, threads=1).validate()
+    assert (PRESETS["beyond"].iterations, PRESETS["beyond"].trials, PRESETS["beyond"].sequences) == (1_000_000, 4, 1000)
+
+
+def test_the_variants_say_what_they_are_whatever_the_defaults():
+    cfg = {n: Config().override(list(sets)) for n, (_, sets) in VARIANTS.items()}
+    assert cfg["discrete"].actor_critic.policy == "softmax" and not cfg["discrete"].jumps.efference_copy
+    assert cfg["discrete_jumps"].jumps.efference_copy and cfg["discrete_jumps"].actor_critic.policy == "softmax"
+    for n in ("continuous", "continuous_jumps"):
+        assert cfg[n].actor_critic.policy == "gaussian" and cfg[n].actor_critic.gaussian_mean == "mixture"
+    assert cfg["continuous_jumps"].jumps.efference_copy and not cfg["continuous"].jumps.efference_copy
+    assert all(c.jumps.detector == "off" for c in cfg.values())
+    for _, sets in VARIANTS.values():                     # no key set twice
+        keys = [s.partition("=")[0] for s in sets]
+        assert len(keys) == len(set(keys))
+    assert default_variant() == "discrete"                # the defaults are the paper's
+
+
+def _test(pan, tilt, sd=(2.0, 1.5), tail=(0.01, 0.01)):
+    return {"mae_pan": pan, "mae_tilt": tilt, "sd_pan": sd[0], "sd_tilt": sd[1], "median_pan": pan / 2,
+            "median_tilt": tilt / 2, "tail_pan": tail[0], "tail_tilt": tail[1]}
+
+
+def _variant(label, pan, tilt, sd=(2.0, 1.5), curve=((100_000, 4.0, 3.0), (200_000, 2.5, 2.1)), top=20):
+    curves = [[{"iteration": k, "mae_pan": a, "mae_tilt": b} for k, a, b in curve]] * 2
+    fig7 = [{"speed": s, "mae": 1.0 if s < top else 6.0, "sd": 1.0} for s in range(0, 41, 5)]
+    return {"label": label, "tests": [_test(pan, tilt, sd)] * 2, "strict": [_test(pan + 1, tilt + 1)] * 2,
+            "curves": curves, "fig7": fig7}
+
+
+def test_the_targets_follow_their_rules():
+    v = {"discrete": _variant("d", 2.4, 2.0), "discrete_jumps": _variant("dj", 1.4, 1.2, top=30),
+         "continuous": _variant("c", 0.9, 0.7), "continuous_jumps": _variant("cj", 0.7, 0.8)}
+    c = beyond_claims({"variants": v, "default": "discrete", "servo": _test(1, 1)}, PRESETS["beyond"])
+    assert [x.reproduced for x in c] == [True, True, True, True]
+    assert "cj: 0.70 / 0.80" in c[0].found and "reached at 200,000" in c[2].found and "dj: 30" in c[3].found
+    v["continuous_jumps"] = _variant("cj", 0.7, 0.81)
+    v["discrete_jumps"] = _variant("dj", 1.4, 1.2, sd=(2.5, 1.5))        # the spread above the paper's
+    v["discrete"] = _variant("d", 2.4, 2.0, curve=((200_000, 2.7, 2.0), (300_000, 2.0, 1.0)))
+    c = beyond_claims({"variants": v, "default": "discrete", "servo": _test(1, 1)}, PRESETS["beyond"])
+    assert [x.reproduced for x in c] == [False, False, False, False]
+    assert c[0].found.startswith("cj: 0.70 / 0.81")     # the better continuous variant (by pan + tilt)
+    assert FAST == 200_000 and TAIL == 8.0
+
+
+def test_fig7_onset_and_the_mean_curve():
+    rows = [{"speed": s, "mae": m} for s, m in ((0, 1.0), (10, 1.2), (20, 1.5), (30, 2.5), (40, 9.0))]
+    assert onset(rows) == 30                                  # > 2 x 1.1 and > 1.1 + 1
+    assert onset(rows[:3]) is None
+    k, m, s = mean_curve([[{"iteration": 0, "x": 1.0}, {"iteration": 5, "x": 3.0}],
+                          [{"iteration": 5, "x": 5.0}]], "x")
+    assert (k, m, s) == ([5], [4.0], [1.0])                   # only iterations every trial has
+
+
+@pytest.mark.slow
+def test_beyond_smoke_preset_end_to_end(tmp_path):
+    report = reproduce("beyond-smoke", tmp_path / "b", workers=2, log=lambda *a: None)
+    md = report.read_text()
+    assert "preset 'beyond-smoke'" in md and md.count("| yes |") + md.count("| **no** |") == 4
+    for label, _ in VARIANTS.values():
+        assert f"| {label} |" in md and f"| {label}, paper-strict |" in md
+    assert "| calibrated servo |" in md and "| the paper (1M iterations) |" in md
+    for fig in ("beyond_curves", "fig7_variants"):
+        assert (tmp_path / "b" / "figures" / f"{fig}.png").stat().st_size > 1000
