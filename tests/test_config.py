@@ -1,3 +1,6 @@
+import tomllib
+from pathlib import Path
+
 import pytest
 
 from pursuit.config import Config, ConfigError, describe
@@ -61,3 +64,22 @@ def test_every_parameter_is_documented():
     rows = describe()
     assert len(rows) > 40
     assert all(doc for _, _, doc in rows)
+
+
+def test_the_papers_setup_is_bundled_and_spelled_out(tmp_path, monkeypatch):
+    from pursuit.reproduce.plan import VARIANTS
+
+    paper = Config.from_toml("paper")
+    # every model parameter is in the file (only [training] is left to the defaults) ...
+    text = (Path(__import__("pursuit").__file__).parent / "presets" / "paper.toml").read_text()
+    data = tomllib.loads(text)
+    assert set(data) == set(Config().to_dict()) - {"training"}
+    for section, keys in data.items():
+        assert set(keys) == set(Config().to_dict()[section])
+    # ... and it is the paper's discrete model, the beyond table's baseline row
+    assert paper == Config().override(list(VARIANTS["discrete"][1]))
+    assert paper.actor_critic.policy == "softmax" and not paper.jumps.efference_copy
+    # a file of that name in the working directory is read instead
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "paper").write_text("[world]\ndt = 0.05\n")
+    assert Config.from_toml("paper").world.dt == 0.05

@@ -31,7 +31,8 @@ default two threads), stepped by one thread per core (the progress line counts
 agent-iterations per second over all of them).
 
 examples:
-  pursuit train --out runs/paper                       # the paper's 1M iterations
+  pursuit train --out runs/default                     # 1M iterations, the defaults
+  pursuit train --config paper --out runs/paper        # the paper's setup (bundled), 1M iterations
   pursuit train --seeds 0-3 --out runs/trials          # 4 trials: runs/trials/seed0 ... seed3
   pursuit train --iterations 20000 --out runs/short    # a quick look
   pursuit train --config my.toml --set actor_critic.temperature=0.5 --out runs/t05
@@ -125,7 +126,8 @@ def _parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("train", help="train (or resume) a model", description=TRAIN_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_parameters())
-    t.add_argument("--config", type=Path, help="TOML file of parameters (see README for every key)")
+    t.add_argument("--config", type=Path, help="TOML file of parameters (see README for every key), or "
+                   "'paper': the paper's setup, bundled")
     t.add_argument("--iterations", type=int, help="training iterations (default 1,000,000)")
     seed = t.add_mutually_exclusive_group()
     seed.add_argument("--seed", type=int, help="random seed (default 0)")

@@ -20,6 +20,10 @@ from pathlib import Path
 from typing import Any
 
 
+# Setups that ship with pursuit (src/pursuit/presets/NAME.toml), for --config NAME
+BUNDLED = ("paper",)
+
+
 class ConfigError(ValueError):
     """A configuration value that cannot be used (the message names it)."""
 
@@ -264,7 +268,11 @@ class Config:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "Config":
+        """A TOML file of parameters (missing keys: the defaults), or the name of a bundled
+        setup (:data:`BUNDLED`: ``"paper"``, the paper's model) where no such file exists."""
         path = Path(path)
+        if not path.exists() and str(path) in BUNDLED:
+            path = Path(__file__).parent / "presets" / f"{path}.toml"
         try:
             data = tomllib.loads(path.read_text())
         except FileNotFoundError:
