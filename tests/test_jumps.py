@@ -110,8 +110,9 @@ def test_the_protocol_tells_the_controller_when_the_eye_was_recentred():
     assert ctrl.told == list(range(10, 60, 9))
 
 
-def test_training_with_jump_handling_resumes_bit_for_bit(small_cfg, texture, tmp_path):
-    cfg = small_cfg.override(JUMPS)
+@pytest.mark.parametrize("slip_lag", [0, 3])
+def test_training_with_jump_handling_resumes_bit_for_bit(small_cfg, texture, tmp_path, slip_lag):
+    cfg = small_cfg.override([*JUMPS, f"jumps.slip_lag={slip_lag}"])
     full = cfg.override(["training.iterations=300"])
     train(full, tmp_path / "a", progress=False, textures=[texture])
     train(cfg.override(["training.iterations=170"]), tmp_path / "b", progress=False, textures=[texture])
@@ -148,6 +149,34 @@ def test_the_made_up_pairs_teach_the_detector_and_not_the_bases(texture, engine)
         np.testing.assert_array_equal(plain.coders[name].D, with_detector.coders[name].D)
     # 39 steps after the priming one; made-up pairs from step 10 (an older memory exists), every 2nd: 2 examples each
     assert with_detector.detector.examples == 2 * len(range(10, 40, 2)) and np.any(with_detector.detector.u)
+
+
+@pytest.mark.parametrize("engine", ["plain", "compiled"])
+def test_the_slip_pairs_are_one_scene_and_skip_the_eyes_resets(texture, engine):
+    """jumps.slip_lag: each lesson adds the pair [p(k - lag) | p(k)] as no jump, unless the
+    eye was re-centred (told) between the two frames; the bases do not learn from it."""
+    from pursuit.engine.agent import CompiledAgent
+    from pursuit.model.agent import Agent
+
+    base = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16", "jumps.detector=learned",
+                              "jumps.memory=5", "jumps.every=2", "jumps.efference_copy=true"])
+    cls = Agent if engine == "plain" else CompiledAgent
+    without, with_lag = cls(base, 0), cls(base.override(["jumps.slip_lag=3"]), 0)
+    rng = np.random.default_rng(4)
+    for i in range(40):
+        r0, c0 = rng.integers(0, 300, 2)
+        w = texture[r0:r0 + 96, c0:c0 + 96].copy()
+        told = i == 20                  # the eye was re-centred before frame 20: step 20 (frame 0 primes)
+        without.step(w, learn=True, eye_reset=told)
+        with_lag.step(w, learn=True, eye_reset=told)
+    for name in without.coders:
+        np.testing.assert_array_equal(without.coders[name].D, with_lag.coders[name].D)
+    lessons = range(10, 40, 2)                               # the detector's steps, as above
+    # a slip pair once 3 steps have passed since the reset at step 20 (the pairs of steps 20 and 22 span it)
+    slips = [k for k in lessons if not 20 <= k < 23]
+    assert without.detector.examples == 2 * len(lessons)
+    assert with_lag.detector.examples == 2 * len(lessons) + len(slips) and len(slips) == len(lessons) - 2
+    assert not np.array_equal(without.detector.u, with_lag.detector.u)
 
 
 def test_paper_strict_ignores_the_drivers_eye_reset(small_cfg, texture, tmp_path):

@@ -226,6 +226,9 @@ class JumpsConfig:
                     "coding of both scales)", 1, 10**6)
     memory: int = _f(250, "the remembered frame of a made-up jump pair is between this and twice this many "
                      "iterations old", 1, 10**6)
+    slip_lag: int = _f(0, "the detector also learns that a pair of frames this many iterations apart "
+                       "(with no reset of the eye between them) is no jump: one scene under a larger slip, "
+                       "so that a large slip is not taken for a new scene; 0: not", 0, 100)
 
 
 @dataclass

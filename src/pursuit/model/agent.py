@@ -101,6 +101,8 @@ class Agent:
         self.detector = JumpDetector(n_features, j.rate, j.threshold) if j.detector == "learned" else None
         self.remembered = {}                       # the detector's frames: "older", "newer" patches per scale
         self.steps = 0                             # training steps, for the detector's schedule
+        self.recent = deque(maxlen=j.slip_lag + 1)  # the last p(k) per scale, for the detector's slip pairs
+        self.since_reset = 0                       # steps since the eye was last re-centred (told)
         self.limits = np.array([cfg.eye.max_pan_velocity, cfg.eye.max_tilt_velocity])
         self.window = cfg.max_window
         self.reset()
@@ -154,24 +156,36 @@ class Agent:
     def practise(self, x: np.ndarray, errors: dict[str, float], told: bool) -> None:
         """The jump detector's lesson (:mod:`.jumps`): every ``jumps.every`` steps the real pair
         (no jump, unless the efference copy says so) and a pair made of a remembered frame and
-        this one (a jump); every ``jumps.memory`` steps the remembered frames move on."""
+        this one (a jump); with ``jumps.slip_lag`` also this frame beside the one ``slip_lag``
+        steps back, one scene moved by several steps' slip (no jump; skipped if the eye was
+        re-centred between them, as far as the agent is told). Every ``jumps.memory`` steps
+        the remembered frames move on."""
         j, det = self.cfg.jumps, self.detector
         self.steps += 1
         current = {name: self.X[name][:, sc.patch ** 2:] for name, sc in self.scales.items()}   # p(k)
+        if j.slip_lag:
+            self.recent.append({n: p.copy() for n, p in current.items()})
+            self.since_reset = 0 if told else self.since_reset + 1
         if self.steps % j.memory == 0:
             self.remembered = {"older": self.remembered.get("newer"),
                                "newer": {n: p.copy() for n, p in current.items()}}
         older = self.remembered.get("older")
         if older is None or self.steps % j.every:
             return
+        det.learn(self.made_pair(older, current), True)
+        det.learn(det.inputs(x, errors), told)
+        if j.slip_lag and len(self.recent) == self.recent.maxlen and self.since_reset >= j.slip_lag:
+            det.learn(self.made_pair(self.recent[0], current), False)       # [p(k-lag) | p(k)], one scene
+
+    def made_pair(self, older: dict, current: dict) -> np.ndarray:
+        """The detector's input for a pair of the agent's making, ``[older | p(k)]`` per scale."""
         made, made_errors = [], {}
         for name, coder in self.coders.items():
-            f, e = coder.step(np.concatenate([older[name], current[name]], axis=1), learn=False)   # [p(k-m) | p(k)]
+            f, e = coder.step(np.concatenate([older[name], current[name]], axis=1), learn=False)
             made.append(f.copy())
             made_errors[name] = e
         x_made = self.normaliser.normalise(np.concatenate(made), False).copy()
-        det.learn(det.inputs(x_made, made_errors), True)
-        det.learn(det.inputs(x, errors), told)
+        return self.detector.inputs(x_made, made_errors)
 
     def see(self, window: np.ndarray) -> None:
         """Eq. (1): per scale, shift p(k) into the p(k-1) half of x and extract the new p(k)."""
@@ -240,7 +254,8 @@ class Agent:
                 "pending": [None if p is None else (p[0].copy(), list(p[1]), [q.copy() for q in p[2]])
                             for p in self.pending],
                 **({"detector": self.detector.state_dict(), "steps": self.steps,
-                    "remembered": self.remembered} if self.detector is not None else {})}
+                    "remembered": self.remembered, "since_reset": self.since_reset,
+                    "recent": list(self.recent)} if self.detector is not None else {})}
 
     def load_state_dict(self, s: dict) -> None:
         for n, c in self.coders.items():
@@ -260,3 +275,6 @@ class Agent:
             self.steps = int(s["steps"])
             self.remembered = {k: None if v is None else {n: np.array(p, self.X[n].dtype) for n, p in v.items()}
                                for k, v in s["remembered"].items()}
+            self.since_reset = int(s.get("since_reset", 0))
+            self.recent = deque(({n: np.array(p, self.X[n].dtype) for n, p in r.items()} for r in s.get("recent", [])),
+                                maxlen=self.cfg.jumps.slip_lag + 1)
