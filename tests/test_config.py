@@ -83,3 +83,12 @@ def test_the_papers_setup_is_bundled_and_spelled_out(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "paper").write_text("[world]\ndt = 0.05\n")
     assert Config.from_toml("paper").world.dt == 0.05
+
+
+def test_the_coarser_scale_is_checked_only_when_it_takes_part():
+    small = ["camera.width=160", "camera.height=120", "coding.coarse.window=96"]
+    Config().override(small)                                     # the 192 px coarser window is not used
+    with pytest.raises(ConfigError, match="coding.coarser.window = 192 is larger than the 160x120 image"):
+        Config().override([*small, 'coding.scales="coarser+coarse+fine"'])
+    cfg = Config().override(['coding.scales="coarser+coarse+fine"'])
+    assert cfg.coding.active == ("coarser", "coarse", "fine") and cfg.max_window == 192

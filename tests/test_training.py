@@ -203,6 +203,22 @@ def test_fast_path_matches_the_plain_numpy_reference(small_cfg, texture, precisi
 
 
 @pytest.mark.rounding
+def test_three_scales_fast_path_matches_the_plain_numpy_reference(small_cfg, texture):
+    """The third, coarser scale (coding.scales = coarser+coarse+fine) on the compiled engine
+    (float64: the scales coded one after the other) trains as the plain reference does."""
+    cfg = small_cfg.override(['coding.scales="coarser+coarse+fine"', "coding.coarser.n_bases=32"])
+    a = Trainer(cfg.override(["coding.precision=float64"]), [texture])
+    b = Trainer(cfg.override(["training.engine=plain"]), [texture])
+    assert list(a.agent.coders) == list(b.agent.coders) == ["coarser", "coarse", "fine"]
+    for _ in range(60):
+        a.step(), b.step()
+        np.testing.assert_array_equal(a.world.eye_velocity, b.world.eye_velocity)
+    for (k, x), (_, y) in zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()):
+        assert np.abs(x - y).max() <= 1e-8 * max(np.abs(y).max(), 1e-12), k
+    assert a.agent.ac.state_dict()["W_pan"].shape[1] == 96
+
+
+@pytest.mark.rounding
 def test_gaussian_fast_path_matches_the_plain_numpy_reference(small_cfg, texture):
     """The same with the Gaussian policy in float64, the two agents shown the same frames.
     Its actions are continuous: in closed loop a difference of rounding in a command moves

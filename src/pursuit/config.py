@@ -144,19 +144,30 @@ def _fine() -> ScaleConfig:
     return ScaleConfig(window=72, pyramid_levels=0, patch=8, stride=8)
 
 
+def _coarser() -> ScaleConfig:
+    return ScaleConfig(window=192, pyramid_levels=3, patch=8, stride=2)
+
+
+SCALES = ("coarser", "coarse", "fine")      # the order of their features in x
+
+
 @dataclass
 class CodingConfig:
-    """The two sparse coders. ``scales`` selects which take part (Fig. 8)."""
+    """The sparse coders: the paper's two, and a third, coarser one of this project (a 192 px window
+    at 1/8 resolution, for object speeds beyond the paper's range). ``scales`` selects which take
+    part (Fig. 8)."""
 
     coarse: ScaleConfig = field(default_factory=_coarse)
     fine: ScaleConfig = field(default_factory=_fine)
-    scales: str = _f("coarse+fine", "scales used", choices=("coarse+fine", "coarse", "fine"))
+    scales: str = _f("coarse+fine", "scales used (the paper: coarse+fine)",
+                     choices=("coarse+fine", "coarse", "fine", "coarser+coarse+fine", "coarser+coarse", "coarser"))
     gram_refresh: int = _f(1000, "iterations between exact recomputations of the Gram matrix", 1, 10**9)
     precision: str = _f("float32", "arithmetic of the compiled sparse coders (float32: faster; "
                         "float64: as the plain model)", choices=("float32", "float64"))
     basis_rule: str = _f("gradient", "the basis step: 'gradient' (eq. 3, a compiled kernel) or "
                          "'module:function' or 'path/file.py:function', a rule of your own, rule(D, code, eta) "
                          "-> D, run as plain NumPy (docs/extending.md)")
+    coarser: ScaleConfig = field(default_factory=_coarser)
 
     @property
     def active(self) -> tuple[str, ...]:
@@ -316,7 +327,7 @@ class Config:
     def validate(self) -> None:
         """Check ranges and the consistency of values; raise ConfigError naming the key."""
         _check_ranges(self, "")
-        for name in ("coarse", "fine"):
+        for name in ("coarse", "fine") + (("coarser",) if "coarser" in self.coding.active else ()):
             s: ScaleConfig = getattr(self.coding, name)
             key = f"coding.{name}"
             if s.window > min(self.camera.width, self.camera.height):

@@ -85,9 +85,9 @@ class Agent:
         self.cfg = cfg
         if not isinstance(seed, np.random.SeedSequence):
             seed = np.random.SeedSequence(seed)
-        gens = [np.random.default_rng(s) for s in seed.spawn(4)]
+        gens = [np.random.default_rng(s) for s in seed.spawn(5)]
         self.scales = {name: getattr(cfg.coding, name) for name in cfg.coding.active}
-        scale_gen = {"coarse": gens[0], "fine": gens[1]}
+        scale_gen = {"coarse": gens[0], "fine": gens[1], "coarser": gens[4]}
         rule = resolve(cfg.coding.basis_rule, BASIS_RULES, "coding.basis_rule")
         self.coders = {name: self.coder(sc, scale_gen[name], rule) for name, sc in self.scales.items()}
         n_features = sum(sc.n_bases for sc in self.scales.values())
@@ -98,7 +98,8 @@ class Agent:
         self.reward = resolve(ac.reward, REWARDS, "actor_critic.reward")
         self.explore = gens[3]
         j = cfg.jumps
-        self.detector = JumpDetector(n_features, j.rate, j.threshold) if j.detector == "learned" else None
+        self.detector = (JumpDetector(n_features, j.rate, j.threshold, max(2, len(self.scales)))
+                         if j.detector == "learned" else None)
         self.remembered = {}                       # the detector's frames: "older", "newer" patches per scale
         self.steps = 0                             # training steps, for the detector's schedule
         self.recent = deque(maxlen=j.slip_lag + 1)  # the last p(k) per scale, for the detector's slip pairs

@@ -31,7 +31,8 @@ import numpy as np
 
 
 class JumpDetector:
-    """A logistic read-out ``P(jump) = sigmoid(u . [x, e^C, e^F, 1])`` learned from made-up jumps.
+    """A logistic read-out ``P(jump) = sigmoid(u . [x, e^C, e^F, 1])`` learned from made-up jumps
+    (one error per scale, at least two entries).
 
     Parameters
     ----------
@@ -41,16 +42,17 @@ class JumpDetector:
         The read-out's learning rate (a step of logistic regression per example).
     threshold : float
         ``P(jump)`` above which a pair is a jump.
+    n_errors : int
+        Entries for the scales' reconstruction errors (a missing scale's entry is 0).
     """
 
-    def __init__(self, n_features: int, rate: float, threshold: float):
-        self.rate, self.threshold = rate, threshold
-        self.u = np.zeros(n_features + 3)
+    def __init__(self, n_features: int, rate: float, threshold: float, n_errors: int = 2):
+        self.rate, self.threshold, self.n_errors = rate, threshold, n_errors
+        self.u = np.zeros(n_features + n_errors + 1)
         self.examples = 0
 
-    @staticmethod
-    def inputs(x: np.ndarray, errors: dict[str, float]) -> np.ndarray:
-        e = list(errors.values()) + [0.0] * (2 - len(errors))
+    def inputs(self, x: np.ndarray, errors: dict[str, float]) -> np.ndarray:
+        e = list(errors.values()) + [0.0] * (self.n_errors - len(errors))
         return np.concatenate([x, e, [1.0]])
 
     def probability(self, z: np.ndarray) -> float:
