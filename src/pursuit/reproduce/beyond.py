@@ -25,6 +25,7 @@ from .. import checkpoint
 from ..config import Config
 from ..figures import PAPER
 from .analyses import Lab, _texture_set
+from .body import _mean
 from .claims import Claim
 from .plan import VARIANTS, Preset, run_dir
 
@@ -112,10 +113,6 @@ def onset(rows: list[dict]) -> float | None:
     low = [q["mae"] for q in rows if q["speed"] <= 10]
     base = float(np.mean(low)) if low else rows[0]["mae"]
     return next((q["speed"] for q in rows if q["mae"] > max(2 * base, base + 1.0)), None)
-
-
-def _mean(tests: list[dict], key: str) -> float:
-    return float(np.mean([t[key] for t in tests]))
 
 
 def _reached(v: dict, k_max: int) -> int | None:
