@@ -19,17 +19,20 @@ def test_every_variant_trains_every_trial_from_scratch_with_its_curve():
     assert (PRESETS["beyond"].iterations, PRESETS["beyond"].trials, PRESETS["beyond"].sequences) == (1_000_000, 4, 1000)
 
 
-def test_the_variants_say_what_they_are_whatever_the_defaults():
-    cfg = {n: Config().override(list(sets)) for n, (_, sets) in VARIANTS.items()}
-    assert cfg["discrete"].actor_critic.policy == "softmax" and not cfg["discrete"].jumps.efference_copy
+def test_the_variants_are_changes_to_the_papers_setup():
+    from pursuit.reproduce.plan import BASE
+
+    cfg = {n: Config.from_toml(BASE).override(list(sets)) for n, (_, sets) in VARIANTS.items()}
+    assert cfg["discrete"] == Config.from_toml("paper")
     assert cfg["discrete_jumps"].jumps.efference_copy and cfg["discrete_jumps"].actor_critic.policy == "softmax"
+    fine = cfg["fine_jumps"].actor_critic
+    assert fine.policy == "softmax" and 1.0 in fine.pan_actions and 2.0 in fine.tilt_actions and len(fine.pan_actions) == 13
     for n in ("continuous", "continuous_jumps"):
         assert cfg[n].actor_critic.policy == "gaussian" and cfg[n].actor_critic.gaussian_mean == "mixture"
     assert cfg["continuous_jumps"].jumps.efference_copy and not cfg["continuous"].jumps.efference_copy
     assert all(c.jumps.detector == "off" for c in cfg.values())
-    for _, sets in VARIANTS.values():                     # no key set twice
-        keys = [s.partition("=")[0] for s in sets]
-        assert len(keys) == len(set(keys))
+    run = plan(PRESETS["beyond"])[0]
+    assert run.config(PRESETS["beyond"], 1).actor_critic == cfg["discrete"].actor_critic
     assert default_variant() == "discrete"                # the defaults are the paper's
 
 
@@ -47,10 +50,12 @@ def _variant(label, pan, tilt, sd=(2.0, 1.5), curve=((100_000, 4.0, 3.0), (200_0
 
 def test_the_targets_follow_their_rules():
     v = {"discrete": _variant("d", 2.4, 2.0), "discrete_jumps": _variant("dj", 1.4, 1.2, top=30),
-         "continuous": _variant("c", 0.9, 0.7), "continuous_jumps": _variant("cj", 0.7, 0.8)}
+         "fine_jumps": _variant("fj", 1.6, 1.4), "continuous": _variant("c", 0.9, 0.7),
+         "continuous_jumps": _variant("cj", 0.7, 0.8)}
     c = beyond_claims({"variants": v, "default": "discrete", "servo": _test(1, 1)}, PRESETS["beyond"])
     assert [x.reproduced for x in c] == [True, True, True, True]
     assert "cj: 0.70 / 0.80" in c[0].found and "reached at 200,000" in c[2].found and "dj: 30" in c[3].found
+    assert c[1].found.startswith("dj: MAE 1.40 / 1.20")      # the better of the discrete variants told
     v["continuous_jumps"] = _variant("cj", 0.7, 0.81)
     v["discrete_jumps"] = _variant("dj", 1.4, 1.2, sd=(2.5, 1.5))        # the spread above the paper's
     v["discrete"] = _variant("d", 2.4, 2.0, curve=((200_000, 2.7, 2.0), (300_000, 2.0, 1.0)))

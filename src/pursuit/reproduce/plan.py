@@ -20,26 +20,24 @@ BODY_CHANGES = {
     "swapped": ("pan and tilt motors swapped", ("body.swap_axes=true",)),
 }
 
-# The rows of the table beyond the paper (docs/beyond.md): name -> (what it is, its config).
-# Each spells out every key it takes from the paper's setup, so that a change of the
-# defaults leaves the rows what they say. Jump handling is the efference copy of the eye's
-# resets; the learned new-scene detector is left out: it cost more than it saved
-# (docs/jumps.md).
-def _variant(*changes: str) -> tuple:
-    keys = {"actor_critic.policy": '"softmax"', "jumps.efference_copy": "false", "jumps.detector": '"off"'}
-    for c in changes:
-        k, _, v = c.partition("=")
-        keys[k] = v
-    return tuple(f"{k}={v}" for k, v in keys.items())
+# Every run of a reproduction starts from the paper's setup (src/pursuit/presets/paper.toml),
+# whatever pursuit train's defaults are; a run's overrides change it from there.
+BASE = "paper"
 
-
+# The rows of the table beyond the paper (docs/beyond.md): name -> (what it is, its changes
+# to the paper's setup). Jump handling is the efference copy of the eye's resets; the learned
+# new-scene detector is left out: it cost more than it saved (docs/jumps.md).
 GAUSSIAN = ('actor_critic.policy="gaussian"', 'actor_critic.gaussian_mean="mixture"',
             'actor_critic.gaussian_rule="cacla"')
+FINE_ACTIONS = ("actor_critic.pan_actions=[-32.0, -16.0, -8.0, -4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]",
+                "actor_critic.tilt_actions=[-24.0, -16.0, -8.0, -4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 24.0]")
+TOLD = ("jumps.efference_copy=true",)
 VARIANTS = {
-    "discrete": ("discrete (the paper's softmax)", _variant()),
-    "discrete_jumps": ("discrete + the eye's resets told (efference copy)", _variant("jumps.efference_copy=true")),
-    "continuous": ("continuous (Gaussian, mixture mean, CACLA)", _variant(*GAUSSIAN)),
-    "continuous_jumps": ("continuous + the eye's resets told", _variant(*GAUSSIAN, "jumps.efference_copy=true")),
+    "discrete": ("discrete (the paper's softmax)", ()),
+    "discrete_jumps": ("discrete + the eye's resets told (efference copy)", TOLD),
+    "fine_jumps": ("discrete, finer actions (+-1, +-2 deg/s) + resets told", (*FINE_ACTIONS, *TOLD)),
+    "continuous": ("continuous (Gaussian, mixture mean, CACLA)", GAUSSIAN),
+    "continuous_jumps": ("continuous + the eye's resets told", (*GAUSSIAN, *TOLD)),
 }
 
 
@@ -104,7 +102,7 @@ class RunSpec:
                 f"training.snapshot_every={self.snapshot_every or preset.checkpoint_every}",
                 f"training.checkpoint_every={preset.checkpoint_every}", f"training.threads={threads}",
                 *self.overrides]
-        return Config().override(sets)
+        return Config.from_toml(BASE).override(sets)
 
 
 def plan(preset: Preset) -> list[RunSpec]:
