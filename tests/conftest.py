@@ -10,8 +10,8 @@ os.environ.setdefault("MUJOCO_GL", "osmesa")   # before mujoco is first imported
 
 @pytest.fixture
 def small_cfg():
-    """A quick configuration: small dictionaries, short intervals."""
-    cfg = Config()
+    """A quick configuration of the paper's model: small dictionaries, short intervals."""
+    cfg = Config.from_toml("paper")
     return cfg.override(["coding.coarse.n_bases=32", "coding.fine.n_bases=32",
                          "training.metrics_every=50", "training.checkpoint_every=100",
                          "training.mae_window=20"])

@@ -33,7 +33,7 @@ def test_the_variants_are_changes_to_the_papers_setup():
     assert all(c.jumps.detector == "off" for c in cfg.values())
     run = plan(PRESETS["beyond"])[0]
     assert run.config(PRESETS["beyond"], 1).actor_critic == cfg["discrete"].actor_critic
-    assert default_variant() == "discrete"                # the defaults are the paper's
+    assert default_variant() == "fine_jumps"              # pursuit train's defaults
 
 
 def _test(pan, tilt, sd=(2.0, 1.5), tail=(0.01, 0.01)):

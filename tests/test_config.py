@@ -6,13 +6,22 @@ import pytest
 from pursuit.config import Config, ConfigError, describe
 
 
-def test_defaults_are_the_paper():
+def test_the_paper_and_the_defaults():
+    paper = Config.from_toml("paper")
+    assert paper.coding.fine.n_patches == 81 and paper.coding.coarse.n_patches == 81
+    assert paper.coding.fine.dim == 128 and paper.coding.fine.n_bases == 288
+    assert paper.actor_critic.gamma == 0.3 and paper.actor_critic.temperature == 1.0
+    assert paper.actor_critic.pan_actions == (-32, -16, -8, -4, 0, 4, 8, 16, 32)
+    assert paper.actor_critic.tilt_actions == (-24, -16, -8, -4, 0, 4, 8, 16, 24)
+    assert not paper.jumps.efference_copy and paper.training.iterations == 1_000_000
+    # the defaults: the paper's model with finer actions and the eye's resets told, nothing else
     cfg = Config()
-    assert cfg.coding.fine.n_patches == 81 and cfg.coding.coarse.n_patches == 81
-    assert cfg.coding.fine.dim == 128 and cfg.coding.fine.n_bases == 288
-    assert cfg.actor_critic.gamma == 0.3 and cfg.actor_critic.temperature == 1.0
-    assert cfg.actor_critic.pan_actions == (-32, -16, -8, -4, 0, 4, 8, 16, 32)
-    assert cfg.training.iterations == 1_000_000
+    assert cfg.actor_critic.pan_actions == (-32, -16, -8, -4, -2, -1, 0, 1, 2, 4, 8, 16, 32)
+    assert cfg.actor_critic.tilt_actions == (-24, -16, -8, -4, -2, -1, 0, 1, 2, 4, 8, 16, 24)
+    assert cfg.jumps.efference_copy
+    assert cfg.override(["actor_critic.pan_actions=[-32, -16, -8, -4, 0, 4, 8, 16, 32]",
+                         "actor_critic.tilt_actions=[-24, -16, -8, -4, 0, 4, 8, 16, 24]",
+                         "jumps.efference_copy=false"]) == paper
 
 
 def test_toml_round_trip(tmp_path):
@@ -77,7 +86,7 @@ def test_the_papers_setup_is_bundled_and_spelled_out(tmp_path, monkeypatch):
     for section, keys in data.items():
         assert set(keys) == set(Config().to_dict()[section])
     # ... and it is the paper's discrete model, the beyond table's baseline row
-    assert paper == Config().override(list(VARIANTS["discrete"][1]))
+    assert VARIANTS["discrete"][1] == ()
     assert paper.actor_critic.policy == "softmax" and not paper.jumps.efference_copy
     # a file of that name in the working directory is read instead
     monkeypatch.chdir(tmp_path)

@@ -57,7 +57,7 @@ def test_a_jump_pair_takes_no_action_and_closes_no_transition(texture, engine):
 def test_without_the_efference_copy_eye_reset_changes_nothing(texture):
     from pursuit.model.agent import Agent
 
-    cfg = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16"])
+    cfg = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16", "jumps.efference_copy=false"])
     a, b = Agent(cfg, 0), Agent(cfg, 0)
     rng = np.random.default_rng(3)
     for k in range(10):

@@ -1,7 +1,10 @@
 """Every parameter of the model, in one dataclass tree.
 
 Defaults are the paper's setup (Teulière et al. 2015, §2-3) completed by
-``docs/design.md``. A configuration is read from TOML (``Config.from_toml``), can be
+``docs/design.md``, with two additions measured to learn faster (docs/beyond.md):
+finer velocity changes (+-1 and +-2 deg/s beside the paper's nine) and the eye's
+resets told to the agent (``jumps.efference_copy``). The paper's own setup is
+bundled: ``Config.from_toml("paper")``, ``pursuit train --config paper``. A configuration is read from TOML (``Config.from_toml``), can be
 overridden with dotted ``section.key=value`` pairs, and is validated as a whole
 (``Config.validate``): an unknown key, a wrong type or an out-of-range value
 raises :class:`ConfigError` with a one-line message that names the key.
@@ -203,8 +206,10 @@ class ActorCriticConfig:
     gaussian_decay: float = _f(0.0, "Gaussian policy: the decay lambda of the mean's weights (weight_decay is "
                                "the softmax's: on a mean it is a pull towards a = 0 that the natural step, "
                                "which shrinks with sigma, cannot hold against)", 0.0, 1.0)
-    pan_actions: tuple = _f((-32.0, -16.0, -8.0, -4.0, 0.0, 4.0, 8.0, 16.0, 32.0), "pan velocity changes, deg/s")
-    tilt_actions: tuple = _f((-24.0, -16.0, -8.0, -4.0, 0.0, 4.0, 8.0, 16.0, 24.0), "tilt velocity changes, deg/s")
+    pan_actions: tuple = _f((-32.0, -16.0, -8.0, -4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0),
+                            "pan velocity changes, deg/s (the paper's 9 and +-1, +-2: docs/beyond.md)")
+    tilt_actions: tuple = _f((-24.0, -16.0, -8.0, -4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 24.0),
+                             "tilt velocity changes, deg/s (the paper's 9 and +-1, +-2)")
     actor_init: float = _f(0.4, "actor weights start uniform in +-this", 0.0, 100.0)
     critic_init: float = _f(0.05, "critic weights start uniform in +-this", 0.0, 100.0)
     feature_norm: str = _f("zscore", "feature scaling before the actor-critic", choices=("zscore", "none"))
@@ -227,7 +232,7 @@ class JumpsConfig:
     tell from what it sees. On such a pair the agent takes no action (``v(k+1) = v(k-1)``) and
     no transition that the pair's reward would close is learned from."""
 
-    efference_copy: bool = _f(False, "the agent is told when the eye was re-centred between two frames "
+    efference_copy: bool = _f(True, "the agent is told when the eye was re-centred between two frames "
                               "(in training by the world, at test by Controller.step(frame, eye_reset=True))")
     detector: str = _f("off", "'learned': a read-out of the features that learns to tell a new scene from "
                        "pairs the agent makes of frames far apart (docs/jumps.md); 'off'", choices=("off", "learned"))
@@ -262,7 +267,8 @@ class TrainingConfig:
 
 @dataclass
 class Config:
-    """The whole model. ``Config()`` is the paper's setup."""
+    """The whole model. ``Config()``: ``pursuit train``'s default (the paper's setup with finer
+    actions and the resets told); ``Config.from_toml("paper")``: the paper's setup."""
 
     camera: CameraConfig = field(default_factory=CameraConfig)
     eye: EyeConfig = field(default_factory=EyeConfig)

@@ -83,7 +83,8 @@ class SmoothPursuitEnv(gym.Env):
     Parameters
     ----------
     config : Config, optional
-        The model's parameters (default: the paper's setup).
+        The model's parameters (default: ``Config()``, pursuit train's defaults;
+        ``Config.from_toml("paper")`` for the paper's setup).
     action : "discrete" or "continuous"
         ``MultiDiscrete([n_pan, n_tilt])`` indices into ``actor_critic.pan_actions`` /
         ``tilt_actions`` (deg/s increments, eq. 9), or a ``Box(-1, 1, (2,))`` of eye
