@@ -1,6 +1,6 @@
 """End to end: the model learns to pursue, with no calibration.
 
-The paper's model with the default configuration, trained for 80,000
+The model with pursuit train's default configuration, trained for 80,000
 iterations (about a minute and a half on 2 cores) on the bundled training photographs,
 then tested with the paper's protocol on the held-out photographs. The
 tolerances come from measured runs (see the assertions); the behaviour is the
@@ -27,12 +27,14 @@ def test_error_falls_with_training(tmp_path):
     train(Config().override(SHORT), tmp_path, progress=False)
     rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
     first, last = rows[0], rows[-1]
-    # measured, seed 0: pan 22.0 -> 7.7, tilt 15.4 -> 5.6 deg/s (exploring policy; ratios 0.35, 0.36)
+    # measured, seed 0, the paper's setup (the default until finer actions and the told resets):
+    # pan 22.0 -> 7.7, tilt 15.4 -> 5.6 deg/s (exploring policy; ratios 0.35, 0.36); the default
+    # learns a little faster (docs/beyond.md, 4 seeds: 5.31 / 4.94 against 5.79 / 5.42 deg/s at 100k)
     assert float(last["mae_pan"]) < 0.6 * float(first["mae_pan"])
     assert float(last["mae_tilt"]) < 0.6 * float(first["mae_tilt"])
 
     textures = load_set("test")
     initial = evaluate(Controller.load(tmp_path / "initial.npz"), 30, 0, textures).mae
     trained = evaluate(Controller.load(tmp_path), 30, 0, textures).mae
-    # measured, seed 0: 24.6 -> 6.7 pan, 17.8 -> 5.5 tilt deg/s (ratios 0.27, 0.31)
+    # measured, seed 0, the paper's setup: 24.6 -> 6.7 pan, 17.8 -> 5.5 tilt deg/s (ratios 0.27, 0.31)
     assert trained[0] < 0.5 * initial[0] and trained[1] < 0.5 * initial[1], (initial, trained)

@@ -1,0 +1,125 @@
+"""The table beyond the paper from runs you trained yourself (docs/beyond.md).
+
+``pursuit reproduce --preset beyond`` trains every variant from scratch; this script
+measures runs that already exist, in the same way: per variant, the test protocol
+(held-out photographs, test seed 0) of each run's final model as this project tests
+and paper-strict, the protocol at the snapshots you name (the learning curve), and
+Fig. 7 (constant object speeds 0-40 deg/s) of the variant's first run. Prints the
+table, writes OUT.json (the layout of the preset's results) and, beside it,
+OUT_curves.png and OUT_fig7.png. Each test is kept in OUT.jsonl as it ends, so an
+interrupted measurement continues where it stopped.
+
+    python examples/beyond_table.py --variant "paper=runs/d200/seed0,runs/d200/seed1" \\
+        --variant "finer actions + resets told=runs/fa200/seed0,runs/fa200/seed1" \\
+        --snapshots 100000 --sequences 200 --fig7-sequences 100 --out runs/beyond200
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+SPEEDS = tuple(range(0, 41, 5))
+
+
+def _key(path: str, strict: bool, n: int, speed: float | None) -> str:
+    return json.dumps([str(path), bool(strict), int(n), None if speed is None else float(speed)])
+
+
+def _job(args) -> dict:
+    path, strict, n, speed = args
+    from pursuit import checkpoint
+    from pursuit.reproduce.analyses import _test_job
+    from pursuit.reproduce.beyond import _stats
+
+    extra = {} if speed is None else {"constant": True, "speed": float(speed)}
+    r = _test_job(path, {"sequences": n, "paper_strict": strict, **extra})
+    return {"path": path, "strict": strict, "n": n, "speed": speed, "iteration": checkpoint.iteration(path),
+            **_stats(r)}
+
+
+def _snapshot(run: Path, k: int) -> str:
+    p = run / "snapshots" / f"model_{k:09d}.npz"
+    if not p.exists():
+        raise SystemExit(f"beyond_table: {p} does not exist (the run's snapshots: training.snapshot_every)")
+    return str(p)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--variant", action="append", required=True, metavar="LABEL=RUN,RUN,...")
+    ap.add_argument("--snapshots", default="", help="iterations of the learning curve, e.g. 50000,100000")
+    ap.add_argument("--sequences", type=int, default=200)
+    ap.add_argument("--fig7-sequences", type=int, default=100)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, required=True, help="OUT.json, OUT.jsonl, OUT_*.png")
+    args = ap.parse_args()
+    variants = {}
+    for v in args.variant:
+        label, sep, runs = v.partition("=")
+        if not sep or not runs:
+            raise SystemExit(f"beyond_table: --variant {v!r} is not LABEL=RUN,RUN,...")
+        variants[label] = [Path(r) for r in runs.split(",")]
+    ks = [int(k) for k in args.snapshots.split(",") if k]
+    n, n7 = args.sequences, args.fig7_sequences
+    jobs = []
+    for runs in variants.values():
+        for run in runs:
+            final = str(run / "model.npz")
+            jobs += [(final, False, n, None), (final, True, n, None)]
+            jobs += [(_snapshot(run, k), False, n, None) for k in ks]
+        jobs += [(str(runs[0] / "model.npz"), False, n7, s) for s in SPEEDS]
+    cache = Path(f"{args.out}.jsonl")
+    done = {}
+    if cache.exists():
+        for line in cache.read_text().splitlines():
+            r = json.loads(line)
+            done[_key(r["path"], r["strict"], r["n"], r.get("speed"))] = r
+    todo = [j for j in dict.fromkeys(jobs) if _key(*j) not in done]
+    print(f"{len(jobs)} tests, {len(jobs) - len(todo)} measured before")
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    with ProcessPoolExecutor(args.workers) as pool, open(cache, "a") as f:
+        for r in pool.map(_job, todo):
+            done[_key(r["path"], r["strict"], r["n"], r["speed"])] = r
+            f.write(json.dumps(r) + "\n")
+            f.flush()
+            at = "" if r["speed"] is None else f" at {r['speed']:g} deg/s"
+            print(f"  {r['path']}{' paper-strict' if r['strict'] else ''}{at}: {r['mae_pan']:.2f} / {r['mae_tilt']:.2f}")
+
+    def got(path, strict, n_, speed=None):
+        return done[_key(str(path), strict, n_, speed)]
+
+    out = {"variants": {}, "default": None}
+    for label, runs in variants.items():
+        finals = [run / "model.npz" for run in runs]
+        curves = [[got(_snapshot(run, k), False, n) for k in ks] + [got(run / "model.npz", False, n)]
+                  for run in runs]
+        fig7 = [{"speed": float(s), "mae": got(finals[0], False, n7, s)["mae_pan"],
+                 "sd": got(finals[0], False, n7, s)["sd_pan"]} for s in SPEEDS]
+        out["variants"][label] = {"label": label, "runs": [str(r) for r in runs],
+                                  "tests": [got(p, False, n) for p in finals],
+                                  "strict": [got(p, True, n) for p in finals], "curves": curves, "fig7": fig7}
+    Path(f"{args.out}.json").write_text(json.dumps(out, indent=1))
+    from pursuit.figures import beyond_curves, fig7_variants
+    from pursuit.reproduce.beyond import _row
+
+    header = ["model", "MAE", "SD", "median", "tail > 8", "MAE per trial"]
+    rows = []
+    for v in out["variants"].values():
+        rows += [_row(v["label"], v["tests"]), _row(f"{v['label']}, paper-strict", v["strict"])]
+    print("| " + " | ".join(header) + " |\n|" + "---|" * len(header))
+    for r in rows:
+        print("| " + " | ".join(r) + " |")
+    import tempfile
+
+    base = Path(args.out)
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, draw in (("curves", beyond_curves), ("fig7", fig7_variants)):
+            draw(out, Path(tmp)).replace(base.parent / f"{base.name}_{name}.png")
+    print(f"wrote {base}.json, {base}_curves.png, {base}_fig7.png")
+
+
+if __name__ == "__main__":
+    main()
