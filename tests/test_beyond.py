@@ -4,7 +4,8 @@ import pytest
 
 from pursuit.config import Config
 from pursuit.reproduce import PRESETS, plan, reproduce
-from pursuit.reproduce.beyond import FAST, TAIL, beyond_claims, default_variant, mean_curve, onset
+from pursuit.reproduce.beyond import FAST, TAIL, beyond_claims, default_variant, mean_curve
+from pursuit.reproduce.claims import onset
 from pursuit.reproduce.plan import VARIANTS
 
 

@@ -4,8 +4,9 @@ Defaults are the paper's setup (Teulière et al. 2015, §2-3) completed by
 ``docs/design.md``, with two additions measured to learn faster (docs/beyond.md):
 finer velocity changes (+-1 and +-2 deg/s beside the paper's nine) and the eye's
 resets told to the agent (``jumps.efference_copy``). The paper's own setup is
-bundled: ``Config.from_toml("paper")``, ``pursuit train --config paper``. A configuration is read from TOML (``Config.from_toml``), can be
-overridden with dotted ``section.key=value`` pairs, and is validated as a whole
+bundled: ``Config.from_toml("paper")``, ``pursuit train --config paper``. A
+configuration is read from TOML (``Config.from_toml``), can be overridden with
+dotted ``section.key=value`` pairs, and is validated as a whole
 (``Config.validate``): an unknown key, a wrong type or an out-of-range value
 raises :class:`ConfigError` with a one-line message that names the key.
 
@@ -149,9 +150,6 @@ def _fine() -> ScaleConfig:
 
 def _coarser() -> ScaleConfig:
     return ScaleConfig(window=192, pyramid_levels=3, patch=8, stride=2)
-
-
-SCALES = ("coarser", "coarse", "fine")      # the order of their features in x
 
 
 @dataclass

@@ -26,7 +26,7 @@ from ..config import Config
 from ..figures import PAPER
 from .analyses import Lab, _texture_set
 from .body import _mean
-from .claims import Claim
+from .claims import Claim, onset
 from .plan import BASE, VARIANTS, Preset, run_dir
 
 TAIL = 8.0                  # deg/s: an error beyond this is a failure, not imprecision
@@ -92,8 +92,9 @@ def beyond_table(lab: Lab) -> dict:
 
         c["curves"] = lab.cached(f"beyond_curve_{name}", lab.key(*flat, curve_sequences=p.curve_sequences), curve)
 
-        def speed(path=paths[0]):
-            res = lab.tests([(path, {"constant": True, "speed": float(s)}) for s in p.speeds])
+        def speed(path=paths[0]):          # at most the paper's 200 sequences per speed
+            res = lab.tests([(path, {"constant": True, "speed": float(s), "sequences": min(p.sequences, 200)})
+                             for s in p.speeds])
             return [{"speed": float(s), "mae": float(np.abs(r.errors[:, 0]).mean()),
                      "sd": float(np.abs(r.errors[:, 0]).std())} for s, r in zip(p.speeds, res)]
 
@@ -108,14 +109,6 @@ def mean_curve(curves: list[list[dict]], key: str) -> tuple[list[int], list[floa
     common = sorted(set.intersection(*({q["iteration"] for q in c} for c in curves)))
     v = np.array([[next(q[key] for q in c if q["iteration"] == k) for k in common] for c in curves])
     return common, v.mean(0).tolist(), v.std(0).tolist()
-
-
-def onset(rows: list[dict]) -> float | None:
-    """Fig. 7's onset, the rule of the paper's claim (:mod:`.claims`): the first speed whose pan
-    MAE exceeds twice (and by 1 deg/s) the mean MAE at speeds <= 10 deg/s."""
-    low = [q["mae"] for q in rows if q["speed"] <= 10]
-    base = float(np.mean(low)) if low else rows[0]["mae"]
-    return next((q["speed"] for q in rows if q["mae"] > max(2 * base, base + 1.0)), None)
 
 
 def _reached(v: dict, k_max: int) -> int | None:

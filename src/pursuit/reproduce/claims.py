@@ -20,6 +20,19 @@ class Claim:
     reproduced: bool
 
 
+def _low_speed(rows: list[dict]) -> float:
+    """Fig. 7's level: the mean pan MAE at speeds <= 10 deg/s."""
+    low = [q["mae"] for q in rows if q["speed"] <= 10]
+    return float(np.mean(low)) if low else rows[0]["mae"]
+
+
+def onset(rows: list[dict]) -> float | None:
+    """Fig. 7's onset: the first speed whose pan MAE exceeds twice (and by 1 deg/s) the mean MAE
+    at speeds <= 10 deg/s; None if none does."""
+    base = _low_speed(rows)
+    return next((q["speed"] for q in rows if q["mae"] > max(2 * base, base + 1.0)), None)
+
+
 def claims(r: dict, preset: Preset) -> list[Claim]:
     out = []
     trials = r["fig5"]["trials"]
@@ -39,16 +52,15 @@ def claims(r: dict, preset: Preset) -> list[Claim]:
                      final["two_scale"] < min(final["fine"], final["coarse"])))
 
     rows = r["fig7"]
-    low = [q["mae"] for q in rows if q["speed"] <= 10]
-    base = float(np.mean(low)) if low else rows[0]["mae"]
-    onset = next((q["speed"] for q in rows if q["mae"] > max(2 * base, base + 1.0)), None)
+    base = _low_speed(rows)
+    at = onset(rows)
     out.append(Claim("The error starts to grow for object speeds around 20 deg/s (§3.2.1, Fig. 7).",
                      "the first speed whose pan MAE exceeds twice (and by 1 deg/s) the mean MAE at "
                      "speeds <= 10 deg/s lies in [15, 25] deg/s",
                      f"MAE {base:.2f} deg/s up to 10 deg/s; " +
-                     (f"onset at {onset:g} deg/s" if onset is not None else "no onset up to "
+                     (f"onset at {at:g} deg/s" if at is not None else "no onset up to "
                       f"{rows[-1]['speed']:g} deg/s"),
-                     onset is not None and 15 <= onset <= 25))
+                     at is not None and 15 <= at <= 25))
 
     for angle, c in r["fig10"].items():
         pre, peak, fin = (float(np.mean(c[k])) for k in ("pre", "peak", "final"))
