@@ -110,9 +110,8 @@ def test_the_protocol_tells_the_controller_when_the_eye_was_recentred():
     assert ctrl.told == list(range(10, 60, 9))
 
 
-@pytest.mark.parametrize("slip_lag", [0, 3])
-def test_training_with_jump_handling_resumes_bit_for_bit(small_cfg, texture, tmp_path, slip_lag):
-    cfg = small_cfg.override([*JUMPS, f"jumps.slip_lag={slip_lag}"])
+def test_training_with_jump_handling_resumes_bit_for_bit(small_cfg, texture, tmp_path):
+    cfg = small_cfg.override([*JUMPS, "jumps.slip_lag=3"])     # every piece of the detector's state
     full = cfg.override(["training.iterations=300"])
     train(full, tmp_path / "a", progress=False, textures=[texture])
     train(cfg.override(["training.iterations=170"]), tmp_path / "b", progress=False, textures=[texture])

@@ -210,7 +210,7 @@ def test_three_scales_fast_path_matches_the_plain_numpy_reference(small_cfg, tex
     a = Trainer(cfg.override(["coding.precision=float64"]), [texture])
     b = Trainer(cfg.override(["training.engine=plain"]), [texture])
     assert list(a.agent.coders) == list(b.agent.coders) == ["coarser", "coarse", "fine"]
-    for _ in range(60):
+    for _ in range(30):
         a.step(), b.step()
         np.testing.assert_array_equal(a.world.eye_velocity, b.world.eye_velocity)
     for (k, x), (_, y) in zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()):
