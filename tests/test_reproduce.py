@@ -145,3 +145,15 @@ def test_a_run_lock_can_wait_for_its_holder_to_let_go(tmp_path):
     os.utime(d / ".lock", (old, old))                 # ... unless it died there
     with RunLock(d):
         pass
+
+
+def test_models_along_a_run_are_one_per_iteration_in_order(small_cfg, texture, tmp_path):
+    from pursuit import checkpoint
+    from pursuit.reproduce.analyses import models_along
+    from pursuit.training import train
+
+    cfg = small_cfg.override(["training.iterations=100", "training.snapshot_every=50"])
+    train(cfg, tmp_path, progress=False, textures=[texture])
+    paths = models_along(tmp_path)
+    assert [checkpoint.iteration(p) for p in paths] == [0, 50, 100]
+    assert paths[0].name == "initial.npz" and all(p.parent.name == "snapshots" for p in paths[1:])

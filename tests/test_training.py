@@ -254,6 +254,8 @@ def test_branch_continues_another_run_under_a_perturbation(small_cfg, texture, t
     parent = list(csv.DictReader(open(tmp_path / "base" / "metrics.csv")))
     assert [r["iteration"] for r in rows] == ["50", "100", "150", "200", "250", "300"]
     assert rows[:4] == parent                     # the parent's curve, then the branch's
+    env = json.loads((tmp_path / "rot" / "environment.json").read_text())["runs"]
+    assert env[0]["branched_from"] == str(start.resolve()) and env[0]["from_iteration"] == 200
     # the same branch again: the same run, bit for bit; and it differs from no perturbation
     train(rotated, tmp_path / "rot2", progress=False, textures=[texture], start_from=start)
     plain = small_cfg.override(["training.iterations=300"])

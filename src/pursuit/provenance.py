@@ -111,13 +111,16 @@ def differences(a: dict, b: dict) -> list[str]:
     return out
 
 
-def record(out: Path, iteration: int, resumed: bool) -> list[str]:
+def record(out: Path, iteration: int, resumed: bool, branched_from: Path | None = None) -> list[str]:
     """Write this process's environment into ``out/environment.json`` as the run's first entry,
     or, on a resume, compare it with the last entry and append it if it differs. Returns the
     differences (empty: the resumed run is bit for bit the uninterrupted one, as far as the
-    machine goes). A missing or unreadable record (an older run) is started afresh."""
+    machine goes). A missing or unreadable record (an older run) is started afresh. A branch
+    (``pursuit train --from``) names the model it started from, so its earlier snapshots can be found."""
     path = Path(out) / FILE
     now = dict(environment(), from_iteration=int(iteration), started=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+    if branched_from is not None:
+        now["branched_from"] = str(Path(branched_from).resolve())
     entries: list[dict] = []
     if resumed and path.exists():
         try:

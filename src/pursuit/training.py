@@ -309,7 +309,8 @@ class Run:
             checkpoint.save(out / "initial.npz", trainer.state_dict())
             self.rows = []
         (out / "config.toml").write_text(cfg.to_toml())
-        provenance.warn_if_changed(out, provenance.record(out, trainer.iteration, resumed=state is not None))
+        provenance.warn_if_changed(out, provenance.record(
+            out, trainer.iteration, resumed=state is not None, branched_from=start_from if state is None else None))
         self.total = cfg.training.iterations
         self.saved_at = trainer.iteration if state is not None else -1   # iteration of checkpoint.npz
         self.t0 = self.t_row = time.perf_counter()

@@ -163,21 +163,28 @@ def fig7_speed(lab: Lab) -> dict:
     return lab.cached("fig7_speed", lab.key(path, speeds=list(lab.preset.speeds)), compute)
 
 
+def models_along(d: Path) -> list[Path]:
+    """A run's models along training, one per iteration, in order: initial, snapshots, final.
+
+    The final model and the last snapshot are often the same iteration; the first one listed is kept.
+    """
+    unique = {}
+    for p in [d / "initial.npz", *sorted((d / "snapshots").glob("model_*.npz")), d / "model.npz"]:
+        unique.setdefault(checkpoint.iteration(p), p)
+    return [unique[k] for k in sorted(unique)]
+
+
 def fig8_scales(lab: Lab) -> dict:
     """Test MAE along training for the fine-only, coarse-only and two-scale models (Fig. 8)."""
     out = {}
     for model in ("fine", "coarse", "two_scale"):
-        d = run_dir(lab.out, f"{model}/seed0")
-        paths = [d / "initial.npz", *sorted((d / "snapshots").glob("model_*.npz")), d / "model.npz"]
+        paths = models_along(run_dir(lab.out, f"{model}/seed0"))
 
         def compute(paths=paths):
-            unique = {}
-            for p in paths:
-                unique.setdefault(checkpoint.iteration(p), p)
-            ks = sorted(unique)
-            res = lab.tests([(unique[k], {"constant": True}) for k in ks])
-            return [{"iteration": k, **{m: r.summary()[m] for m in ("mae_pan", "sd_pan", "mae_tilt", "sd_tilt")}}
-                    for k, r in zip(ks, res)]
+            res = lab.tests([(q, {"constant": True}) for q in paths])
+            return [{"iteration": checkpoint.iteration(q),
+                     **{m: r.summary()[m] for m in ("mae_pan", "sd_pan", "mae_tilt", "sd_tilt")}}
+                    for q, r in zip(paths, res)]
 
         out[model] = lab.cached(f"fig8_{model}", lab.key(*paths), compute)
     return out

@@ -24,7 +24,7 @@ import numpy as np
 from .. import checkpoint
 from ..config import Config
 from ..figures import PAPER
-from .analyses import Lab, _texture_set
+from .analyses import Lab, _texture_set, models_along
 from .body import _mean
 from .claims import Claim, onset
 from .plan import BASE, VARIANTS, Preset, run_dir
@@ -52,15 +52,6 @@ def _stats(r) -> dict:
                           "tail_pan": float(tail[0]), "tail_tilt": float(tail[1])}
 
 
-def _snapshots(lab: Lab, run: str) -> list:
-    """The run's models along training, one per iteration: initial, snapshots, final."""
-    d = run_dir(lab.out, run)
-    unique = {}
-    for p in [d / "initial.npz", *sorted((d / "snapshots").glob("model_*.npz")), d / "model.npz"]:
-        unique.setdefault(checkpoint.iteration(p), p)
-    return [unique[k] for k in sorted(unique)]
-
-
 def _servo(sequences: int) -> dict:
     from ..config import BodyConfig
     from ..evaluation import evaluate
@@ -83,7 +74,7 @@ def beyond_table(lab: Lab) -> dict:
             return {"tests": [_stats(r) for r in res[:n]], "strict": [_stats(r) for r in res[n:]]}
 
         c = dict(lab.cached(f"beyond_{name}", lab.key(*paths), tests))
-        curves = [_snapshots(lab, r) for r in runs]
+        curves = [models_along(run_dir(lab.out, r)) for r in runs]
         flat = [q for c_ in curves for q in c_]
 
         def curve(curves=curves, flat=flat):
