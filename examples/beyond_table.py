@@ -12,6 +12,9 @@ interrupted measurement continues where it stopped.
     python examples/beyond_table.py --variant "paper=runs/d200/seed0,runs/d200/seed1" \\
         --variant "finer actions + resets told=runs/fa200/seed0,runs/fa200/seed1" \\
         --snapshots 100000 --sequences 200 --fig7-sequences 100 --out runs/beyond200
+
+``--curve-sequences`` tests the learning curve's points on fewer sequences than the
+final models (e.g. 1,000 for the table, 200 for the curve).
 """
 
 from __future__ import annotations
@@ -51,7 +54,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variant", action="append", required=True, metavar="LABEL=RUN,RUN,...")
     ap.add_argument("--snapshots", default="", help="iterations of the learning curve, e.g. 50000,100000")
-    ap.add_argument("--sequences", type=int, default=200)
+    ap.add_argument("--sequences", type=int, default=200, help="test sequences of each final model")
+    ap.add_argument("--curve-sequences", type=int, default=None,
+                    help="test sequences of each point of the learning curve (default: --sequences)")
     ap.add_argument("--fig7-sequences", type=int, default=100)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, required=True, help="OUT.json, OUT.jsonl, OUT_*.png")
@@ -64,12 +69,13 @@ def main() -> None:
         variants[label] = [Path(r) for r in runs.split(",")]
     ks = [int(k) for k in args.snapshots.split(",") if k]
     n, n7 = args.sequences, args.fig7_sequences
+    nc = n if args.curve_sequences is None else args.curve_sequences
     jobs = []
     for runs in variants.values():
         for run in runs:
             final = str(run / "model.npz")
             jobs += [(final, False, n, None), (final, True, n, None)]
-            jobs += [(_snapshot(run, k), False, n, None) for k in ks]
+            jobs += [(_snapshot(run, k), False, nc, None) for k in ks] + [(final, False, nc, None)]
         jobs += [(str(runs[0] / "model.npz"), False, n7, s) for s in SPEEDS]
     cache = Path(f"{args.out}.jsonl")
     done = {}
@@ -94,7 +100,7 @@ def main() -> None:
     out = {"variants": {}, "default": None}
     for label, runs in variants.items():
         finals = [run / "model.npz" for run in runs]
-        curves = [[got(_snapshot(run, k), False, n) for k in ks] + [got(run / "model.npz", False, n)]
+        curves = [[got(_snapshot(run, k), False, nc) for k in ks] + [got(run / "model.npz", False, nc)]
                   for run in runs]
         fig7 = [{"speed": float(s), "mae": got(finals[0], False, n7, s)["mae_pan"],
                  "sd": got(finals[0], False, n7, s)["sd_pan"]} for s in SPEEDS]

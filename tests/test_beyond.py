@@ -85,3 +85,29 @@ def test_beyond_smoke_preset_end_to_end(tmp_path):
     assert "| calibrated servo |" in md and "| the paper (1M iterations) |" in md
     for fig in ("beyond_curves", "fig7_variants"):
         assert (tmp_path / "b" / "figures" / f"{fig}.png").stat().st_size > 1000
+
+
+def test_the_table_example_measures_runs_you_trained_and_resumes(small_cfg, texture, tmp_path):
+    """examples/beyond_table.py at a toy length: the final models on --sequences, the curve on
+    --curve-sequences, every test kept so that a second call measures nothing again."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from pursuit.training import train
+
+    run = tmp_path / "run"
+    train(small_cfg.override(["training.iterations=60", "training.snapshot_every=30"]), run,
+          progress=False, textures=[texture])
+    script = Path(__file__).parents[1] / "examples" / "beyond_table.py"
+    cmd = [sys.executable, str(script), "--variant", f"toy={run}", "--snapshots", "30", "--sequences", "2",
+           "--curve-sequences", "1", "--fig7-sequences", "1", "--workers", "1", "--out", str(tmp_path / "t")]
+    first = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr
+    v = json.loads((tmp_path / "t.json").read_text())["variants"]["toy"]
+    assert [t["n"] for t in v["tests"] + v["strict"]] == [2, 2] and v["strict"][0]["strict"]
+    assert [(q["iteration"], q["n"]) for q in v["curves"][0]] == [(30, 1), (60, 1)]
+    assert len(v["fig7"]) == 9 and (tmp_path / "t_curves.png").exists() and (tmp_path / "t_fig7.png").exists()
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0 and "13 tests, 13 measured before" in again.stdout
