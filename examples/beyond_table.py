@@ -14,7 +14,9 @@ interrupted measurement continues where it stopped.
         --snapshots 100000 --sequences 200 --fig7-sequences 100 --out runs/beyond200
 
 ``--curve-sequences`` tests the learning curve's points on fewer sequences than the
-final models (e.g. 1,000 for the table, 200 for the curve).
+final models (e.g. 1,000 for the table, 200 for the curve); ``--fig7 LABEL=MODEL``
+draws Fig. 7 of another model beside the variants' (the model before a change, or a
+snapshot: ``runs/paper/snapshots/model_000600000.npz``).
 """
 
 from __future__ import annotations
@@ -53,6 +55,9 @@ def _snapshot(run: Path, k: int) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variant", action="append", required=True, metavar="LABEL=RUN,RUN,...")
+    ap.add_argument("--fig7", action="append", default=[], metavar="LABEL=RUN",
+                    help="Fig. 7 of another run's model.npz (or of a model file: RUN/snapshots/model_*.npz) "
+                         "beside the variants' (e.g. the model before a change)")
     ap.add_argument("--snapshots", default="", help="iterations of the learning curve, e.g. 50000,100000")
     ap.add_argument("--sequences", type=int, default=200, help="test sequences of each final model")
     ap.add_argument("--curve-sequences", type=int, default=None,
@@ -61,12 +66,17 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, required=True, help="OUT.json, OUT.jsonl, OUT_*.png")
     args = ap.parse_args()
-    variants = {}
+    variants, extra7 = {}, {}
     for v in args.variant:
         label, sep, runs = v.partition("=")
         if not sep or not runs:
             raise SystemExit(f"beyond_table: --variant {v!r} is not LABEL=RUN,RUN,...")
         variants[label] = [Path(r) for r in runs.split(",")]
+    for v in args.fig7:
+        label, sep, run = v.partition("=")
+        if not sep or not run or "," in run:
+            raise SystemExit(f"beyond_table: --fig7 {v!r} is not LABEL=RUN")
+        extra7[label] = Path(run) if run.endswith(".npz") else Path(run) / "model.npz"
     ks = [int(k) for k in args.snapshots.split(",") if k]
     n, n7 = args.sequences, args.fig7_sequences
     nc = n if args.curve_sequences is None else args.curve_sequences
@@ -77,6 +87,8 @@ def main() -> None:
             jobs += [(final, False, n, None), (final, True, n, None)]
             jobs += [(_snapshot(run, k), False, nc, None) for k in ks] + [(final, False, nc, None)]
         jobs += [(str(runs[0] / "model.npz"), False, n7, s) for s in SPEEDS]
+    for model in extra7.values():
+        jobs += [(str(model), False, n7, s) for s in SPEEDS]
     cache = Path(f"{args.out}.jsonl")
     done = {}
     if cache.exists():
@@ -97,13 +109,18 @@ def main() -> None:
     def got(path, strict, n_, speed=None):
         return done[_key(str(path), strict, n_, speed)]
 
-    out = {"variants": {}, "default": None}
+    def fig7_of(final):
+        return [{"speed": float(s), "mae": got(final, False, n7, s)["mae_pan"],
+                 "sd": got(final, False, n7, s)["sd_pan"]} for s in SPEEDS]
+
+    out = {"variants": {}, "default": None,
+           "fig7_others": {label: {"label": label, "model": str(model), "fig7": fig7_of(model)}
+                           for label, model in extra7.items()}}
     for label, runs in variants.items():
         finals = [run / "model.npz" for run in runs]
         curves = [[got(_snapshot(run, k), False, nc) for k in ks] + [got(run / "model.npz", False, nc)]
                   for run in runs]
-        fig7 = [{"speed": float(s), "mae": got(finals[0], False, n7, s)["mae_pan"],
-                 "sd": got(finals[0], False, n7, s)["sd_pan"]} for s in SPEEDS]
+        fig7 = fig7_of(finals[0])
         out["variants"][label] = {"label": label, "runs": [str(r) for r in runs],
                                   "tests": [got(p, False, n) for p in finals],
                                   "strict": [got(p, True, n) for p in finals], "curves": curves, "fig7": fig7}

@@ -369,13 +369,15 @@ def beyond_curves(r: dict, out: Path) -> Path:
 
 
 def fig7_variants(r: dict, out: Path) -> Path:
-    """Fig. 7 of every variant in one figure (pan MAE against a constant object speed)."""
+    """Fig. 7 of every variant in one figure (pan MAE against a constant object speed), and of
+    the runs in ``r["fig7_others"]`` (e.g. the model before a change), dashed."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4))
-    for i, c in enumerate(r["variants"].values()):
+    curves = [(c, "o-") for c in r["variants"].values()] + [(c, "s--") for c in r.get("fig7_others", {}).values()]
+    for i, (c, fmt) in enumerate(curves):
         rows = c["fig7"]
         ax.errorbar([q["speed"] for q in rows], [q["mae"] for q in rows], [q["sd"] for q in rows],
-                    fmt="o-", capsize=3, color=f"C{i}", label=c["label"], alpha=0.85)
+                    fmt=fmt, capsize=3, color=f"C{i}", label=c["label"], alpha=0.85)
     ax.axvline(20, color="k", ls="--", lw=0.8, label="paper: degrades from ~20 deg/s")
     ax.set(xlabel="object speed (deg/s)", ylabel="pan MAE (deg/s)", title="constant-velocity test sequences")
     ax.legend(fontsize=7)
