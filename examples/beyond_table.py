@@ -14,9 +14,9 @@ interrupted measurement continues where it stopped.
         --snapshots 100000 --sequences 200 --fig7-sequences 100 --out runs/beyond200
 
 ``--curve-sequences`` tests the learning curve's points on fewer sequences than the
-final models (e.g. 1,000 for the table, 200 for the curve); ``--fig7 LABEL=MODEL``
-draws Fig. 7 of another model beside the variants' (the model before a change, or a
-snapshot: ``runs/paper/snapshots/model_000600000.npz``).
+final models (e.g. 1,000 for the table, 200 for the curve); ``--curve LABEL=RUN`` and ``--fig7 LABEL=MODEL``
+draw the learning curve of another run and Fig. 7 of another model beside the variants'
+(the model before a change, or a snapshot: ``runs/paper/snapshots/model_000600000.npz``).
 """
 
 from __future__ import annotations
@@ -55,6 +55,9 @@ def _snapshot(run: Path, k: int) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variant", action="append", required=True, metavar="LABEL=RUN,RUN,...")
+    ap.add_argument("--curve", action="append", default=[], metavar="LABEL=RUN",
+                    help="the learning curve of another run beside the variants' (its --snapshots "
+                         "that exist, and its final model)")
     ap.add_argument("--fig7", action="append", default=[], metavar="LABEL=RUN",
                     help="Fig. 7 of another run's model.npz (or of a model file: RUN/snapshots/model_*.npz) "
                          "beside the variants' (e.g. the model before a change)")
@@ -66,7 +69,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, required=True, help="OUT.json, OUT.jsonl, OUT_*.png")
     args = ap.parse_args()
-    variants, extra7 = {}, {}
+    variants, extra7, extra_curves = {}, {}, {}
     for v in args.variant:
         label, sep, runs = v.partition("=")
         if not sep or not runs:
@@ -77,6 +80,11 @@ def main() -> None:
         if not sep or not run or "," in run:
             raise SystemExit(f"beyond_table: --fig7 {v!r} is not LABEL=RUN")
         extra7[label] = Path(run) if run.endswith(".npz") else Path(run) / "model.npz"
+    for v in args.curve:
+        label, sep, run = v.partition("=")
+        if not sep or not run or "," in run:
+            raise SystemExit(f"beyond_table: --curve {v!r} is not LABEL=RUN")
+        extra_curves[label] = Path(run)
     ks = [int(k) for k in args.snapshots.split(",") if k]
     n, n7 = args.sequences, args.fig7_sequences
     nc = n if args.curve_sequences is None else args.curve_sequences
@@ -87,6 +95,15 @@ def main() -> None:
             jobs += [(final, False, n, None), (final, True, n, None)]
             jobs += [(_snapshot(run, k), False, nc, None) for k in ks] + [(final, False, nc, None)]
         jobs += [(str(runs[0] / "model.npz"), False, n7, s) for s in SPEEDS]
+    def along(run):                      # another run's curve: the named snapshots it has, its final model
+        from pursuit import checkpoint
+
+        last = checkpoint.iteration(run / "model.npz")
+        return [str(p) for k in ks if k < last and (p := run / "snapshots" / f"model_{k:09d}.npz").exists()] \
+            + [str(run / "model.npz")]
+
+    for run in extra_curves.values():
+        jobs += [(p, False, nc, None) for p in along(run)]
     for model in extra7.values():
         jobs += [(str(model), False, n7, s) for s in SPEEDS]
     cache = Path(f"{args.out}.jsonl")
@@ -95,7 +112,8 @@ def main() -> None:
         for line in cache.read_text().splitlines():
             r = json.loads(line)
             done[_key(r["path"], r["strict"], r["n"], r.get("speed"))] = r
-    todo = [j for j in dict.fromkeys(jobs) if _key(*j) not in done]
+    jobs = list(dict.fromkeys(jobs))     # a test shared by a variant and --curve/--fig7: once
+    todo = [j for j in jobs if _key(*j) not in done]
     print(f"{len(jobs)} tests, {len(jobs) - len(todo)} measured before")
     cache.parent.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(args.workers) as pool, open(cache, "a") as f:
@@ -115,7 +133,9 @@ def main() -> None:
 
     out = {"variants": {}, "default": None,
            "fig7_others": {label: {"label": label, "model": str(model), "fig7": fig7_of(model)}
-                           for label, model in extra7.items()}}
+                           for label, model in extra7.items()},
+           "curves_others": {label: {"label": label, "run": str(run), "curves": [[got(p, False, nc) for p in along(run)]]}
+                             for label, run in extra_curves.items()}}
     for label, runs in variants.items():
         finals = [run / "model.npz" for run in runs]
         curves = [[got(_snapshot(run, k), False, nc) for k in ks] + [got(run / "model.npz", False, nc)]

@@ -103,7 +103,7 @@ def test_the_table_example_measures_runs_you_trained_and_resumes(small_cfg, text
     script = Path(__file__).parents[1] / "examples" / "beyond_table.py"
     cmd = [sys.executable, str(script), "--variant", f"toy={run}", "--snapshots", "30", "--sequences", "2",
            "--curve-sequences", "1", "--fig7-sequences", "1", "--workers", "1", "--out", str(tmp_path / "t"),
-           "--fig7", f"before={run / 'snapshots' / 'model_000000030.npz'}"]
+           "--fig7", f"before={run / 'snapshots' / 'model_000000030.npz'}", "--curve", f"again={run}"]
     first = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stderr
     v = json.loads((tmp_path / "t.json").read_text())["variants"]["toy"]
@@ -112,5 +112,7 @@ def test_the_table_example_measures_runs_you_trained_and_resumes(small_cfg, text
     assert len(v["fig7"]) == 9 and (tmp_path / "t_curves.png").exists() and (tmp_path / "t_fig7.png").exists()
     other = json.loads((tmp_path / "t.json").read_text())["fig7_others"]["before"]
     assert len(other["fig7"]) == 9 and other["fig7"] != v["fig7"]      # the 30-iteration model's own curve
+    again = json.loads((tmp_path / "t.json").read_text())["curves_others"]["again"]["curves"]
+    assert again == v["curves"][:1]                                     # the same run, the same tests
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and "22 tests, 22 measured before" in again.stdout

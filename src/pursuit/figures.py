@@ -352,16 +352,18 @@ def body_tests(r: dict, out: Path) -> Path:
 
 def beyond_curves(r: dict, out: Path) -> Path:
     """Test MAE along training of every variant of the table beyond the paper, pan and tilt,
-    mean and SD over trials; the paper's 1M level dashed."""
+    mean and SD over trials, and the runs of ``r["curves_others"]`` dashed; the paper's 1M level."""
     from .reproduce.beyond import mean_curve
 
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
+    curves = [(c, "o-") for c in r["variants"].values()] + [(c, "s--") for c in r.get("curves_others", {}).values()]
     for ax, axis in zip(axes, ("pan", "tilt")):
-        for i, c in enumerate(r["variants"].values()):
+        for i, (c, fmt) in enumerate(curves):
             k, m, s = (np.array(x) for x in mean_curve(c["curves"], f"mae_{axis}"))
-            ax.plot(k, m, "o-", ms=3, color=f"C{i}", label=c["label"])
-            ax.fill_between(k, m - s, m + s, color=f"C{i}", alpha=0.2)
+            ax.plot(k, m, fmt, ms=3, color=f"C{i}", label=c["label"])
+            if len(c["curves"]) > 1:
+                ax.fill_between(k, m - s, m + s, color=f"C{i}", alpha=0.2)
         ax.axhline(PAPER[f"mae_{axis}"], color="k", ls="--", lw=0.8, label="the paper at 1M")
         ax.set(xlabel="training iterations", ylabel=f"{axis} test MAE (deg/s)", yscale="log", title=axis)
     axes[0].legend(fontsize=8)
