@@ -13,8 +13,9 @@ interrupted measurement continues where it stopped.
         --variant "finer actions + resets told=runs/fa200/seed0,runs/fa200/seed1" \\
         --snapshots 100000 --sequences 200 --fig7-sequences 100 --out runs/beyond200
 
-``--curve-sequences`` tests the learning curve's points on fewer sequences than the
-final models (e.g. 1,000 for the table, 200 for the curve); ``--curve LABEL=RUN`` and ``--fig7 LABEL=MODEL``
+``--curve-sequences`` and ``--strict-sequences`` test the learning curve's points and
+the paper-strict row on fewer sequences than the final models (e.g. 1,000 for the
+table, 200 for the curve); ``--curve LABEL=RUN`` and ``--fig7 LABEL=MODEL``
 draw the learning curve of another run and Fig. 7 of another model beside the variants'
 (the model before a change, or a snapshot: ``runs/paper/snapshots/model_000600000.npz``).
 """
@@ -63,6 +64,8 @@ def main() -> None:
                          "beside the variants' (e.g. the model before a change)")
     ap.add_argument("--snapshots", default="", help="iterations of the learning curve, e.g. 50000,100000")
     ap.add_argument("--sequences", type=int, default=200, help="test sequences of each final model")
+    ap.add_argument("--strict-sequences", type=int, default=None,
+                    help="test sequences of each final model's paper-strict test (default: --sequences)")
     ap.add_argument("--curve-sequences", type=int, default=None,
                     help="test sequences of each point of the learning curve (default: --sequences)")
     ap.add_argument("--fig7-sequences", type=int, default=100)
@@ -88,11 +91,12 @@ def main() -> None:
     ks = [int(k) for k in args.snapshots.split(",") if k]
     n, n7 = args.sequences, args.fig7_sequences
     nc = n if args.curve_sequences is None else args.curve_sequences
+    ns = n if args.strict_sequences is None else args.strict_sequences
     jobs = []
     for runs in variants.values():
         for run in runs:
             final = str(run / "model.npz")
-            jobs += [(final, False, n, None), (final, True, n, None)]
+            jobs += [(final, False, n, None), (final, True, ns, None)]
             jobs += [(_snapshot(run, k), False, nc, None) for k in ks] + [(final, False, nc, None)]
         jobs += [(str(runs[0] / "model.npz"), False, n7, s) for s in SPEEDS]
     def along(run):                      # another run's curve: the named snapshots it has, its final model
@@ -143,7 +147,7 @@ def main() -> None:
         fig7 = fig7_of(finals[0])
         out["variants"][label] = {"label": label, "runs": [str(r) for r in runs],
                                   "tests": [got(p, False, n) for p in finals],
-                                  "strict": [got(p, True, n) for p in finals], "curves": curves, "fig7": fig7}
+                                  "strict": [got(p, True, ns) for p in finals], "curves": curves, "fig7": fig7}
     Path(f"{args.out}.json").write_text(json.dumps(out, indent=1))
     from pursuit.figures import beyond_curves, fig7_variants
     from pursuit.reproduce.beyond import _row

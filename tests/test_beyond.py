@@ -101,13 +101,14 @@ def test_the_table_example_measures_runs_you_trained_and_resumes(small_cfg, text
     train(small_cfg.override(["training.iterations=60", "training.snapshot_every=30"]), run,
           progress=False, textures=[texture])
     script = Path(__file__).parents[1] / "examples" / "beyond_table.py"
-    cmd = [sys.executable, str(script), "--variant", f"toy={run}", "--snapshots", "30", "--sequences", "2",
-           "--curve-sequences", "1", "--fig7-sequences", "1", "--workers", "1", "--out", str(tmp_path / "t"),
-           "--fig7", f"before={run / 'snapshots' / 'model_000000030.npz'}", "--curve", f"again={run}"]
+    cmd = [sys.executable, str(script), "--variant", f"toy={run}", "--snapshots", "30", "--sequences", "3",
+           "--strict-sequences", "2", "--curve-sequences", "1", "--fig7-sequences", "1", "--workers", "1",
+           "--out", str(tmp_path / "t"), "--fig7", f"before={run / 'snapshots' / 'model_000000030.npz'}",
+           "--curve", f"again={run}"]
     first = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stderr
     v = json.loads((tmp_path / "t.json").read_text())["variants"]["toy"]
-    assert [t["n"] for t in v["tests"] + v["strict"]] == [2, 2] and v["strict"][0]["strict"]
+    assert [t["n"] for t in v["tests"] + v["strict"]] == [3, 2] and v["strict"][0]["strict"]
     assert [(q["iteration"], q["n"]) for q in v["curves"][0]] == [(30, 1), (60, 1)]
     assert len(v["fig7"]) == 9 and (tmp_path / "t_curves.png").exists() and (tmp_path / "t_fig7.png").exists()
     other = json.loads((tmp_path / "t.json").read_text())["fig7_others"]["before"]
