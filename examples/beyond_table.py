@@ -46,6 +46,12 @@ def _job(args) -> dict:
             **_stats(r)}
 
 
+def _exists(model: Path) -> Path:
+    if not model.is_file():
+        raise SystemExit(f"beyond_table: {model} does not exist (a run directory holds model.npz once trained)")
+    return model
+
+
 def _snapshot(run: Path, k: int) -> str:
     p = run / "snapshots" / f"model_{k:09d}.npz"
     if not p.exists():
@@ -59,7 +65,7 @@ def main() -> None:
     ap.add_argument("--curve", action="append", default=[], metavar="LABEL=RUN",
                     help="the learning curve of another run beside the variants' (its --snapshots "
                          "that exist, and its final model)")
-    ap.add_argument("--fig7", action="append", default=[], metavar="LABEL=RUN",
+    ap.add_argument("--fig7", action="append", default=[], metavar="LABEL=RUN|MODEL",
                     help="Fig. 7 of another run's model.npz (or of a model file: RUN/snapshots/model_*.npz) "
                          "beside the variants' (e.g. the model before a change)")
     ap.add_argument("--snapshots", default="", help="iterations of the learning curve, e.g. 50000,100000")
@@ -99,17 +105,20 @@ def main() -> None:
             jobs += [(final, False, n, None), (final, True, ns, None)]
             jobs += [(_snapshot(run, k), False, nc, None) for k in ks] + [(final, False, nc, None)]
         jobs += [(str(runs[0] / "model.npz"), False, n7, s) for s in SPEEDS]
+
     def along(run):                      # another run's curve: the named snapshots it has, its final model
         from pursuit import checkpoint
 
-        last = checkpoint.iteration(run / "model.npz")
+        last = checkpoint.iteration(_exists(run / "model.npz"))
         return [str(p) for k in ks if k < last and (p := run / "snapshots" / f"model_{k:09d}.npz").exists()] \
             + [str(run / "model.npz")]
 
     for run in extra_curves.values():
         jobs += [(p, False, nc, None) for p in along(run)]
     for model in extra7.values():
-        jobs += [(str(model), False, n7, s) for s in SPEEDS]
+        jobs += [(str(_exists(model)), False, n7, s) for s in SPEEDS]
+    for path, *_ in jobs:
+        _exists(Path(path))
     cache = Path(f"{args.out}.jsonl")
     done = {}
     if cache.exists():
@@ -138,7 +147,8 @@ def main() -> None:
     out = {"variants": {}, "default": None,
            "fig7_others": {label: {"label": label, "model": str(model), "fig7": fig7_of(model)}
                            for label, model in extra7.items()},
-           "curves_others": {label: {"label": label, "run": str(run), "curves": [[got(p, False, nc) for p in along(run)]]}
+           "curves_others": {label: {"label": label, "run": str(run),
+                                     "curves": [[got(p, False, nc) for p in along(run)]]}
                              for label, run in extra_curves.items()}}
     for label, runs in variants.items():
         finals = [run / "model.npz" for run in runs]

@@ -117,3 +117,5 @@ def test_the_table_example_measures_runs_you_trained_and_resumes(small_cfg, text
     assert again == v["curves"][:1]                                     # the same run, the same tests
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and "22 tests, 22 measured before" in again.stdout
+    missing = subprocess.run(cmd + ["--fig7", f"gone={tmp_path / 'nowhere'}"], capture_output=True, text=True)
+    assert missing.returncode == 1 and "nowhere/model.npz does not exist" in missing.stderr.strip().splitlines()[-1]
