@@ -113,8 +113,9 @@ def main() -> None:
         return [str(p) for k in ks if k < last and (p := run / "snapshots" / f"model_{k:09d}.npz").exists()] \
             + [str(run / "model.npz")]
 
-    for run in extra_curves.values():
-        jobs += [(p, False, nc, None) for p in along(run)]
+    others = {label: along(run) for label, run in extra_curves.items()}     # reads each final model once
+    for paths in others.values():
+        jobs += [(p, False, nc, None) for p in paths]
     for model in extra7.values():
         jobs += [(str(_exists(model)), False, n7, s) for s in SPEEDS]
     for path, *_ in jobs:
@@ -148,7 +149,7 @@ def main() -> None:
            "fig7_others": {label: {"label": label, "model": str(model), "fig7": fig7_of(model)}
                            for label, model in extra7.items()},
            "curves_others": {label: {"label": label, "run": str(run),
-                                     "curves": [[got(p, False, nc) for p in along(run)]]}
+                                     "curves": [[got(p, False, nc) for p in others[label]]]}
                              for label, run in extra_curves.items()}}
     for label, runs in variants.items():
         finals = [run / "model.npz" for run in runs]

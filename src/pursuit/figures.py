@@ -350,6 +350,11 @@ def body_tests(r: dict, out: Path) -> Path:
     return _save(fig, out, "body_tests")
 
 
+def _variants_then_others(r: dict, others: str) -> list[tuple[dict, str]]:
+    """The table's variants (solid) and the other runs of ``r[others]`` (dashed), with their line format."""
+    return [(c, "o-") for c in r["variants"].values()] + [(c, "s--") for c in r.get(others, {}).values()]
+
+
 def beyond_curves(r: dict, out: Path) -> Path:
     """Test MAE along training of every variant of the table beyond the paper, pan and tilt,
     mean and SD over trials, and the runs of ``r["curves_others"]`` dashed; the paper's 1M level."""
@@ -357,7 +362,7 @@ def beyond_curves(r: dict, out: Path) -> Path:
 
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
-    curves = [(c, "o-") for c in r["variants"].values()] + [(c, "s--") for c in r.get("curves_others", {}).values()]
+    curves = _variants_then_others(r, "curves_others")
     for ax, axis in zip(axes, ("pan", "tilt")):
         for i, (c, fmt) in enumerate(curves):
             k, m, s = (np.array(x) for x in mean_curve(c["curves"], f"mae_{axis}"))
@@ -375,7 +380,7 @@ def fig7_variants(r: dict, out: Path) -> Path:
     the runs in ``r["fig7_others"]`` (e.g. the model before a change), dashed."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4))
-    curves = [(c, "o-") for c in r["variants"].values()] + [(c, "s--") for c in r.get("fig7_others", {}).values()]
+    curves = _variants_then_others(r, "fig7_others")
     for i, (c, fmt) in enumerate(curves):
         rows = c["fig7"]
         ax.errorbar([q["speed"] for q in rows], [q["mae"] for q in rows], [q["sd"] for q in rows],
