@@ -4,7 +4,8 @@
 measures runs that already exist, in the same way: per variant, the test protocol
 (held-out photographs, test seed 0) of each run's final model as this project tests
 and paper-strict, the protocol at the snapshots you name (the learning curve), and
-Fig. 7 (constant object speeds 0-40 deg/s) of the variant's first run. Prints the
+Fig. 7 (constant object speeds 0-40 deg/s, as the protocol and started clear of the eye's
+resets, beside a perfect stabiliser's) of the variant's first run. Prints the
 table, writes OUT.json (the layout of the preset's results) and, beside it,
 OUT_curves.png and OUT_fig7.png. Each test is kept in OUT.jsonl as it ends, so an
 interrupted measurement continues where it stopped.
@@ -30,20 +31,21 @@ from pathlib import Path
 SPEEDS = tuple(range(0, 41, 5))
 
 
-def _key(path: str, strict: bool, n: int, speed: float | None) -> str:
-    return json.dumps([str(path), bool(strict), int(n), None if speed is None else float(speed)])
+def _key(path: str, strict: bool, n: int, speed: float | None, clear: bool = False) -> str:
+    k = [str(path), bool(strict), int(n), None if speed is None else float(speed)]
+    return json.dumps(k + [True] if clear else k)     # (the keys of a cache from before `clear`)
 
 
 def _job(args) -> dict:
-    path, strict, n, speed = args
+    path, strict, n, speed, clear = args
     from pursuit import checkpoint
     from pursuit.reproduce.analyses import _test_job
     from pursuit.reproduce.beyond import _stats
 
-    extra = {} if speed is None else {"constant": True, "speed": float(speed)}
+    extra = {} if speed is None else {"constant": True, "speed": float(speed), "clear_of_resets": clear}
     r = _test_job(path, {"sequences": n, "paper_strict": strict, **extra})
-    return {"path": path, "strict": strict, "n": n, "speed": speed, "iteration": checkpoint.iteration(path),
-            **_stats(r)}
+    return {"path": path, "strict": strict, "n": n, "speed": speed, "clear": clear,
+            "iteration": checkpoint.iteration(path), **_stats(r)}
 
 
 def _exists(model: Path) -> Path:
@@ -102,9 +104,9 @@ def main() -> None:
     for runs in variants.values():
         for run in runs:
             final = str(run / "model.npz")
-            jobs += [(final, False, n, None), (final, True, ns, None)]
-            jobs += [(_snapshot(run, k), False, nc, None) for k in ks] + [(final, False, nc, None)]
-        jobs += [(str(runs[0] / "model.npz"), False, n7, s) for s in SPEEDS]
+            jobs += [(final, False, n, None, False), (final, True, ns, None, False)]
+            jobs += [(_snapshot(run, k), False, nc, None, False) for k in ks] + [(final, False, nc, None, False)]
+        jobs += [(str(runs[0] / "model.npz"), False, n7, s, c) for c in (False, True) for s in SPEEDS]
 
     def along(run):                      # another run's curve: the named snapshots it has, its final model
         from pursuit import checkpoint
@@ -115,9 +117,9 @@ def main() -> None:
 
     others = {label: along(run) for label, run in extra_curves.items()}     # reads each final model once
     for paths in others.values():
-        jobs += [(p, False, nc, None) for p in paths]
+        jobs += [(p, False, nc, None, False) for p in paths]
     for model in extra7.values():
-        jobs += [(str(_exists(model)), False, n7, s) for s in SPEEDS]
+        jobs += [(str(_exists(model)), False, n7, s, c) for c in (False, True) for s in SPEEDS]
     for path, *_ in jobs:
         _exists(Path(path))
     cache = Path(f"{args.out}.jsonl")
@@ -125,25 +127,30 @@ def main() -> None:
     if cache.exists():
         for line in cache.read_text().splitlines():
             r = json.loads(line)
-            done[_key(r["path"], r["strict"], r["n"], r.get("speed"))] = r
+            done[_key(r["path"], r["strict"], r["n"], r.get("speed"), r.get("clear", False))] = r
     jobs = list(dict.fromkeys(jobs))     # a test shared by a variant and --curve/--fig7: once
     todo = [j for j in jobs if _key(*j) not in done]
     print(f"{len(jobs)} tests, {len(jobs) - len(todo)} measured before")
     cache.parent.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(args.workers) as pool, open(cache, "a") as f:
         for r in pool.map(_job, todo):
-            done[_key(r["path"], r["strict"], r["n"], r["speed"])] = r
+            done[_key(r["path"], r["strict"], r["n"], r["speed"], r["clear"])] = r
             f.write(json.dumps(r) + "\n")
             f.flush()
-            at = "" if r["speed"] is None else f" at {r['speed']:g} deg/s"
+            at = "" if r["speed"] is None else f" at {r['speed']:g} deg/s{', started clear' if r['clear'] else ''}"
             print(f"  {r['path']}{' paper-strict' if r['strict'] else ''}{at}: {r['mae_pan']:.2f} / {r['mae_tilt']:.2f}")
 
-    def got(path, strict, n_, speed=None):
-        return done[_key(str(path), strict, n_, speed)]
+    def got(path, strict, n_, speed=None, clear=False):
+        return done[_key(str(path), strict, n_, speed, clear)]
 
     def fig7_of(final):
-        return [{"speed": float(s), "mae": got(final, False, n7, s)["mae_pan"],
-                 "sd": got(final, False, n7, s)["sd_pan"]} for s in SPEEDS]
+        from pursuit.controller import Controller
+        from pursuit.reproduce.analyses import stabiliser_floor
+        from pursuit.reproduce.beyond import fig7_rows
+
+        floor = stabiliser_floor(Controller.load(final).config, SPEEDS, n7)
+        return fig7_rows(SPEEDS, [got(final, False, n7, s) for s in SPEEDS],
+                         [got(final, False, n7, s, True) for s in SPEEDS], floor)
 
     out = {"variants": {}, "default": None,
            "fig7_others": {label: {"label": label, "model": str(model), "fig7": fig7_of(model)}

@@ -44,7 +44,9 @@ def _test(pan, tilt, sd=(2.0, 1.5), tail=(0.01, 0.01)):
 
 def _variant(label, pan, tilt, sd=(2.0, 1.5), curve=((100_000, 4.0, 3.0), (200_000, 2.5, 2.1)), top=20):
     curves = [[{"iteration": k, "mae_pan": a, "mae_tilt": b} for k, a, b in curve]] * 2
-    fig7 = [{"speed": s, "mae": 1.0 if s < top else 6.0, "sd": 1.0} for s in range(0, 41, 5)]
+    fig7 = [{"speed": s, "mae": 1.0 if s < 15 else 6.0, "sd": 1.0, "mae_clear": 1.0 if s < top else 6.0,
+             "sd_clear": 1.0, "floor": 0.0 if s < 15 else 5.0, "floor_clear": 0.0 if s < 35 else 5.0}
+            for s in range(0, 41, 5)]
     return {"label": label, "tests": [_test(pan, tilt, sd)] * 2, "strict": [_test(pan + 1, tilt + 1)] * 2,
             "curves": curves, "fig7": fig7}
 
@@ -55,7 +57,9 @@ def test_the_targets_follow_their_rules():
          "continuous_jumps": _variant("cj", 0.7, 0.8)}
     c = beyond_claims({"variants": v, "default": "discrete", "servo": _test(1, 1)}, PRESETS["beyond"])
     assert [x.reproduced for x in c] == [True, True, True, True]
-    assert "cj: 0.70 / 0.80" in c[0].found and "reached at 200,000" in c[2].found and "dj: 30" in c[3].found
+    assert "cj: 0.70 / 0.80" in c[0].found and "reached at 200,000" in c[2].found
+    assert "dj: 30 deg/s (as the protocol: 15 deg/s)" in c[3].found            # judged started clear
+    assert "a perfect stabiliser: 35 deg/s started clear, 15 deg/s as the protocol" in c[3].found
     assert c[1].found.startswith("dj: MAE 1.40 / 1.20")      # the better of the discrete variants told
     v["continuous_jumps"] = _variant("cj", 0.7, 0.81)
     v["discrete_jumps"] = _variant("dj", 1.4, 1.2, sd=(2.5, 1.5))        # the spread above the paper's
@@ -111,11 +115,12 @@ def test_the_table_example_measures_runs_you_trained_and_resumes(small_cfg, text
     assert [t["n"] for t in v["tests"] + v["strict"]] == [3, 2] and v["strict"][0]["strict"]
     assert [(q["iteration"], q["n"]) for q in v["curves"][0]] == [(30, 1), (60, 1)]
     assert len(v["fig7"]) == 9 and (tmp_path / "t_curves.png").exists() and (tmp_path / "t_fig7.png").exists()
+    assert {"mae_clear", "floor", "floor_clear"} <= set(v["fig7"][0])
     other = json.loads((tmp_path / "t.json").read_text())["fig7_others"]["before"]
     assert len(other["fig7"]) == 9 and other["fig7"] != v["fig7"]      # the 30-iteration model's own curve
     again = json.loads((tmp_path / "t.json").read_text())["curves_others"]["again"]["curves"]
     assert again == v["curves"][:1]                                     # the same run, the same tests
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    assert again.returncode == 0 and "22 tests, 22 measured before" in again.stdout
+    assert again.returncode == 0 and "40 tests, 40 measured before" in again.stdout
     missing = subprocess.run(cmd + ["--fig7", f"gone={tmp_path / 'nowhere'}"], capture_output=True, text=True)
     assert missing.returncode == 1 and "nowhere/model.npz does not exist" in missing.stderr.strip().splitlines()[-1]

@@ -215,3 +215,24 @@ def test_hold_on_jumps_marks_the_pairs_across_a_texture_change_or_a_reset():
     evaluate(plain, sequences=5, seed=1, textures=tex)
     assert plain.held == []
 
+
+
+def test_a_perfect_stabiliser_is_fig7s_floor_and_a_start_clear_of_resets_lifts_it():
+    """Past ~12.5 deg/s, 20 iterations carry the eye past its 25 deg reset; after it, even an
+    eye that holds the seen point perfectly errs on the protocol's v_eye - v_obj. Started clear
+    of the resets (evaluate(..., clear_of_resets=True)) it does not, up to the eye's 30 deg/s."""
+    from pursuit.config import Config
+    from pursuit.evaluation import perfect_stabiliser
+
+    tex = [np.random.default_rng(2).random((200, 200)).astype(np.float32)]
+    cfg = Config()
+    assert perfect_stabiliser(cfg, 40, 1, tex, constant=True, speed=5.0).mae[0] < 0.5
+    assert perfect_stabiliser(cfg, 40, 1, tex, constant=True, speed=20.0).mae[0] > 2.0
+    for speed in (20.0, 30.0):
+        assert perfect_stabiliser(cfg, 40, 1, tex, constant=True, speed=speed, clear_of_resets=True).mae[0] < 1e-6
+    assert perfect_stabiliser(cfg, 40, 1, tex, constant=True, speed=35.0, clear_of_resets=True).mae[0] == \
+        pytest.approx(5.0)                            # the eye's limit
+    still = evaluate(_StillEye(cfg), sequences=6, seed=1, textures=tex, constant=True, speed=10.0,
+                     clear_of_resets=True)
+    assert still.slips.shape == still.errors.shape and "slip_mae_pan" in still.summary()
+    np.testing.assert_array_equal(np.abs(still.errors[:, 0]), 10.0)

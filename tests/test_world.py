@@ -195,3 +195,40 @@ def test_jumped_flags_resets_and_new_objects(texture):
         flags.append(world.jumped)
     # after the advance to frame k + 1: new objects at frames 5 and 10, the pan reset at frame 8
     assert [k + 1 for k, f in enumerate(flags) if f] == [5, 8, 10]
+
+
+@pytest.mark.parametrize("obj, offset, velocity", [((30.0, 0.0), -0.5, (15.0, 0.0)),
+                                                   ((-30.0, 10.0), 0.5, (-12.0, 8.0))])
+def test_the_stabilising_velocity_holds_the_seen_point_at_the_centre(obj, offset, velocity):
+    """An eye turning at World.stabilising_velocity keeps the point it looks at on the line of
+    sight; turning at v_obj it does not, when that point is away from the plane's centre (as
+    after an eye reset): the image motion at the fovea is not the object's angular velocity."""
+    cfg = Config().override(["world.background=0.0"])
+    texture = np.roll(_blob_texture(), int(256 * offset), axis=1)   # the blob `offset` m right of the plane's centre
+    shifts = {}
+    for how in ("stabilising", "object"):
+        world = _world(cfg, texture)
+        world.obj[:] = obj
+        x, y = np.tan(np.radians(obj)) + [offset, 0.0]         # the blob on the plane (2 m wide, 1 m away)
+        tilt = math.atan(y)
+        world.eye[:] = np.degrees([math.atan(x * math.cos(tilt)), tilt])
+        world.obj_velocity = np.array(velocity)
+        c0 = np.array(_centroid(world.frame()))
+        assert c0 == pytest.approx([160.0, 120.0], abs=0.1)    # (an oblique view skews the blob)
+        world.eye_velocity = world.stabilising_velocity() if how == "stabilising" else world.obj_velocity.copy()
+        world.move()
+        shifts[how] = np.hypot(*(np.array(_centroid(world.frame())) - c0))
+    assert shifts["stabilising"] < 0.05
+    assert shifts["object"] > 1.0
+    assert np.abs(world.slip).max() > 2.0                    # (the slip of the v_obj eye, now)
+
+
+def test_the_stabilising_velocity_at_the_centre_is_the_objects_and_nan_off_the_plane(texture):
+    world = _world(Config(), texture)
+    world.eye[:] = world.obj[:] = (20.0, 0.0)
+    world.obj_velocity = np.array([-18.0, 0.0])
+    np.testing.assert_allclose(world.stabilising_velocity(), [-18.0, 0.0], atol=1e-9)
+    world.eye_velocity = np.array([-18.0, 0.0])
+    np.testing.assert_allclose(world.slip, 0.0, atol=1e-9)
+    world.obj[:] = (-60.0, 0.0)                              # the plane far to the left of the gaze
+    assert np.isnan(world.stabilising_velocity()).all()

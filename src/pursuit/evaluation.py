@@ -43,7 +43,7 @@ from .config import BodyConfig, Config
 from .controller import Controller
 from .textures import load_set
 from . import engine
-from .model.world import IDEAL_BODY, World
+from .model.world import IDEAL_BODY, World, gaze_angles
 
 SEQUENCE = 20  # iterations per test sequence
 
@@ -58,6 +58,7 @@ class TestResult:
     reset_each_sequence: bool = False
     texture: np.ndarray | None = None     # index of the texture seen at each measurement
     hold_on_jumps: bool = False
+    slips: np.ndarray | None = None       # the foveal slip at each measurement (World.slip)
 
     @property
     def mae(self) -> np.ndarray:
@@ -67,11 +68,23 @@ class TestResult:
     def sd(self) -> np.ndarray:
         return np.std(np.abs(self.errors), axis=0)
 
+    @property
+    def slip_mae(self) -> np.ndarray | None:
+        """MAE of the foveal slip per axis (deg/s) where the eye saw the plane, if it was recorded."""
+        return None if self.slips is None else np.nanmean(np.abs(self.slips), axis=0)
+
     def summary(self) -> dict:
-        return {"mae_pan": float(self.mae[0]), "mae_tilt": float(self.mae[1]),
-                "sd_pan": float(self.sd[0]), "sd_tilt": float(self.sd[1]),
-                "measurements": int(len(self.errors)), "sequences": self.sequences, "seed": self.seed,
-                "reset_each_sequence": self.reset_each_sequence, "hold_on_jumps": self.hold_on_jumps}
+        out = {"mae_pan": float(self.mae[0]), "mae_tilt": float(self.mae[1]),
+               "sd_pan": float(self.sd[0]), "sd_tilt": float(self.sd[1]),
+               "measurements": int(len(self.errors)), "sequences": self.sequences, "seed": self.seed,
+               "reset_each_sequence": self.reset_each_sequence, "hold_on_jumps": self.hold_on_jumps}
+        if self.slips is not None:
+            seen = ~np.isnan(self.slips[:, 0])
+            a = np.abs(self.slips[seen])
+            out.update(slip_mae_pan=float(a[:, 0].mean()), slip_mae_tilt=float(a[:, 1].mean()),
+                       slip_sd_pan=float(a[:, 0].std()), slip_sd_tilt=float(a[:, 1].std()),
+                       slip_measurements=int(seen.sum()))
+        return out
 
     def per_texture(self, names: list[str]) -> dict:
         """MAE, SD and the number of measurements per texture (``names`` in the set's order)."""
@@ -108,12 +121,14 @@ def body_of(controller) -> BodyConfig:
 def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
              textures: list[np.ndarray] | None = None, reset_each_sequence: bool = False,
              constant: bool = False, speed: float | None = None, hold_on_jumps: bool = False,
-             body: BodyConfig | None = None, simulator: str | None = None) -> TestResult:
+             body: BodyConfig | None = None, simulator: str | None = None,
+             clear_of_resets: bool = False) -> TestResult:
     """Run the test protocol with the held-out textures (or the given ones).
 
-    ``constant`` and ``speed`` select the variants of Figs. 7-8, ``hold_on_jumps`` the
-    diagnostic, ``body`` the eye's optics and motors (module docstring), ``simulator`` the
-    world's renderer (``"icub"``: the iCub's eye in MuJoCo, :mod:`pursuit.icub`).
+    ``constant`` and ``speed`` select the variants of Figs. 7-8 (``clear_of_resets``: each
+    sequence of a fixed speed starts where its pursuit reaches no eye reset, :func:`_begin`),
+    ``hold_on_jumps`` the diagnostic, ``body`` the eye's optics and motors (module docstring),
+    ``simulator`` the world's renderer (``"icub"``: the iCub's eye in MuJoCo, :mod:`pursuit.icub`).
     """
     cfg = controller.config
     world = test_world(cfg, textures if textures is not None else load_set("test"), seed, constant,
@@ -121,11 +136,11 @@ def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
     signs = np.random.default_rng([seed, 7])          # the sign of a fixed speed, apart from the world's draws
     controller.reset()
     efference = "eye_reset" in inspect.signature(controller.step).parameters
-    errors, seen = [], []
+    errors, seen, slips = [], [], []
     for i in range(sequences * SEQUENCE):
         if i % SEQUENCE == 0:
             if speed is not None:
-                world.obj_velocity = np.array([speed * (1.0 if signs.random() < 0.5 else -1.0), 0.0])
+                _begin(world, speed, signs, clear_of_resets)
             if reset_each_sequence and i > 0:
                 controller.reset()
         told = {"eye_reset": True} if efference and world.recentred else {}
@@ -135,6 +150,56 @@ def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
             v = controller.step(world.frame(), **told)
         if world.measuring:
             errors.append(world.error.copy())
+            slips.append(world.slip)
             seen.append(world.texture_index)
         world.advance(v)
-    return TestResult(np.array(errors), sequences, seed, reset_each_sequence, np.array(seen), hold_on_jumps)
+    return TestResult(np.array(errors), sequences, seed, reset_each_sequence, np.array(seen), hold_on_jumps,
+                      np.array(slips))
+
+
+def _begin(world: World, speed: float, signs: np.random.Generator, clear_of_resets: bool) -> None:
+    """The start of a sequence of Fig. 7: the object velocity ``(+-speed, 0)``, the sign drawn
+    from ``signs``; if ``clear_of_resets``, the eye turned against the motion, as far as the
+    sequence will carry it past the centre (at most 0.96 of the reset angle), tilt level,
+    and the object where it looks.
+
+    Why: 20 iterations at 12.5 deg/s or more carry an eye that starts near the centre past
+    its 25 deg reset, and after the reset no pursuit driven by the image can match the
+    protocol's ``v_obj`` (:func:`perfect_stabiliser`); started clear, a sequence below
+    ``25 / (SEQUENCE dt / 2)`` = 25 deg/s reaches no reset, and its error is pursuit's.
+    The move comes with the sequence's new photograph: the same frame pair is a jump anyway."""
+    world.obj_velocity = np.array([speed * (1.0 if signs.random() < 0.5 else -1.0), 0.0])
+    if clear_of_resets:
+        reach = min(speed * SEQUENCE * world.dt / 2, 0.96 * world.resets[0])
+        world.eye[:] = (-np.sign(world.obj_velocity[0]) * reach, 0.0)
+        world.obj[:] = gaze_angles(*world.eye)
+
+
+def perfect_stabiliser(cfg: Config, sequences: int = 200, seed: int = 0,
+                       textures: list[np.ndarray] | None = None, constant: bool = False,
+                       speed: float | None = None, clear_of_resets: bool = False) -> TestResult:
+    """The protocol's error of an eye that stabilises the seen point perfectly: no perception,
+    no delay, its velocity the :meth:`World.stabilising_velocity` of every frame within the
+    eye's limits; the same sequences as :func:`evaluate` with the same arguments.
+
+    The floor of the protocol's error for any pursuit driven by the image: where the eye
+    has been reset away from the object (Fig. 7's constant speeds above ~12.5 deg/s carry
+    it past 25 deg), holding the image still is not ``v_eye = v_obj``. Where the line of
+    sight has left the plane it holds its velocity."""
+    world = test_world(cfg, textures if textures is not None else load_set("test"), seed, constant,
+                       IDEAL_BODY)
+    signs = np.random.default_rng([seed, 7])
+    limits = np.array([cfg.eye.max_pan_velocity, cfg.eye.max_tilt_velocity])
+    errors, seen, slips = [], [], []
+    for i in range(sequences * SEQUENCE):
+        if i % SEQUENCE == 0 and speed is not None:
+            _begin(world, speed, signs, clear_of_resets)
+        v = world.stabilising_velocity()
+        if not np.isnan(v).any():
+            world.eye_velocity = np.clip(v, -limits, limits)
+        if world.measuring:
+            errors.append(world.error.copy())
+            slips.append(world.slip)
+            seen.append(world.texture_index)
+        world.move()
+    return TestResult(np.array(errors), sequences, seed, False, np.array(seen), False, np.array(slips))

@@ -184,11 +184,19 @@ def fig7_speed(rows: list, out: Path) -> Path:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 3.8))
     s = [r["speed"] for r in rows]
-    ax.errorbar(s, [r["mae"] for r in rows], [r["sd"] for r in rows], fmt="o-", capsize=3)
+    ax.errorbar(s, [r["mae"] for r in rows], [r["sd"] for r in rows], fmt="o-", capsize=3, label="the model")
+    _floor(ax, rows, "floor")
     ax.axvline(20, color="k", ls="--", lw=0.8, label="paper: degrades from ~20 deg/s")
     ax.set(xlabel="object speed (deg/s)", ylabel="pan MAE (deg/s)", title="constant-velocity test sequences")
     ax.legend(fontsize=8)
     return _save(fig, out, "fig7_speed")
+
+
+def _floor(ax, rows: list, key: str) -> None:
+    """A perfect stabiliser's Fig. 7 (grey), if the rows hold it."""
+    if rows and key in rows[0]:
+        ax.plot([r["speed"] for r in rows], [r[key] for r in rows], "s:", color="0.5",
+                label="a perfect stabiliser (no perception, no delay)")
 
 
 def fig8_scales(r: dict, out: Path) -> Path:
@@ -377,15 +385,23 @@ def beyond_curves(r: dict, out: Path) -> Path:
 
 def fig7_variants(r: dict, out: Path) -> Path:
     """Fig. 7 of every variant in one figure (pan MAE against a constant object speed), and of
-    the runs in ``r["fig7_others"]`` (e.g. the model before a change), dashed."""
+    the runs in ``r["fig7_others"]`` (e.g. the model before a change), dashed; as the protocol
+    and, where measured, started clear of the eye's resets (a second panel); a perfect
+    stabiliser's in grey."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.5, 4))
     curves = _variants_then_others(r, "fig7_others")
-    for i, (c, fmt) in enumerate(curves):
-        rows = c["fig7"]
-        ax.errorbar([q["speed"] for q in rows], [q["mae"] for q in rows], [q["sd"] for q in rows],
-                    fmt=fmt, capsize=3, color=f"C{i}", label=c["label"], alpha=0.85)
-    ax.axvline(20, color="k", ls="--", lw=0.8, label="paper: degrades from ~20 deg/s")
-    ax.set(xlabel="object speed (deg/s)", ylabel="pan MAE (deg/s)", title="constant-velocity test sequences")
-    ax.legend(fontsize=7)
+    ways = [("", "as the protocol", "floor")]
+    if all("mae_clear" in c["fig7"][0] for c, _ in curves):
+        ways.append(("_clear", "each sequence started clear of the eye's resets", "floor_clear"))
+    fig, axes = plt.subplots(1, len(ways), figsize=(6.5 * len(ways), 4), sharey=True, squeeze=False)
+    for ax, (suffix, title, floor) in zip(axes[0], ways):
+        for i, (c, fmt) in enumerate(curves):
+            rows = c["fig7"]
+            ax.errorbar([q["speed"] for q in rows], [q["mae" + suffix] for q in rows],
+                        [q["sd" + suffix] for q in rows], fmt=fmt, capsize=3, color=f"C{i}", label=c["label"],
+                        alpha=0.85)
+        _floor(ax, curves[0][0]["fig7"], floor)
+        ax.axvline(20, color="k", ls="--", lw=0.8, label="paper: degrades from ~20 deg/s")
+        ax.set(xlabel="object speed (deg/s)", ylabel="pan MAE (deg/s)", title=f"constant speed, {title}")
+    axes[0][0].legend(fontsize=7)
     return _save(fig, out, "fig7_variants")

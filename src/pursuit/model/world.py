@@ -218,6 +218,36 @@ class World:
         """Velocity error ``v_eye(k) - v_obj(k)`` per axis, deg/s."""
         return self.eye_velocity - self.obj_velocity
 
+    def stabilising_velocity(self) -> np.ndarray:
+        """The eye velocity (deg/s, pan and tilt) that, held from frame ``k`` to ``k+1``, keeps
+        on the line of sight the point of the plane that is on it at frame ``k``.
+
+        It is ``v_obj`` only while the eye looks at the plane's centre. The object's angular
+        velocity turns its centre; the point under the gaze, ``u`` away on the plane, moves
+        with it, and its angle from the eye changes at ``cos^2(psi) / cos^2(theta) * v_obj``
+        (for the pan axis at zero tilt), more than ``v_obj`` where the gaze is nearer the
+        primary direction than the centre is: after an eye reset the gaze is 25 deg from
+        where the object went. Exact over ``dt`` (the secant, not the derivative); NaN where
+        the line of sight misses the plane (no point to hold)."""
+        w = self.cfg.world
+        d = w.plane_distance
+        psi, phi = np.radians(self.eye)
+        gaze = d * np.array([math.tan(psi) / math.cos(phi), math.tan(phi)])   # where the ray meets the plane
+        on_plane = gaze - d * np.tan(np.radians(self.obj))
+        tex = self.textures[self.texture_index]
+        if np.any(np.abs(on_plane) > 0.5 * np.array([w.plane_width, w.plane_width * tex.shape[0] / tex.shape[1]])):
+            return np.full(2, np.nan)
+        later = d * np.tan(np.radians(self.obj + self.obj_velocity * self.dt)) + on_plane
+        phi1 = math.atan(later[1] / d)
+        psi1 = math.atan(later[0] / d * math.cos(phi1))
+        return (np.degrees([psi1, phi1]) - self.eye) / self.dt
+
+    @property
+    def slip(self) -> np.ndarray:
+        """The foveal slip ``v_eye(k) - v_stab(k)`` per axis (deg/s, :meth:`stabilising_velocity`):
+        how fast the seen point leaves the line of sight, the error pursuit can see."""
+        return self.eye_velocity - self.stabilising_velocity()
+
     # ------------------------------------------------------------- rendering
     def view(self) -> View:
         cam, w = self.cfg.camera, self.cfg.world

@@ -160,7 +160,24 @@ def fig7_speed(lab: Lab) -> dict:
             rows.append({"speed": float(s), "mae": float(e.mean()), "sd": float(e.std())})
         return rows
 
-    return lab.cached("fig7_speed", lab.key(path, speeds=list(lab.preset.speeds)), compute)
+    rows = lab.cached("fig7_speed", lab.key(path, speeds=list(lab.preset.speeds)), compute)
+    floor = lab.cached("fig7_floor", lab.key(path, speeds=list(lab.preset.speeds)),
+                       lambda: stabiliser_floor(lab.controller(path).config, lab.preset.speeds, lab.preset.sequences))
+    return [q | f for q, f in zip(rows, floor)]
+
+
+def stabiliser_floor(cfg, speeds, sequences: int) -> list[dict]:
+    """Fig. 7 of a perfect stabiliser in ``cfg``'s world (:func:`pursuit.evaluation.perfect_stabiliser`,
+    the sequences of the model's test): per speed its pan MAE as the protocol measures it
+    (``floor``) and started clear of the eye's resets (``floor_clear``)."""
+    from ..evaluation import perfect_stabiliser
+
+    tex = _texture_set("test")
+
+    def pan(clear: bool, s) -> float:
+        return float(perfect_stabiliser(cfg, sequences, 0, tex, True, float(s), clear).mae[0])
+
+    return [{"floor": pan(False, s), "floor_clear": pan(True, s)} for s in speeds]
 
 
 def models_along(d: Path) -> list[Path]:

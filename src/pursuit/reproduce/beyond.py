@@ -24,7 +24,7 @@ import numpy as np
 from .. import checkpoint
 from ..config import Config
 from ..figures import PAPER
-from .analyses import Lab, _texture_set, models_along
+from .analyses import Lab, _texture_set, models_along, stabiliser_floor
 from .body import _mean
 from .claims import Claim, onset
 from .plan import BASE, VARIANTS, Preset, run_dir
@@ -84,15 +84,32 @@ def beyond_table(lab: Lab) -> dict:
         c["curves"] = lab.cached(f"beyond_curve_{name}", lab.key(*flat, curve_sequences=p.curve_sequences), curve)
 
         def speed(path=paths[0]):          # at most the paper's 200 sequences per speed
-            res = lab.tests([(path, {"constant": True, "speed": float(s), "sequences": min(p.sequences, 200)})
-                             for s in p.speeds])
-            return [{"speed": float(s), "mae": float(np.abs(r.errors[:, 0]).mean()),
-                     "sd": float(np.abs(r.errors[:, 0]).std())} for s, r in zip(p.speeds, res)]
+            n7 = min(p.sequences, 200)
+            res = lab.tests([(path, {"constant": True, "speed": float(s), "sequences": n7, "clear_of_resets": c})
+                             for c in (False, True) for s in p.speeds])
+            floor = stabiliser_floor(lab.controller(path).config, p.speeds, n7)
+            return fig7_rows(p.speeds, res[:len(p.speeds)], res[len(p.speeds):], floor)
 
-        c["fig7"] = lab.cached(f"beyond_fig7_{name}", lab.key(paths[0], speeds=list(p.speeds)), speed)
+        c["fig7"] = lab.cached(f"beyond_fig7_{name}", lab.key(paths[0], speeds=list(p.speeds), clear=True), speed)
         out["variants"][name] = {"label": label, "sets": list(sets), **c}
     out["servo"] = lab.cached("beyond_servo", {"sequences": p.sequences, "servo": 1}, lambda: _servo(p.sequences))
     return out
+
+
+def fig7_rows(speeds, protocol: list, clear: list, floor: list[dict]) -> list[dict]:
+    """Fig. 7's rows: per speed the pan MAE and SD of the protocol's sequences and of those
+    started clear of the eye's resets (``*_clear``), and the perfect stabiliser's
+    (:func:`.analyses.stabiliser_floor`); ``protocol`` and ``clear`` are test results or
+    their summaries."""
+    def pan(r) -> tuple[float, float]:
+        return (r["mae_pan"], r["sd_pan"]) if isinstance(r, dict) else \
+            (float(np.abs(r.errors[:, 0]).mean()), float(np.abs(r.errors[:, 0]).std()))
+
+    rows = []
+    for s, a, b, f in zip(speeds, protocol, clear, floor):
+        (m, sd), (mc, sdc) = pan(a), pan(b)
+        rows.append({"speed": float(s), "mae": m, "sd": sd, "mae_clear": mc, "sd_clear": sdc, **f})
+    return rows
 
 
 def mean_curve(curves: list[list[dict]], key: str) -> tuple[list[int], list[float], list[float]]:
@@ -141,14 +158,22 @@ def beyond_claims(r: dict, preset: Preset) -> list[Claim]:
                      f"the learning curve of the default ({v[name]['label']}), mean over trials: MAE <= "
                      f"{PAPER['mae_pan']:g} / {PAPER['mae_tilt']:g} at a snapshot <= {FAST:,}",
                      f"reached at {at:,}" if at is not None else "not reached by then", at is not None))
-    onsets = {n: onset(c["fig7"]) for n, c in v.items()}
+    def said(o, rows) -> str:
+        return (f"{o:g}" if o is not None else f"none up to {rows[-1]['speed']:g}") + " deg/s"
+
+    onsets = {n: onset(c["fig7"], "mae_clear") for n, c in v.items()}
     top = max(onsets, key=lambda n: np.inf if onsets[n] is None else onsets[n])
+    rows = v[top]["fig7"]
     out.append(Claim("The range of pursuit is wider than the paper's: Fig. 7's error grows from 30 deg/s "
                      "or more.",
-                     "the onset of Fig. 7 (the paper's rule, trial 0) of the widest variant >= 30 deg/s",
-                     "; ".join(f"{c['label']}: " + (f"{o:g}" if o is not None else f"none up to "
-                                                    f"{c['fig7'][-1]['speed']:g}") + " deg/s"
-                               for (n, c), o in zip(v.items(), onsets.values())),
+                     "the onset (the paper's rule, trial 0) of Fig. 7 started clear of the eye's resets, the "
+                     "curve that measures pursuit, of the widest variant >= 30 deg/s (the protocol's own Fig. 7 "
+                     "is bounded by what holding the image still scores after a reset: see the floor)",
+                     "; ".join(f"{c['label']}: {said(o, c['fig7'])} (as the protocol: "
+                               f"{said(onset(c['fig7']), c['fig7'])})"
+                               for (n, c), o in zip(v.items(), onsets.values()))
+                     + f"; a perfect stabiliser: {said(onset(rows, 'floor_clear'), rows)} started clear, "
+                       f"{said(onset(rows, 'floor'), rows)} as the protocol",
                      onsets[top] is None or onsets[top] >= 30))
     return out
 
@@ -193,7 +218,18 @@ def write_beyond_report(rep, r: dict, preset: Preset, figs: dict) -> None:
               [[f"{k:,}", *(f"{cols[n][k]:.2f} / {tilt[n][k]:.2f}" if k in cols[n] else "" for n in v)]
                for k in ks])
     rep.h(2, "Fig. 7: error against object speed, every variant")
-    rep.table(["speed (deg/s)", *(f"{q['speed']:g}" for q in next(iter(v.values()))["fig7"])],
-              [[c["label"], *(f"{q['mae']:.2f}" for q in c["fig7"])] for c in v.values()])
+    rep.p("Constant-velocity sequences of 20 iterations carry the eye past its 25 deg reset from ~12.5 deg/s "
+          "on. After a reset the eye looks at another part of the plane than its centre, and the velocity that "
+          "holds the image still there is not the object's angular velocity that the protocol's error compares "
+          "with: a perfect stabiliser (no perception, no delay) errs too. So Fig. 7 is measured twice: as the "
+          "protocol, and with each sequence started where its pursuit reaches no reset (the eye turned against "
+          "the motion), the curve that measures pursuit; the perfect stabiliser's error beside both.")
+    first = next(iter(v.values()))["fig7"]
+    rep.table(["speed (deg/s)", *(f"{q['speed']:g}" for q in first)],
+              [[f"{c['label']}{how}", *(f"{q[key]:.2f}" for q in c["fig7"])]
+               for key, how in (("mae", ""), ("mae_clear", ", started clear")) for c in v.values()]
+              + [["a perfect stabiliser", *(f"{q['floor']:.2f}" for q in first)],
+                 ["a perfect stabiliser, started clear", *(f"{q['floor_clear']:.2f}" for q in first)]])
     rep.figure(figs["fig7"], "Fig. 7 for every variant (trial 0): pan MAE of constant-velocity test sequences "
-               "against the object speed; error bars one SD.")
+               "against the object speed, as the protocol (left) and started clear of the eye's resets (right); "
+               "error bars one SD; grey: a perfect stabiliser.")

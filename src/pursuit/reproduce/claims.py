@@ -20,17 +20,26 @@ class Claim:
     reproduced: bool
 
 
-def _low_speed(rows: list[dict]) -> float:
-    """Fig. 7's level: the mean pan MAE at speeds <= 10 deg/s."""
-    low = [q["mae"] for q in rows if q["speed"] <= 10]
-    return float(np.mean(low)) if low else rows[0]["mae"]
+def _low_speed(rows: list[dict], key: str = "mae") -> float:
+    """Fig. 7's level: the mean pan MAE (``key``) at speeds <= 10 deg/s."""
+    low = [q[key] for q in rows if q["speed"] <= 10]
+    return float(np.mean(low)) if low else rows[0][key]
 
 
-def onset(rows: list[dict]) -> float | None:
-    """Fig. 7's onset: the first speed whose pan MAE exceeds twice (and by 1 deg/s) the mean MAE
-    at speeds <= 10 deg/s; None if none does."""
-    base = _low_speed(rows)
-    return next((q["speed"] for q in rows if q["mae"] > max(2 * base, base + 1.0)), None)
+def onset(rows: list[dict], key: str = "mae") -> float | None:
+    """Fig. 7's onset: the first speed whose pan MAE (``key`` of each row) exceeds twice (and by
+    1 deg/s) the mean MAE at speeds <= 10 deg/s; None if none does."""
+    base = _low_speed(rows, key)
+    return next((q["speed"] for q in rows if q[key] > max(2 * base, base + 1.0)), None)
+
+
+def _floor_onset(rows: list[dict]) -> str:
+    """What the same rule says of a perfect stabiliser (the rows' ``floor``), if measured."""
+    if "floor" not in rows[0]:
+        return ""
+    at = onset(rows, "floor")
+    return "; a perfect stabiliser's (no perception, no delay): " + \
+        (f"{at:g} deg/s (the eye's resets, not the patches' reach)" if at is not None else "none")
 
 
 def claims(r: dict, preset: Preset) -> list[Claim]:
@@ -59,7 +68,7 @@ def claims(r: dict, preset: Preset) -> list[Claim]:
                      "speeds <= 10 deg/s lies in [15, 25] deg/s",
                      f"MAE {base:.2f} deg/s up to 10 deg/s; " +
                      (f"onset at {at:g} deg/s" if at is not None else "no onset up to "
-                      f"{rows[-1]['speed']:g} deg/s"),
+                      f"{rows[-1]['speed']:g} deg/s") + _floor_onset(rows),
                      at is not None and 15 <= at <= 25))
 
     for angle, c in r["fig10"].items():

@@ -136,12 +136,16 @@ def _paper_sections(rep: Report, r: dict, figs: dict) -> None:
     rep.h(2, "Fig. 7: error against object speed")
     rep.p("The paper sees the error grow from about 20 deg/s: 2 deg of shift between frames 100 ms apart, "
           "more than the 1.8 deg a fine-scale patch covers. Mind that 20 iterations at a constant 12.5 deg/s "
-          "or more carry the eye past its 25 deg reset, whose frame pair cannot be encoded, so the curve "
-          "measures the resets as well.")
+          "or more carry the eye past its 25 deg reset. After it the eye looks at another part of the plane "
+          "than its centre, where the velocity that holds the image still is not the object's angular "
+          "velocity the error compares with: an eye that stabilises the image perfectly (no perception, no "
+          "delay; the row below) errs there too. So this curve measures the resets and the geometry as well "
+          "as pursuit (docs/beyond.md measures it also with each sequence started clear of the resets).")
     rep.table(["speed (deg/s)", *(f"{q['speed']:g}" for q in r["fig7"])],
-              [["pan MAE", *(_f2(q["mae"]) for q in r["fig7"])], ["SD", *(_f2(q["sd"]) for q in r["fig7"])]])
+              [["pan MAE", *(_f2(q["mae"]) for q in r["fig7"])], ["SD", *(_f2(q["sd"]) for q in r["fig7"])]]
+              + ([["a perfect stabiliser", *(_f2(q["floor"]) for q in r["fig7"])]] if "floor" in r["fig7"][0] else []))
     rep.figure(figs["fig7"], "Fig. 7: pan MAE of constant-velocity test sequences against the object speed; "
-               "error bars one SD.")
+               "error bars one SD; grey: a perfect stabiliser.")
 
     rep.h(2, "Fig. 8: one or two scales")
     by_k = {m: {q["iteration"]: q["mae_pan"] for q in rows} for m, rows in r["fig8"].items()}
