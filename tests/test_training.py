@@ -96,15 +96,17 @@ def _assert_same_trajectory(a: dict, b: dict, precision: str) -> None:
 
 
 @pytest.mark.rounding
-@pytest.mark.parametrize("precision", ["float32", "float64"])
-def test_two_threads_give_the_same_run(small_cfg, texture, precision):
+@pytest.mark.parametrize("precision, scales", [("float32", "coarse+fine"), ("float64", "coarse+fine"),
+                                               ("float32", "coarser+coarse+fine")])
+def test_two_threads_give_the_same_run(small_cfg, texture, precision, scales):
     """1 and 2 threads: the same commands at every step and the same arrays to rounding.
 
     Two compilations of the same kernels (``sparse._code_kernel`` alone, and inlined in the
-    parallel ``agent._code_pair_kernel``), so not bit equality by construction (measured bit
-    for bit with numba's native and Haswell code generation and OpenBLAS's SkylakeX and
-    Haswell kernels)."""
-    cfg = small_cfg.override([f"coding.precision={precision}"])
+    parallel ``agent._code_pair_kernel`` or, three scales, ``_code_three_kernel``), so not
+    bit equality by construction (measured bit for bit with numba's native and Haswell code
+    generation and OpenBLAS's SkylakeX and Haswell kernels)."""
+    cfg = small_cfg.override([f"coding.precision={precision}", f'coding.scales="{scales}"',
+                              "coding.coarser.n_bases=32"])
     a = Trainer(cfg.override(["training.threads=1"]), [texture])
     b = Trainer(cfg.override(["training.threads=2"]), [texture])
     assert not a.agent.parallel and b.agent.parallel
@@ -115,15 +117,16 @@ def test_two_threads_give_the_same_run(small_cfg, texture, precision):
 
 
 @pytest.mark.rounding
-@pytest.mark.parametrize("threads", [1, 2])
-def test_rendering_ahead_is_the_plain_loop(small_cfg, texture, threads):
+@pytest.mark.parametrize("threads, scales", [(1, "coarse+fine"), (2, "coarse+fine"), (2, "coarser+coarse+fine")])
+def test_rendering_ahead_is_the_plain_loop(small_cfg, texture, threads, scales):
     """The trainer renders frame k+1 during step k (beside the coding in two threads): the
     same run as the loop written plainly, each frame rendered when it is due.
 
     One thread: the same kernels called in another order, so the same bits. Two: the
     renderer is inlined in the parallel kernel (another compilation of fast-math code), so
     each pixel to one float32 ulp and the run to :data:`agreement.TRAJECTORY`."""
-    cfg = small_cfg.override([f"training.threads={threads}", "world.texture_interval=30"])
+    cfg = small_cfg.override([f"training.threads={threads}", "world.texture_interval=30",
+                              f'coding.scales="{scales}"', "coding.coarser.n_bases=32"])
     a = Trainer(cfg, [texture, texture[::-1].copy()])
     b = Trainer(cfg, [texture, texture[::-1].copy()])
     for _ in range(90):

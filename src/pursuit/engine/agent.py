@@ -42,21 +42,44 @@ def _code_pair_kernel(args0, args1, out, render, tex, p, row0, col0, img):
         out[s, 2] = 1.0 if r[2] else 0.0
 
 
+@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
+def _code_three_kernel(args0, args1, args2, out, render, tex, p, row0, col0, img):
+    """Three scales on two threads (:func:`_code_pair_kernel`'s twin): the first thread codes
+    the first two (the coarser and the coarse scale), the second the fine one and then
+    renders the next frame; the three steps cost about the same, the frame less."""
+    for s in numba.prange(2):
+        if s == 0:
+            r = _code_kernel(*args0)
+            out[0, 0] = r[0]
+            out[0, 1] = r[1]
+            out[0, 2] = 1.0 if r[2] else 0.0
+            r = _code_kernel(*args1)
+            out[1, 0] = r[0]
+            out[1, 1] = r[1]
+            out[1, 2] = 1.0 if r[2] else 0.0
+        else:
+            r = _code_kernel(*args2)
+            out[2, 0] = r[0]
+            out[2, 1] = r[1]
+            out[2, 2] = 1.0 if r[2] else 0.0
+            if render:
+                _render_kernel(tex, p, row0, col0, img)
+
+
 # the render arguments' types when there is no frame to render (not read)
 _NO_FRAME = (np.zeros((2, 2), np.float32), np.zeros(20), 0, 0, np.zeros((1, 1), np.float32))
 
 
 def _step_pair(coders: list[CompiledSparseCoder], Xs: list[np.ndarray], learn: bool,
                render: tuple | None) -> list[tuple[np.ndarray, float]]:
-    """:meth:`CompiledSparseCoder.step` of two coders in parallel threads (the same results to
-    rounding: the kernels inlined in a parallel region are another compilation of them),
-    and the ``render`` job (:meth:`CompiledWorld.window_job`) if given. A coder whose basis
-    rule has no kernel codes here and learns after, in plain NumPy."""
-    a, b = coders
-    out = np.empty((2, 3))
+    """:meth:`CompiledSparseCoder.step` of two (or three) coders in two parallel threads (the
+    same results to rounding: the kernels inlined in a parallel region are another
+    compilation of them), and the ``render`` job (:meth:`CompiledWorld.window_job`) if
+    given. A coder whose basis rule has no kernel codes here and learns after, in plain NumPy."""
+    out = np.empty((len(coders), 3))
     job = (True, *render) if render is not None else (False, *_NO_FRAME)
-    _code_pair_kernel(a._kernel_args(Xs[0], learn and a.compiled_rule),
-                      b._kernel_args(Xs[1], learn and b.compiled_rule), out, *job)
+    args = [c._kernel_args(X, learn and c.compiled_rule) for c, X in zip(coders, Xs)]
+    (_code_pair_kernel if len(coders) == 2 else _code_three_kernel)(*args, out, *job)
     return [c._finish(float(o[0]), float(o[1]), bool(o[2]), learn) for c, o in zip(coders, out)]
 
 
@@ -68,8 +91,8 @@ class CompiledAgent(Agent):
     cfg, seed
         As the model's agent (the same random draws, in the same order).
     threads : int
-        2 codes the two scales in parallel threads (:func:`_step_pair`; the same
-        results as 1, to rounding).
+        2 codes the scales in two parallel threads (:func:`_step_pair`; three scales: two
+        on one thread; the same results as 1, to rounding).
     """
 
     Normaliser = CompiledNormaliser
@@ -78,7 +101,7 @@ class CompiledAgent(Agent):
 
     def __init__(self, cfg: Config, seed: np.random.SeedSequence | int, threads: int = 1):
         super().__init__(cfg, seed)
-        self.parallel = threads > 1 and len(self.scales) == 2
+        self.parallel = threads > 1 and len(self.scales) in (2, 3)
         self.timer = None                          # a StageTimer, for benchmarks
         self._job = None
 
@@ -124,7 +147,7 @@ class CompiledAgent(Agent):
             for name, (f, e) in out.items():
                 self.check(name, f, e)
             if timer:
-                timer.lap("code, 2 scales at once" + (" + next frame" if self._job is not None else ""))
+                timer.lap(f"code, {len(names)} scales at once" + (" + next frame" if self._job is not None else ""))
             self._job = None
             return out
         if timer is None:
