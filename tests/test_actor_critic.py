@@ -17,7 +17,8 @@ def test_softmax_is_stable_and_normalised():
 @pytest.mark.rounding
 def test_update_against_hand_computation():
     """One step of Algorithm 3 with 2 features and 2 actions, written out by hand."""
-    cfg = ActorCriticConfig(pan_actions=(-1.0, 1.0), tilt_actions=(-1.0, 1.0), actor_init=0.0, critic_init=0.0)
+    cfg = ActorCriticConfig(pan_actions=(-1.0, 1.0), tilt_actions=(-1.0, 1.0), actor_init=0.0, critic_init=0.0,
+                            alpha_p=0.4)                 # the paper's step, as written out below
     ac = NaturalActorCritic(2, cfg, np.random.default_rng(0))
     ac.v[:] = [0.5, -0.25]
     ac.J = 0.1
@@ -216,7 +217,7 @@ def test_gaussian_update_against_hand_computation():
     """One natural-gradient step of the Gaussian policy with 2 features, written out by hand."""
     from pursuit.model.actor_critic import GaussianPolicy
 
-    cfg = ActorCriticConfig(**GAUSS, actor_init=0.0)
+    cfg = ActorCriticConfig(**GAUSS, actor_init=0.0, alpha_p=0.4)     # the step written out below
     pol = GaussianPolicy((-8.0, 8.0), 2, cfg, np.random.default_rng(0))
     pol.W[:] = pol.W_mean[:] = [[2.0, -1.0]]
     pol.w[:] = [0.1, 0.2, -0.3]

@@ -81,7 +81,7 @@ def _assert_two_step_credit(agent_cls, texture, steps=9):
     frames k-1 and k, the pair r(k) scores."""
     from pursuit.config import Config
 
-    cfg = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16"])
+    cfg = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16", 'coding.scales="coarse+fine"'])
     agent = agent_cls(cfg, 0)
     seen, updates = [], []
     act = agent.act

@@ -34,7 +34,10 @@ def test_the_variants_are_changes_to_the_papers_setup():
     assert all(c.jumps.detector == "off" for c in cfg.values())
     run = plan(PRESETS["beyond"])[0]
     assert run.config(PRESETS["beyond"], 1).actor_critic == cfg["discrete"].actor_critic
-    assert default_variant() == "fine_jumps"              # pursuit train's defaults
+    three = cfg["three_fine_jumps"]
+    assert three.coding.active == ("coarser", "coarse", "fine") and three.actor_critic.alpha_p == 0.2
+    assert three.actor_critic.pan_actions == fine.pan_actions and three.jumps.efference_copy
+    assert default_variant() == "three_fine_jumps"        # pursuit train's defaults
 
 
 def _test(pan, tilt, sd=(2.0, 1.5), tail=(0.01, 0.01)):

@@ -14,12 +14,15 @@ def test_the_paper_and_the_defaults():
     assert paper.actor_critic.pan_actions == (-32, -16, -8, -4, 0, 4, 8, 16, 32)
     assert paper.actor_critic.tilt_actions == (-24, -16, -8, -4, 0, 4, 8, 16, 24)
     assert not paper.jumps.efference_copy and paper.training.iterations == 1_000_000
-    # the defaults: the paper's model with finer actions and the eye's resets told, nothing else
+    # the defaults: the paper's model with a third, coarser scale, half the actor's step, finer
+    # actions and the eye's resets told, nothing else
     cfg = Config()
+    assert cfg.coding.active == ("coarser", "coarse", "fine") and cfg.actor_critic.alpha_p == 0.2
     assert cfg.actor_critic.pan_actions == (-32, -16, -8, -4, -2, -1, 0, 1, 2, 4, 8, 16, 32)
     assert cfg.actor_critic.tilt_actions == (-24, -16, -8, -4, -2, -1, 0, 1, 2, 4, 8, 16, 24)
     assert cfg.jumps.efference_copy
-    assert cfg.override(["actor_critic.pan_actions=[-32, -16, -8, -4, 0, 4, 8, 16, 32]",
+    assert cfg.override(['coding.scales="coarse+fine"', "actor_critic.alpha_p=0.4",
+                         "actor_critic.pan_actions=[-32, -16, -8, -4, 0, 4, 8, 16, 32]",
                          "actor_critic.tilt_actions=[-24, -16, -8, -4, 0, 4, 8, 16, 24]",
                          "jumps.efference_copy=false"]) == paper
 
@@ -96,7 +99,7 @@ def test_the_papers_setup_is_bundled_and_spelled_out(tmp_path, monkeypatch):
 
 def test_the_coarser_scale_is_checked_only_when_it_takes_part():
     small = ["camera.width=160", "camera.height=120", "coding.coarse.window=96"]
-    Config().override(small)                                     # the 192 px coarser window is not used
+    Config().override([*small, 'coding.scales="coarse+fine"'])   # the 192 px coarser window is not used
     with pytest.raises(ConfigError, match="coding.coarser.window = 192 is larger than the 160x120 image"):
         Config().override([*small, 'coding.scales="coarser+coarse+fine"'])
     cfg = Config().override(['coding.scales="coarser+coarse+fine"'])

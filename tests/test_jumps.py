@@ -37,7 +37,8 @@ def test_a_jump_pair_takes_no_action_and_closes_no_transition(texture, engine):
     from pursuit.engine.agent import CompiledAgent
     from pursuit.model.agent import Agent
 
-    cfg = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16", "jumps.efference_copy=true"])
+    cfg = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16", 'coding.scales="coarse+fine"',
+                             "jumps.efference_copy=true"])
     agent = (Agent if engine == "plain" else CompiledAgent)(cfg, 0)
     updates = []
     agent.ac.update = lambda x, a, pi, r, x_next: updates.append(r)
@@ -57,7 +58,8 @@ def test_a_jump_pair_takes_no_action_and_closes_no_transition(texture, engine):
 def test_without_the_efference_copy_eye_reset_changes_nothing(texture):
     from pursuit.model.agent import Agent
 
-    cfg = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16", "jumps.efference_copy=false"])
+    cfg = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16", 'coding.scales="coarse+fine"',
+                             "jumps.efference_copy=false"])
     a, b = Agent(cfg, 0), Agent(cfg, 0)
     rng = np.random.default_rng(3)
     for k in range(10):
@@ -74,7 +76,7 @@ def test_the_controller_holds_on_eye_reset_if_the_model_heeds_it():
 
     frames = [np.random.default_rng(10 + i).random((240, 320)) for i in range(5)]
     for heeds in (True, False):
-        cfg = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16",
+        cfg = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16", 'coding.scales="coarse+fine"',
                                  f"jumps.efference_copy={str(heeds).lower()}"])
         ctrl = Controller(engine.build_agent(cfg, 0))
         out = [ctrl.step(f) for f in frames[:4]]
@@ -134,7 +136,7 @@ def test_the_made_up_pairs_teach_the_detector_and_not_the_bases(texture, engine)
     from pursuit.engine.agent import CompiledAgent
     from pursuit.model.agent import Agent
 
-    base = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16"])
+    base = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16", 'coding.scales="coarse+fine"'])
     cls = Agent if engine == "plain" else CompiledAgent
     plain, with_detector = cls(base, 0), cls(base.override(["jumps.detector=learned", "jumps.memory=5",
                                                             "jumps.every=2"]), 0)
@@ -157,7 +159,8 @@ def test_the_slip_pairs_are_one_scene_and_skip_the_eyes_resets(texture, engine):
     from pursuit.engine.agent import CompiledAgent
     from pursuit.model.agent import Agent
 
-    base = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16", "jumps.detector=learned",
+    base = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16", 'coding.scales="coarse+fine"',
+                              "jumps.detector=learned",
                               "jumps.memory=5", "jumps.every=2", "jumps.efference_copy=true"])
     cls = Agent if engine == "plain" else CompiledAgent
     without, with_lag = cls(base, 0), cls(base.override(["jumps.slip_lag=3"]), 0)

@@ -75,7 +75,8 @@ def test_agent_builds_eq1_patches_from_successive_frames(texture):
 
     cfg = Config()
     agent = CompiledAgent(cfg, 0)
-    w0, w1 = texture[:96, :96].copy(), texture[3:99, 2:98].copy()
+    n = agent.window                                   # the largest scale's window (192 px: the coarser one)
+    w0, w1 = texture[:n, :n].copy(), texture[3:3 + n, 2:2 + n].copy()
     agent.step(w0, learn=False)
     agent.step(w1, learn=False)
     for name, sc in agent.scales.items():

@@ -155,12 +155,13 @@ def _coarser() -> ScaleConfig:
 @dataclass
 class CodingConfig:
     """The sparse coders: the paper's two, and a third, coarser one of this project (a 192 px window
-    at 1/8 resolution, for object speeds beyond the paper's range). ``scales`` selects which take
-    part (Fig. 8)."""
+    at 1/8 resolution, which sees slips too large for the coarse scale's patches). ``scales``
+    selects which take part (Fig. 8); the default codes all three."""
 
     coarse: ScaleConfig = field(default_factory=_coarse)
     fine: ScaleConfig = field(default_factory=_fine)
-    scales: str = _f("coarse+fine", "scales used (the paper: coarse+fine)",
+    scales: str = _f("coarser+coarse+fine", "scales used (the paper: coarse+fine; the default adds the "
+                     "coarser one, which sees the large slips: docs/beyond.md)",
                      choices=("coarse+fine", "coarse", "fine", "coarser+coarse+fine", "coarser+coarse", "coarser"))
     gram_refresh: int = _f(1000, "iterations between exact recomputations of the Gram matrix", 1, 10**9)
     precision: str = _f("float32", "arithmetic of the compiled sparse coders (float32: faster; "
@@ -183,7 +184,7 @@ class ActorCriticConfig:
     xi_J: float = _f(0.01, "rate of the average-reward estimate J", 0.0, 1.0)
     alpha_v: float = _f(0.4, "critic learning rate", 0.0, 100.0)
     alpha_n: float = _f(0.4, "natural-gradient learning rate", 0.0, 100.0)
-    alpha_p: float = _f(0.4, "actor (policy) learning rate", 0.0, 100.0)
+    alpha_p: float = _f(0.2, "actor (policy) learning rate (the paper: 0.4; docs/results.md's sweep)", 0.0, 100.0)
     weight_decay: float = _f(0.01, "actor weight decay lambda", 0.0, 1.0)
     policy: str = _f("softmax", "'softmax': the paper's discrete policy over pan_actions / tilt_actions "
                      "(eqs. 7-8); 'gaussian': a continuous velocity change per axis, N(W x, sigma^2), "

@@ -12,7 +12,7 @@ command of a step is the velocity between the next step and the one after, and
 a window that would leave the video is put back at its centre (the eye's
 reset).
 
-The result: an annotated MP4 (the camera window and the coarse and fine foveal
+The result: an annotated MP4 (the camera window and the scales' foveal
 windows drawn, the eye velocity written) and a CSV of the gaze, one row per
 video frame. :func:`synthetic_video` writes a video of known motion (a
 photograph sliding over a grey background), whose true velocity makes the
@@ -134,11 +134,12 @@ def track(video: str | Path, controller, out: str | Path | None = None, csv_path
 
 
 def _annotate(raw: np.ndarray, gaze: np.ndarray, velocity: np.ndarray, cfg) -> np.ndarray:
-    """The frame with the camera window (white), the coarse (green) and fine (blue) windows."""
+    """The frame with the camera window (white), the coarser (magenta), coarse (green) and fine
+    (blue) windows of the scales that take part."""
     img = raw.copy() if raw.ndim == 3 else cv2.cvtColor(raw, cv2.COLOR_GRAY2BGR)
     cam = cfg.camera
     boxes = [((cam.width, cam.height), (255, 255, 255))]
-    colours = {"coarse": (0, 200, 0), "fine": (255, 120, 0)}
+    colours = {"coarser": (200, 0, 200), "coarse": (0, 200, 0), "fine": (255, 120, 0)}
     boxes += [((getattr(cfg.coding, s).window,) * 2, colours[s]) for s in cfg.coding.active]
     for (bw, bh), colour in boxes:
         p0 = (int(round(gaze[0] - bw / 2)), int(round(gaze[1] - bh / 2)))

@@ -32,10 +32,13 @@ GAUSSIAN = ('actor_critic.policy="gaussian"', 'actor_critic.gaussian_mean="mixtu
 FINE_ACTIONS = ("actor_critic.pan_actions=[-32.0, -16.0, -8.0, -4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]",
                 "actor_critic.tilt_actions=[-24.0, -16.0, -8.0, -4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 24.0]")
 TOLD = ("jumps.efference_copy=true",)
+THREE = ('coding.scales="coarser+coarse+fine"', "actor_critic.alpha_p=0.2")
 VARIANTS = {
     "discrete": ("discrete (the paper's softmax)", ()),
     "discrete_jumps": ("discrete + the eye's resets told (efference copy)", TOLD),
     "fine_jumps": ("discrete, finer actions (+-1, +-2 deg/s) + resets told", (*FINE_ACTIONS, *TOLD)),
+    "three_fine_jumps": ("three scales + actor step 0.2 + finer actions + resets told",
+                         (*THREE, *FINE_ACTIONS, *TOLD)),
     "continuous": ("continuous (Gaussian, mixture mean, CACLA)", GAUSSIAN),
     "continuous_jumps": ("continuous + the eye's resets told", (*GAUSSIAN, *TOLD)),
 }
