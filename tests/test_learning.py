@@ -1,7 +1,7 @@
 """End to end: the model learns to pursue, with no calibration.
 
 The model with pursuit train's default configuration, trained for 80,000
-iterations (about a minute and a half on 2 cores) on the bundled training photographs,
+iterations (a few minutes on 2 cores) on the bundled training photographs,
 then tested with the paper's protocol on the held-out photographs. The
 tolerances come from measured runs (see the assertions); the behaviour is the
 paper's: the velocity error falls with training, during training and on the
@@ -28,8 +28,9 @@ def test_error_falls_with_training(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
     first, last = rows[0], rows[-1]
     # measured, seed 0, the paper's setup (the default until finer actions and the told resets):
-    # pan 22.0 -> 7.7, tilt 15.4 -> 5.6 deg/s (exploring policy; ratios 0.35, 0.36); the default
-    # learns a little faster (docs/beyond.md, 4 seeds: 5.31 / 4.94 against 5.79 / 5.42 deg/s at 100k)
+    # pan 22.0 -> 7.7, tilt 15.4 -> 5.6 deg/s (exploring policy; ratios 0.35, 0.36); today's default
+    # (three scales, actor step 0.2) learns faster (docs/beyond.md, 4 seeds at 100k: 2.33 / 2.11 deg/s
+    # on the held-out test against the paper's setup's 5.79 / 5.42)
     assert float(last["mae_pan"]) < 0.6 * float(first["mae_pan"])
     assert float(last["mae_tilt"]) < 0.6 * float(first["mae_tilt"])
 

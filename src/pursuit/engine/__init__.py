@@ -25,7 +25,15 @@ stage only, and the run says so once.
 
 from __future__ import annotations
 
-import numpy as np
+import os
+
+# OpenMP's workers spin after a parallel region by default. On a 2-vCPU virtual machine (seen:
+# AMD EPYC) the spinning worker takes the time the iteration's serial stages need: two threads
+# then trained at 123 it/s against 522 with the workers sleeping (docs/performance.md). Read when
+# numba first starts its OpenMP pool, so set here, before any kernel runs; a value of yours stays.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numpy as np  # noqa: E402
 
 from ..config import Config
 from ..model.agent import Agent
