@@ -236,3 +236,7 @@ def test_a_perfect_stabiliser_is_fig7s_floor_and_a_start_clear_of_resets_lifts_i
                      clear_of_resets=True)
     assert still.slips.shape == still.errors.shape and "slip_mae_pan" in still.summary()
     np.testing.assert_array_equal(np.abs(still.errors[:, 0]), 10.0)
+    from pursuit.evaluation import TestResult
+
+    off = TestResult(np.ones((2, 2)), 2, 0, slips=np.full((2, 2), np.nan)).summary()   # the plane never seen
+    assert off["slip_measurements"] == 0 and off["slip_mae_pan"] is None

@@ -256,7 +256,8 @@ class TrainingConfig:
     snapshot_every: int = _f(50_000, "iterations between kept model snapshots (0 = none)", 0, 10**10)
     metrics_every: int = _f(1000, "iterations between rows of metrics.csv", 1, 10**9)
     mae_window: int = _f(1000, "measurements per MAE window (paper: 1000)", 1, 10**9)
-    threads: int = _f(2, "threads of one training: 2 codes the two scales in parallel (the same run to "
+    threads: int = _f(2, "threads of one training: 2 codes the scales in parallel (three: two on one "
+                        "thread; the same run to "
                         "rounding, another compilation of the kernels; "
                         "use 1 when several trainings share the cores)", 1, 2)
     engine: str = _f("compiled", "'compiled': the model on the compiled engine; 'plain': the model as "

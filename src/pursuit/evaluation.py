@@ -81,8 +81,8 @@ class TestResult:
         if self.slips is not None:
             seen = ~np.isnan(self.slips[:, 0])
             a = np.abs(self.slips[seen])
-            out.update(slip_mae_pan=float(a[:, 0].mean()), slip_mae_tilt=float(a[:, 1].mean()),
-                       slip_sd_pan=float(a[:, 0].std()), slip_sd_tilt=float(a[:, 1].std()),
+            stats = (a.mean(0).tolist() + a.std(0).tolist()) if seen.any() else [None] * 4
+            out.update(zip(("slip_mae_pan", "slip_mae_tilt", "slip_sd_pan", "slip_sd_tilt"), stats),
                        slip_measurements=int(seen.sum()))
         return out
 

@@ -14,7 +14,7 @@ sparse.SparseCoder         sparse.CompiledSparseCoder                  pursuit o
                                                                        kernel per scale, float32
 features.FeatureNormaliser features.CompiledNormaliser                 compiled z-score
 actor_critic.*             actor_critic.CompiledActorCritic            kernels without ``psi``
-agent.Agent                agent.CompiledAgent                         two scales in two threads,
+agent.Agent                agent.CompiledAgent                         the scales in two threads,
                                                                        next frame rendered meanwhile
 =========================  ==========================================  ==============================
 

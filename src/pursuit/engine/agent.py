@@ -1,5 +1,5 @@
 """The engine's agent: the model's :class:`~pursuit.model.agent.Agent` on the compiled parts,
-the two scales coded in two threads, the next frame rendered during the step, stage timers.
+the scales coded in two threads, the next frame rendered during the step, stage timers.
 
 Nothing here changes what the model computes: :class:`CompiledAgent` swaps the
 model's parts for their compiled twins (:mod:`pursuit.engine.sparse`,
