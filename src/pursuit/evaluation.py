@@ -164,7 +164,7 @@ def _begin(world: World, speed: float, signs: np.random.Generator, clear_of_rese
     and the object where it looks.
 
     Why: 20 iterations at 12.5 deg/s or more carry an eye that starts near the centre past
-    its 25 deg reset, and after the reset no pursuit driven by the image can match the
+    its 25 deg reset, and after the reset no pursuit that holds the image still can match the
     protocol's ``v_obj`` (:func:`perfect_stabiliser`); started clear, a sequence below
     ``25 / (SEQUENCE dt / 2)`` = 25 deg/s reaches no reset, and its error is pursuit's.
     The move comes with the sequence's new photograph: the same frame pair is a jump anyway."""
@@ -182,7 +182,7 @@ def perfect_stabiliser(cfg: Config, sequences: int = 200, seed: int = 0,
     no delay, its velocity the :meth:`World.stabilising_velocity` of every frame within the
     eye's limits; the same sequences as :func:`evaluate` with the same arguments.
 
-    The floor of the protocol's error for any pursuit driven by the image: where the eye
+    The floor of the protocol's error for any pursuit that holds the image still: where the eye
     has been reset away from the object (Fig. 7's constant speeds above ~12.5 deg/s carry
     it past 25 deg), holding the image still is not ``v_eye = v_obj``. Where the line of
     sight has left the plane it holds its velocity."""
