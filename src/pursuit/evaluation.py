@@ -68,11 +68,6 @@ class TestResult:
     def sd(self) -> np.ndarray:
         return np.std(np.abs(self.errors), axis=0)
 
-    @property
-    def slip_mae(self) -> np.ndarray | None:
-        """MAE of the foveal slip per axis (deg/s) where the eye saw the plane, if it was recorded."""
-        return None if self.slips is None else np.nanmean(np.abs(self.slips), axis=0)
-
     def summary(self) -> dict:
         out = {"mae_pan": float(self.mae[0]), "mae_tilt": float(self.mae[1]),
                "sd_pan": float(self.sd[0]), "sd_tilt": float(self.sd[1]),

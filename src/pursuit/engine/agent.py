@@ -22,6 +22,14 @@ from .sparse import CompiledSparseCoder, _code_kernel
 from .world import _render_kernel
 
 
+@numba.njit(cache=True, nogil=True)
+def _put(out, s, r):
+    """Scale ``s``'s ``(energy, error energy, learned)`` from :func:`sparse._code_kernel` into ``out[s]``."""
+    out[s, 0] = r[0]
+    out[s, 1] = r[1]
+    out[s, 2] = 1.0 if r[2] else 0.0
+
+
 @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
 def _code_pair_kernel(args0, args1, out, render, tex, p, row0, col0, img):
     """:func:`sparse._code_kernel` of two scales at once, one per thread; ``out[s]`` gets
@@ -32,14 +40,11 @@ def _code_pair_kernel(args0, args1, out, render, tex, p, row0, col0, img):
     step), so the frame fills time the thread would otherwise wait for the fine one."""
     for s in numba.prange(2):
         if s == 0:
-            r = _code_kernel(*args0)
+            _put(out, 0, _code_kernel(*args0))
             if render:
                 _render_kernel(tex, p, row0, col0, img)
         else:
-            r = _code_kernel(*args1)
-        out[s, 0] = r[0]
-        out[s, 1] = r[1]
-        out[s, 2] = 1.0 if r[2] else 0.0
+            _put(out, 1, _code_kernel(*args1))
 
 
 @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
@@ -49,19 +54,10 @@ def _code_three_kernel(args0, args1, args2, out, render, tex, p, row0, col0, img
     renders the next frame; the three steps cost about the same, the frame less."""
     for s in numba.prange(2):
         if s == 0:
-            r = _code_kernel(*args0)
-            out[0, 0] = r[0]
-            out[0, 1] = r[1]
-            out[0, 2] = 1.0 if r[2] else 0.0
-            r = _code_kernel(*args1)
-            out[1, 0] = r[0]
-            out[1, 1] = r[1]
-            out[1, 2] = 1.0 if r[2] else 0.0
+            _put(out, 0, _code_kernel(*args0))
+            _put(out, 1, _code_kernel(*args1))
         else:
-            r = _code_kernel(*args2)
-            out[2, 0] = r[0]
-            out[2, 1] = r[1]
-            out[2, 2] = 1.0 if r[2] else 0.0
+            _put(out, 2, _code_kernel(*args2))
             if render:
                 _render_kernel(tex, p, row0, col0, img)
 

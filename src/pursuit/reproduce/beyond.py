@@ -101,14 +101,14 @@ def fig7_rows(speeds, protocol: list, clear: list, floor: list[dict]) -> list[di
     started clear of the eye's resets (``*_clear``), and the perfect stabiliser's
     (:func:`.analyses.stabiliser_floor`); ``protocol`` and ``clear`` are test results or
     their summaries."""
-    def pan(r) -> tuple[float, float]:
-        return (r["mae_pan"], r["sd_pan"]) if isinstance(r, dict) else \
-            (float(np.abs(r.errors[:, 0]).mean()), float(np.abs(r.errors[:, 0]).std()))
+    def summary(r) -> dict:
+        return r if isinstance(r, dict) else r.summary()
 
     rows = []
     for s, a, b, f in zip(speeds, protocol, clear, floor):
-        (m, sd), (mc, sdc) = pan(a), pan(b)
-        rows.append({"speed": float(s), "mae": m, "sd": sd, "mae_clear": mc, "sd_clear": sdc, **f})
+        a, b = summary(a), summary(b)
+        rows.append({"speed": float(s), "mae": a["mae_pan"], "sd": a["sd_pan"],
+                     "mae_clear": b["mae_pan"], "sd_clear": b["sd_pan"], **f})
     return rows
 
 
