@@ -309,13 +309,15 @@ def test_compiled_gaussian_actor_critic_equals_the_model(rule):
         assert pf.log_sigma == pytest.approx(pp.log_sigma, rel=1e-12)
 
 
-@pytest.mark.parametrize("rule, mean", [("natural", "linear"), ("cacla", "linear"), ("cacla", "mixture")])
-def test_gaussian_policy_learns_a_contextual_bandit(rule, mean):
+@pytest.mark.parametrize("rule, mean, step", [("natural", "linear", "gradient"), ("cacla", "linear", "gradient"),
+                                              ("cacla", "mixture", "gradient"), ("cacla", "mixture", "normalised")])
+def test_gaussian_policy_learns_a_contextual_bandit(rule, mean, step):
     """Two contexts, each with its best velocity change (+10 and -6 deg/s), reward
     -((a - best) / 10)^2, no future (gamma 0): from a zero mean the greedy action comes
     within 1 deg/s of each best action, and sigma shrinks from 8, with each rule and mean."""
     cfg = ActorCriticConfig(policy="gaussian", gaussian_rule=rule, gaussian_mean=mean, gamma=0.0, xi_J=0.01,
-                            actor_init=0.0, critic_init=0.0, sigma_init=8.0, sigma_min=0.5, policy_average_rate=0.0)
+                            actor_init=0.0, critic_init=0.0, sigma_init=8.0, sigma_min=0.5, policy_average_rate=0.0,
+                            mixture_step=step)
     ac = NaturalActorCritic(3, cfg, np.random.default_rng(0))
     rng = np.random.default_rng(1)
     contexts = [np.array([1.0, 0.0, 1.0]) / np.sqrt(2), np.array([0.0, 1.0, 1.0]) / np.sqrt(2)]
@@ -351,3 +353,93 @@ def test_cacla_mixture_step_against_hand_computation():
     assert pol.mean(x) > mu                                   # towards the good action
     np.testing.assert_array_equal(pol.W_mean, pol.W)
     assert pol.greedy(x) == pytest.approx(pol.mean(x))
+
+
+def test_cacla_mixture_normalised_step_moves_the_mean_as_a_linear_mean():
+    """``mixture_step = "normalised"``: the step is the gradient's direction divided by ``|j|^2``,
+    so that to first order the mean at ``x`` moves by ``cacla_rate (a - mu) |x|^2``, whether
+    the softmax is spread evenly or polarised onto the extreme increments (where the plain
+    gradient's step is ~4x larger here)."""
+    from pursuit.model.actor_critic import GaussianPolicy
+
+    acts = np.array([-32.0, -4.0, 0.0, 4.0, 32.0])
+    x = np.array([0.6, -0.3])
+    moved = {}
+    for step in ("gradient", "normalised"):
+        cfg = ActorCriticConfig(policy="gaussian", gaussian_mean="mixture", cacla_rate=1e-4, sigma_rate=0.0,
+                                sigma_init=4.0, actor_init=0.0, temperature=2.0, mixture_step=step)
+        for name, W0 in (("even", np.zeros((5, 2))), ("polar", np.array([[6.0, 0.0], [0, 0], [0, 0], [0, 0], [6.0, 0.0]]))):
+            pol = GaussianPolicy(acts, 2, cfg, np.random.default_rng(0))
+            pol.W[:] = pol.W_mean[:] = W0
+            mu = pol.mean(x)
+            pi = softmax(W0 @ x / 2.0)
+            j = pi * (acts - mu) / 2.0
+            a = mu + 5.0
+            pol.update(x, a, np.array([mu, 4.0]), 0.1, cfg, mean_rate=1.0)
+            scale = max(float(j @ j), 1.0) if step == "normalised" else 32.0
+            np.testing.assert_allclose(pol.W, W0 + 1e-4 * 5.0 / scale * np.outer(j, x), rtol=1e-12)
+            moved[step, name] = (pol.mean(x) - mu) / (1e-4 * 5.0 * float(x @ x))
+    assert moved["normalised", "even"] == pytest.approx(1.0, rel=1e-3)
+    assert moved["normalised", "polar"] == pytest.approx(1.0, rel=1e-3)
+    assert moved["gradient", "polar"] > 3 * moved["gradient", "even"]
+
+
+def _bandit(cfg, steps=20000):
+    """Two contexts with best velocity changes +10 and -6 deg/s (off the discrete set), reward
+    -((increment - best) / 10)^2, gamma 0; returns the pan policy after ``steps``."""
+    ac = NaturalActorCritic(3, cfg, np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    contexts = [np.array([1.0, 0.0, 1.0]) / np.sqrt(2), np.array([0.0, 1.0, 1.0]) / np.sqrt(2)]
+    pan = ac.policies[0]
+    for _ in range(steps):
+        c = int(rng.integers(2))
+        dists = [p.distribution(contexts[c]) for p in ac.policies]
+        actions = tuple(p.sample(d, rng) for p, d in zip(ac.policies, dists))
+        ac.update(contexts[c], actions, dists, -((pan.increment(actions[0]) - (10.0, -6.0)[c]) / 10) ** 2,
+                  contexts[c])
+    return pan, contexts
+
+
+def test_softmax_gaussian_policy_refines_the_softmax_off_its_grid():
+    """The softmax alone can only answer 8 or 16 for a best change of 10 (and -4 or -8 for -6);
+    with the Gaussian residual the greedy increments come within 1 deg/s of both, and the
+    softmax under it still picks the nearest component's neighbourhood."""
+    cfg = ActorCriticConfig(policy="softmax_gaussian", gamma=0.0, xi_J=0.01, actor_init=0.0, critic_init=0.0,
+                            policy_average_rate=0.0)
+    pan, contexts = _bandit(cfg)
+    greedy = [pan.increment(pan.greedy(x)) for x in contexts]
+    assert greedy[0] == pytest.approx(10.0, abs=1.0) and greedy[1] == pytest.approx(-6.0, abs=1.0)
+    assert pan.actions[pan.greedy(contexts[0])[0]] in (8.0, 16.0)
+    softmax_only, _ = _bandit(ActorCriticConfig(policy="softmax", gamma=0.0, xi_J=0.01, actor_init=0.0,
+                                                critic_init=0.0, policy_average_rate=0.0))
+    assert abs(softmax_only.increment(softmax_only.greedy(contexts[0])) - 10.0) >= 2.0
+
+
+def test_softmax_gaussian_residual_stays_between_the_neighbours_and_resumes():
+    """A sampled residual never leaves the span to the neighbouring increments (the extremes
+    only inwards), the compiled policy draws the same actions as the model's, and the state
+    round-trips through state_dict (actions as a checkpoint stores them: lists)."""
+    from pursuit.model.actor_critic import NaturalActorCritic as PlainActorCritic
+
+    cfg = ActorCriticConfig(policy="softmax_gaussian", sigma_init=16.0, actor_init=0.3)
+    fast = NaturalActorCritic(5, cfg, np.random.default_rng(2))
+    plain = PlainActorCritic(5, cfg, np.random.default_rng(2))
+    assert type(fast.policies[0]).__name__ == "CompiledSoftmaxGaussianPolicy"
+    pol = plain.policies[0]
+    pol.U[:] = np.random.default_rng(3).normal(0, 40, pol.U.shape)
+    fast.policies[0].load_state_dict(pol.state_dict())
+    acts = pol.actions
+    r1, r2 = np.random.default_rng(5), np.random.default_rng(5)
+    x = np.random.default_rng(4).normal(size=5)
+    for _ in range(300):
+        a = pol.sample(pol.distribution(x), r1)
+        assert fast.policies[0].sample(fast.policies[0].distribution(x), r2) == pytest.approx(a, rel=1e-12)
+        b, r = pol.action_of(list(a))
+        lo = acts[b - 1] if b > 0 else acts[b]
+        hi = acts[b + 1] if b < len(acts) - 1 else acts[b]
+        assert lo <= pol.increment((b, r)) <= hi
+    again = type(pol)(acts, 5, cfg, np.random.default_rng(9))
+    again.load_state_dict(pol.state_dict())
+    assert again.greedy(x) == pol.greedy(x)
+    again.use_current_weights()
+    np.testing.assert_array_equal(again.U_mean, pol.U)

@@ -1,9 +1,11 @@
 """Every parameter of the model, in one dataclass tree.
 
 Defaults are the paper's setup (Teulière et al. 2015, §2-3) completed by
-``docs/design.md``, with two additions measured to learn faster (docs/beyond.md):
-finer velocity changes (+-1 and +-2 deg/s beside the paper's nine) and the eye's
-resets told to the agent (``jumps.efference_copy``). The paper's own setup is
+``docs/design.md``, with four additions measured to learn faster (docs/beyond.md):
+finer velocity changes (+-1 and +-2 deg/s beside the paper's nine), the eye's
+resets told to the agent (``jumps.efference_copy``), a third, coarser scale
+(``coding.scales``) and half the paper's actor step (``actor_critic.alpha_p``
+0.2). The paper's own setup is
 bundled: ``Config.from_toml("paper")``, ``pursuit train --config paper``. A
 configuration is read from TOML (``Config.from_toml``), can be overridden with
 dotted ``section.key=value`` pairs, and is validated as a whole
@@ -188,7 +190,9 @@ class ActorCriticConfig:
     weight_decay: float = _f(0.01, "actor weight decay lambda", 0.0, 1.0)
     policy: str = _f("softmax", "'softmax': the paper's discrete policy over pan_actions / tilt_actions "
                      "(eqs. 7-8); 'gaussian': a continuous velocity change per axis, N(W x, sigma^2), "
-                     "mean and sigma learned (docs/design.md §4)", choices=("softmax", "gaussian"))
+                     "mean and sigma learned (docs/design.md §4); 'softmax_gaussian': the softmax picks an "
+                     "increment, a learned Gaussian residual makes it continuous (a mixture of Gaussians)",
+                     choices=("softmax", "gaussian", "softmax_gaussian"))
     temperature: float = _f(1.0, "softmax temperature T of eq. (8)", 0.0, 1e6, True)
     sigma_init: float = _f(8.0, "Gaussian policy: the exploration sigma it starts from, deg/s", 0.0, 1e3, True)
     sigma_min: float = _f(1.0, "Gaussian policy: the least sigma it may learn, deg/s", 0.0, 1e3, True)
@@ -199,6 +203,10 @@ class ActorCriticConfig:
     gaussian_mean: str = _f("linear", "Gaussian policy: its mean, 'linear' (W x) or 'mixture' (the expected "
                             "increment of a softmax over pan_actions / tilt_actions; CACLA only)",
                             choices=("linear", "mixture"))
+    mixture_step: str = _f("gradient", "Gaussian policy, mixture mean: CACLA's step on the softmax, 'gradient' "
+                           "(d mu / d W, scaled by the increments' range) or 'normalised' (divided by "
+                           "|d mu / d z|^2: the mean moves as a linear mean would, however the softmax "
+                           "spreads; docs/continuous.md)", choices=("gradient", "normalised"))
     cacla_rate: float = _f(0.1, "Gaussian policy, CACLA: rate of the mean's step towards a good action", 0.0, 10.0)
     sigma_rate: float = _f(1e-3, "Gaussian policy, CACLA: rate of sigma^2's step towards a good action's squared "
                            "deviation (0: sigma stays at sigma_init)", 0.0, 1.0)

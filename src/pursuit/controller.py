@@ -78,7 +78,7 @@ class Controller:
         agent.load_state_dict(state["agent"])
         if paper_strict:
             for policy in agent.ac.policies:
-                policy.W_mean = policy.W.copy()
+                policy.use_current_weights()
         return cls(agent, int(state["iteration"]))
 
     @property

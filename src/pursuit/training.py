@@ -250,7 +250,7 @@ def check_finite(trainer: Trainer) -> None:
     if not np.all(np.isfinite(agent.ac.v)) or not np.isfinite(agent.ac.J):
         raise NumericalError(f"non-finite critic weights at iteration {k:,}")
     for axis, policy in zip(("pan", "tilt"), agent.ac.policies):
-        if not (np.all(np.isfinite(policy.W)) and np.all(np.isfinite(policy.w))):
+        if not all(np.all(np.isfinite(value)) for value in policy.state_dict().values()):
             raise NumericalError(f"non-finite {axis} actor weights at iteration {k:,}")
 
 

@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-from ..model.actor_critic import GaussianPolicy, NaturalActorCritic, SoftmaxPolicy
+from ..model.actor_critic import GaussianPolicy, NaturalActorCritic, SoftmaxGaussianPolicy, SoftmaxPolicy
 
 
 @numba.njit(cache=True, nogil=True)
@@ -163,10 +163,17 @@ class CompiledPolicy(SoftmaxPolicy):
                        cfg.weight_decay, mean_rate)
 
 
+class CompiledSoftmaxGaussianPolicy(SoftmaxGaussianPolicy):
+    """:class:`model.actor_critic.SoftmaxGaussianPolicy` with its softmax on the kernels."""
+
+    Choice = CompiledPolicy
+
+
 class CompiledActorCritic(NaturalActorCritic):
     """:class:`model.actor_critic.NaturalActorCritic` on the kernels."""
 
-    POLICIES = {"softmax": CompiledPolicy, "gaussian": CompiledGaussianPolicy}
+    POLICIES = {"softmax": CompiledPolicy, "gaussian": CompiledGaussianPolicy,
+                "softmax_gaussian": CompiledSoftmaxGaussianPolicy}
 
     def critic(self, x: np.ndarray, x_next: np.ndarray, r: float) -> float:
         c = self.cfg

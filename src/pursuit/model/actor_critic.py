@@ -116,6 +116,10 @@ class SoftmaxPolicy:
                mean_rate: float = 1.0) -> None:
         policy_update(self.W, self.w, self.W_mean, x, a, pi, delta, cfg, mean_rate)
 
+    def use_current_weights(self) -> None:
+        """The greedy policy reads ``W``, not its running average (the paper's protocol)."""
+        self.W_mean = self.W.copy()
+
     def state_dict(self) -> dict:
         return {"W": self.W.copy(), "w": self.w.copy(), "W_mean": self.W_mean.copy()}
 
@@ -159,16 +163,27 @@ def gaussian_update(W, w, W_mean, x, a, mu, sigma, log_sigma, delta, cfg: ActorC
 
 def cacla_mixture_update(policy, x, a, mu, sigma, delta, cfg: ActorCriticConfig, mean_rate: float) -> float:
     """CACLA with the mixture mean ``mu = sum_b a_b pi_b``, ``pi = softmax(W x / T)``: if
-    ``delta > 0`` a gradient step of ``-(a - mu)^2 / 2`` in ``W``, ``W_b += cacla_rate (a - mu)
-    pi_b (a_b - mu) / (T L) x`` (``L``: the increments' range, so that the step on ``mu`` is
-    of the linear mean's order), and sigma as :func:`cacla_update`; returns the new ``log sigma``."""
+    ``delta > 0`` a step on ``W`` that moves ``mu`` towards ``a``, along the gradient
+    ``d mu / d W_b = j_b x``, ``j_b = pi_b (a_b - mu) / T``; sigma as :func:`cacla_update`;
+    returns the new ``log sigma``.
+
+    ``mixture_step = "gradient"``: ``W_b += cacla_rate (a - mu) j_b / L x`` (``L``: the
+    increments' range). The mean then moves by ``cacla_rate (a - mu) |x|^2 |j|^2 / L``, and
+    ``|j|^2`` grows as the softmax puts its mass on the farthest increments, which raising
+    their scores is the easiest way to move ``mu``: the step grows as the policy polarises
+    (measured: seed 0 tested 3.97 / 3.21 deg/s at 50k, 10.33 / 5.73 at 100k, the rows of
+    ``+-L`` with twice the others' norm). ``"normalised"``: ``W_b += cacla_rate (a - mu) j_b /
+    max(|j|^2, 1) x``, the step of the linear mean in ``mu``'s units (``mu`` moves by
+    ``cacla_rate (a - mu) |x|^2`` while ``|j|^2 >= 1`` (deg/s)^2), however the softmax
+    spreads its mass."""
     W = policy.W
     if delta > 0.0:
         pi = softmax(W @ x / policy.T)
         now = float(policy.actions @ pi)
-        g = pi * (policy.actions - now) / (policy.T * policy.limit)
+        j = pi * (policy.actions - now) / policy.T
+        scale = max(float(j @ j), 1.0) if cfg.mixture_step == "normalised" else policy.limit
         W *= 1.0 - cfg.cacla_rate * cfg.gaussian_decay
-        W += np.outer(cfg.cacla_rate * (a - now) * g, x)
+        W += np.outer(cfg.cacla_rate * (a - now) / scale * j, x)
     return cacla_sigma(policy.W_mean, W, a, mu, sigma, policy.log_sigma, delta, cfg, mean_rate)
 
 
@@ -259,6 +274,8 @@ class GaussianPolicy:
             self.log_sigma = gaussian_update(self.W, self.w, self.W_mean, x, a, mu, sigma, self.log_sigma, delta,
                                              cfg, mean_rate)
 
+    use_current_weights = SoftmaxPolicy.use_current_weights
+
     def state_dict(self) -> dict:
         return {"W": self.W.copy(), "w": self.w.copy(), "W_mean": self.W_mean.copy(),
                 "log_sigma": self.log_sigma}
@@ -270,11 +287,105 @@ class GaussianPolicy:
         self.log_sigma = float(s["log_sigma"])
 
 
+class SoftmaxGaussianPolicy:
+    """One axis, continuous: a mixture of Gaussians (``actor_critic.policy = "softmax_gaussian"``).
+    The paper's softmax picks a component ``b`` (an increment of ``pan_actions`` /
+    ``tilt_actions``) and learns exactly as :class:`SoftmaxPolicy` does (Algorithm 3); a
+    Gaussian around it adds a residual ``r ~ N(U_b x, (c h_b)^2)``, kept between the
+    neighbouring increments, so that the velocity change ``a_b + r`` is continuous. ``h_b``:
+    half the mean gap from ``a_b`` to its neighbours; ``c``: one learned scale per axis,
+    starting at ``sigma_init / 8`` (the Gaussian policy's default 8 deg/s gives ``c = 1``).
+
+    The residual means learn by CACLA (van Hasselt & Wiering 2007; :func:`cacla_update`):
+    after a transition that did better than expected (``delta > 0``) the row of the chosen
+    component moves towards the residual done, ``U_b += cacla_rate (r - U_b x) x``, and
+    ``c^2 += sigma_rate ((r - U_b x)^2 / h_b^2 - c^2)``. The softmax sees the residual as
+    part of the world. Greedy: the most probable component (averaged weights) and its mean
+    residual, ``a_b* + U_mean_b* x``.
+
+    Why beside :class:`GaussianPolicy`: a linear mean cannot read the slip from the pooled
+    features as nine linear scores can (docs/continuous.md), and a mean formed as the
+    softmax's expected increment polarises onto the extreme increments; here the classifier
+    that the paper's policy learns is kept as it is and only the last bit of precision is
+    continuous."""
+
+    Choice = SoftmaxPolicy
+
+    def __init__(self, actions, n_features: int, cfg: ActorCriticConfig, rng: np.random.Generator):
+        self.choice = self.Choice(actions, n_features, cfg, rng)
+        self.actions = self.choice.actions
+        self.limit = float(np.max(np.abs(self.actions)))
+        gaps = np.diff(self.actions)
+        self.below = -np.r_[0.0, gaps]                    # the residual's bounds: to the neighbours
+        self.above = np.r_[gaps, 0.0]
+        neighbours = (self.above > 0).astype(float) + (self.below < 0)
+        self.half_gap = 0.5 * (self.above - self.below) / neighbours
+        self.U = np.zeros((len(self.actions), n_features))
+        self.U_mean = self.U.copy()
+        self.log_c = math.log(cfg.sigma_init / 8.0)
+
+    def _residual(self, U: np.ndarray, b: int, x: np.ndarray) -> float:
+        return min(max(float(U[b] @ x), self.below[b]), self.above[b])
+
+    def distribution(self, x: np.ndarray) -> np.ndarray:
+        """``[pi (A), U x (A), c]``: the components' probabilities, their residual means and
+        the residuals' scale."""
+        return np.concatenate([self.choice.distribution(x), self.U @ x, [math.exp(self.log_c)]])
+
+    def sample(self, dist: np.ndarray, rng: np.random.Generator) -> tuple[int, float]:
+        """A component from ``pi`` (one uniform draw), then its residual (one normal draw)."""
+        A = len(self.actions)
+        b = self.choice.sample(dist[:A], rng)
+        r = dist[A + b] + dist[2 * A] * self.half_gap[b] * rng.standard_normal()
+        return b, min(max(float(r), self.below[b]), self.above[b])
+
+    def greedy(self, x: np.ndarray) -> tuple[int, float]:
+        b = self.choice.greedy(x)
+        return b, self._residual(self.U_mean, b, x)
+
+    def increment(self, a) -> float:
+        b, r = a
+        return min(max(float(self.actions[b]) + float(r), -self.limit), self.limit)
+
+    @staticmethod
+    def action_of(value) -> tuple[int, float]:
+        return int(value[0]), float(value[1])
+
+    def update(self, x: np.ndarray, a, dist: np.ndarray, delta: float, cfg: ActorCriticConfig,
+               mean_rate: float = 1.0) -> None:
+        A = len(self.actions)
+        b, r = a
+        self.choice.update(x, b, dist[:A], delta, cfg, mean_rate)
+        if delta > 0.0:
+            # every component's residual towards the good increment, as far as its span reaches
+            done = self.actions[b] + r
+            means = np.clip(dist[A:2 * A], self.below, self.above)
+            err = np.clip(done - self.actions, self.below, self.above) - means
+            self.U += cfg.cacla_rate * np.outer(err, x)
+            c = float(dist[2 * A])
+            var = c * c + cfg.sigma_rate * ((err[b] / self.half_gap[b]) ** 2 - c * c)
+            self.log_c = min(max(0.5 * math.log(max(var, 1e-12)), math.log(0.25)), math.log(2.0))
+        self.U_mean += mean_rate * (self.U - self.U_mean)
+
+    def use_current_weights(self) -> None:
+        self.choice.use_current_weights()
+        self.U_mean = self.U.copy()
+
+    def state_dict(self) -> dict:
+        return {**self.choice.state_dict(), "U": self.U.copy(), "U_mean": self.U_mean.copy(), "log_c": self.log_c}
+
+    def load_state_dict(self, s: dict) -> None:
+        self.choice.load_state_dict(s)
+        self.U = np.array(s["U"], float)
+        self.U_mean = np.array(s["U_mean"], float)
+        self.log_c = float(s["log_c"])
+
+
 class NaturalActorCritic:
     """Shared linear critic, one policy per axis (pan, tilt): a :class:`SoftmaxPolicy` or a
     :class:`GaussianPolicy` (``actor_critic.policy``)."""
 
-    POLICIES = {"softmax": SoftmaxPolicy, "gaussian": GaussianPolicy}
+    POLICIES = {"softmax": SoftmaxPolicy, "gaussian": GaussianPolicy, "softmax_gaussian": SoftmaxGaussianPolicy}
 
     def __init__(self, n_features: int, cfg: ActorCriticConfig, rng: np.random.Generator):
         self.cfg = cfg

@@ -41,6 +41,9 @@ VARIANTS = {
                          (*THREE, *FINE_ACTIONS, *TOLD)),
     "continuous": ("continuous (Gaussian, mixture mean, CACLA)", GAUSSIAN),
     "continuous_jumps": ("continuous + the eye's resets told", (*GAUSSIAN, *TOLD)),
+    "continuous_three_fine_jumps": ("continuous (softmax + Gaussian residual), three scales + actor step 0.2 + "
+                                    "finer actions + resets told",
+                                    ('actor_critic.policy="softmax_gaussian"', *THREE, *FINE_ACTIONS, *TOLD)),
 }
 
 
