@@ -353,9 +353,26 @@ def body_tests(r: dict, out: Path) -> Path:
     for i, (label, get, color) in enumerate(bars):
         ax.bar(x + (i - (len(bars) - 1) / 2) * w, [get(c) for c in changes.values()], w, label=label, color=color)
     ax.set_xticks(x, [c["label"] for c in changes.values()], rotation=15, ha="right", fontsize=8)
-    ax.set(ylabel="test MAE (deg/s)", yscale="log")
+    ax.set(ylabel="test MAE (deg/s)")
+    _plain_log_axis(ax)
     ax.legend(fontsize=8, ncol=5, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
     return _save(fig, out, "body_tests")
+
+
+def _plain_log_axis(ax) -> None:
+    """A log y axis labelled 1.5, 2, 3 rather than 1.5 x 10^0 (matplotlib labels the minor
+    ticks of a range under a decade in scientific notation); over wider ranges 1, 2, 5 per decade.
+    Call it after the data are drawn."""
+    from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
+
+    ax.set_yscale("log")
+    lo, hi = ax.get_ylim()
+    ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+    if hi < 10 * lo:
+        ax.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
+    else:
+        ax.yaxis.set_major_locator(LogLocator(10, subs=(1.0, 2.0, 5.0)))
+        ax.yaxis.set_minor_formatter(NullFormatter())
 
 
 def _variants_then_others(r: dict, others: str) -> list[tuple[dict, str]]:
@@ -378,7 +395,8 @@ def beyond_curves(r: dict, out: Path) -> Path:
             if len(c["curves"]) > 1:
                 ax.fill_between(k, m - s, m + s, color=f"C{i}", alpha=0.2)
         ax.axhline(PAPER[f"mae_{axis}"], color="k", ls="--", lw=0.8, label="the paper at 1M")
-        ax.set(xlabel="training iterations", ylabel=f"{axis} test MAE (deg/s)", yscale="log", title=axis)
+        ax.set(xlabel="training iterations", ylabel=f"{axis} test MAE (deg/s)", title=axis)
+        _plain_log_axis(ax)
     axes[0].legend(fontsize=8)
     return _save(fig, out, "beyond_curves")
 
