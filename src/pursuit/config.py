@@ -194,7 +194,9 @@ class ActorCriticConfig:
                      "increment, a learned Gaussian residual makes it continuous (a mixture of Gaussians)",
                      choices=("softmax", "gaussian", "softmax_gaussian"))
     temperature: float = _f(1.0, "softmax temperature T of eq. (8)", 0.0, 1e6, True)
-    sigma_init: float = _f(8.0, "Gaussian policy: the exploration sigma it starts from, deg/s", 0.0, 1e3, True)
+    sigma_init: float = _f(8.0, "Gaussian policy: the exploration sigma it starts from, deg/s (softmax_gaussian: "
+                           "the residual's scale c starts at sigma_init / 8, in half-gaps of the increments)",
+                           0.0, 1e3, True)
     sigma_min: float = _f(1.0, "Gaussian policy: the least sigma it may learn, deg/s", 0.0, 1e3, True)
     sigma_max: float = _f(16.0, "Gaussian policy: the largest sigma it may learn, deg/s", 0.0, 1e3, True)
     gaussian_rule: str = _f("cacla", "Gaussian policy: how the actor learns: 'cacla', towards actions that did "
@@ -207,7 +209,8 @@ class ActorCriticConfig:
                            "(d mu / d W, scaled by the increments' range) or 'normalised' (divided by "
                            "|d mu / d z|^2: the mean moves as a linear mean would, however the softmax "
                            "spreads; docs/continuous.md)", choices=("gradient", "normalised"))
-    cacla_rate: float = _f(0.1, "Gaussian policy, CACLA: rate of the mean's step towards a good action", 0.0, 10.0)
+    cacla_rate: float = _f(0.1, "Gaussian policy, CACLA: rate of the mean's step towards a good action (and of "
+                           "softmax_gaussian's residual means)", 0.0, 10.0)
     sigma_rate: float = _f(1e-3, "Gaussian policy, CACLA: rate of sigma^2's step towards a good action's squared "
                            "deviation (0: sigma stays at sigma_init)", 0.0, 1.0)
     gaussian_decay: float = _f(0.0, "Gaussian policy: the decay lambda of the mean's weights (weight_decay is "

@@ -2,7 +2,9 @@
 
 The paper's policy is a softmax over a discrete set of velocity changes
 (:class:`SoftmaxPolicy`); ``actor_critic.policy = "gaussian"`` puts the continuous
-policy of the paper's future work (§3.2) in its place (:class:`GaussianPolicy`).
+policy of the paper's future work (§3.2) in its place (:class:`GaussianPolicy`), and
+``"softmax_gaussian"`` keeps the softmax and adds a continuous Gaussian residual to the
+increment it picks (:class:`SoftmaxGaussianPolicy`).
 
 Bhatnagar et al. 2009, Algorithm 3, as the lab's reference code applies it.
 With features ``x`` before the action, ``x'`` after it and reward ``r``::
@@ -297,11 +299,15 @@ class SoftmaxGaussianPolicy:
     starting at ``sigma_init / 8`` (the Gaussian policy's default 8 deg/s gives ``c = 1``).
 
     The residual means learn by CACLA (van Hasselt & Wiering 2007; :func:`cacla_update`):
-    after a transition that did better than expected (``delta > 0``) the row of the chosen
-    component moves towards the residual done, ``U_b += cacla_rate (r - U_b x) x``, and
-    ``c^2 += sigma_rate ((r - U_b x)^2 / h_b^2 - c^2)``. The softmax sees the residual as
-    part of the world. Greedy: the most probable component (averaged weights) and its mean
-    residual, ``a_b* + U_mean_b* x``.
+    after a transition that did better than expected (``delta > 0``) every component's
+    residual mean moves towards the increment done ``a_b + r``, as far as its span reaches,
+    ``U_e += cacla_rate (clip(a_b + r - a_e) - clip(U_e x)) x``, and ``c^2 += sigma_rate
+    ((r - U_b x)^2 / h_b^2 - c^2)`` for the chosen ``b``. (Were only the chosen row to learn,
+    a component seldom chosen would never learn its residual, and the softmax would settle
+    on a neighbour whose residual is pinned at its bound: the unit test's best change of
+    -6 deg/s was learned as -4.) The softmax sees the residual as part of the world.
+    Greedy: the most probable component (averaged weights) and its mean residual,
+    ``a_b* + U_mean_b* x``.
 
     Why beside :class:`GaussianPolicy`: a linear mean cannot read the slip from the pooled
     features as nine linear scores can (docs/continuous.md), and a mean formed as the
@@ -382,8 +388,8 @@ class SoftmaxGaussianPolicy:
 
 
 class NaturalActorCritic:
-    """Shared linear critic, one policy per axis (pan, tilt): a :class:`SoftmaxPolicy` or a
-    :class:`GaussianPolicy` (``actor_critic.policy``)."""
+    """Shared linear critic, one policy per axis (pan, tilt): a :class:`SoftmaxPolicy`, a
+    :class:`GaussianPolicy` or a :class:`SoftmaxGaussianPolicy` (``actor_critic.policy``)."""
 
     POLICIES = {"softmax": SoftmaxPolicy, "gaussian": GaussianPolicy, "softmax_gaussian": SoftmaxGaussianPolicy}
 
