@@ -415,6 +415,7 @@ def test_softmax_gaussian_policy_refines_the_softmax_off_its_grid():
     assert abs(softmax_only.increment(softmax_only.greedy(contexts[0])) - 10.0) >= 2.0
 
 
+@pytest.mark.rounding
 def test_softmax_gaussian_residual_stays_between_the_neighbours_and_resumes():
     """A sampled residual never leaves the span to the neighbouring increments (the extremes
     only inwards), the compiled policy draws the same actions as the model's, and the state
