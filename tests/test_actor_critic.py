@@ -309,6 +309,22 @@ def test_compiled_gaussian_actor_critic_equals_the_model(rule):
         assert pf.log_sigma == pytest.approx(pp.log_sigma, rel=1e-12)
 
 
+def _bandit(cfg, steps=20000):
+    """Two contexts with best velocity changes +10 and -6 deg/s (off the discrete set), reward
+    -((increment - best) / 10)^2, gamma 0; returns the pan policy after ``steps``."""
+    ac = NaturalActorCritic(3, cfg, np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    contexts = [np.array([1.0, 0.0, 1.0]) / np.sqrt(2), np.array([0.0, 1.0, 1.0]) / np.sqrt(2)]
+    pan = ac.policies[0]
+    for _ in range(steps):
+        c = int(rng.integers(2))
+        dists = [p.distribution(contexts[c]) for p in ac.policies]
+        actions = tuple(p.sample(d, rng) for p, d in zip(ac.policies, dists))
+        ac.update(contexts[c], actions, dists, -((pan.increment(actions[0]) - (10.0, -6.0)[c]) / 10) ** 2,
+                  contexts[c])
+    return pan, contexts
+
+
 @pytest.mark.parametrize("rule, mean, step", [("natural", "linear", "gradient"), ("cacla", "linear", "gradient"),
                                               ("cacla", "mixture", "gradient"), ("cacla", "mixture", "normalised")])
 def test_gaussian_policy_learns_a_contextual_bandit(rule, mean, step):
@@ -318,19 +334,9 @@ def test_gaussian_policy_learns_a_contextual_bandit(rule, mean, step):
     cfg = ActorCriticConfig(policy="gaussian", gaussian_rule=rule, gaussian_mean=mean, gamma=0.0, xi_J=0.01,
                             actor_init=0.0, critic_init=0.0, sigma_init=8.0, sigma_min=0.5, policy_average_rate=0.0,
                             mixture_step=step)
-    ac = NaturalActorCritic(3, cfg, np.random.default_rng(0))
-    rng = np.random.default_rng(1)
-    contexts = [np.array([1.0, 0.0, 1.0]) / np.sqrt(2), np.array([0.0, 1.0, 1.0]) / np.sqrt(2)]
-    best = [10.0, -6.0]
-    pan = ac.policies[0]
-    for _ in range(20000):
-        c = int(rng.integers(2))
-        x = contexts[c]
-        dists = [p.distribution(x) for p in ac.policies]
-        actions = tuple(p.sample(d, rng) for p, d in zip(ac.policies, dists))
-        ac.update(x, actions, dists, -((pan.increment(actions[0]) - best[c]) / 10) ** 2, x)
-    for c in range(2):
-        assert pan.greedy(contexts[c]) == pytest.approx(best[c], abs=1.0)
+    pan, contexts = _bandit(cfg)
+    for c, best in enumerate((10.0, -6.0)):
+        assert pan.greedy(contexts[c]) == pytest.approx(best, abs=1.0)
     assert pan.distribution(contexts[0])[1] < 4.0
 
 
@@ -382,22 +388,6 @@ def test_cacla_mixture_normalised_step_moves_the_mean_as_a_linear_mean():
     assert moved["normalised", "even"] == pytest.approx(1.0, rel=1e-3)
     assert moved["normalised", "polar"] == pytest.approx(1.0, rel=1e-3)
     assert moved["gradient", "polar"] > 3 * moved["gradient", "even"]
-
-
-def _bandit(cfg, steps=20000):
-    """Two contexts with best velocity changes +10 and -6 deg/s (off the discrete set), reward
-    -((increment - best) / 10)^2, gamma 0; returns the pan policy after ``steps``."""
-    ac = NaturalActorCritic(3, cfg, np.random.default_rng(0))
-    rng = np.random.default_rng(1)
-    contexts = [np.array([1.0, 0.0, 1.0]) / np.sqrt(2), np.array([0.0, 1.0, 1.0]) / np.sqrt(2)]
-    pan = ac.policies[0]
-    for _ in range(steps):
-        c = int(rng.integers(2))
-        dists = [p.distribution(contexts[c]) for p in ac.policies]
-        actions = tuple(p.sample(d, rng) for p, d in zip(ac.policies, dists))
-        ac.update(contexts[c], actions, dists, -((pan.increment(actions[0]) - (10.0, -6.0)[c]) / 10) ** 2,
-                  contexts[c])
-    return pan, contexts
 
 
 def test_softmax_gaussian_policy_refines_the_softmax_off_its_grid():

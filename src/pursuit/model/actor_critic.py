@@ -330,8 +330,9 @@ class SoftmaxGaussianPolicy:
         self.U_mean = self.U.copy()
         self.log_c = math.log(cfg.sigma_init / 8.0)
 
-    def _residual(self, U: np.ndarray, b: int, x: np.ndarray) -> float:
-        return min(max(float(U[b] @ x), self.below[b]), self.above[b])
+    def _within(self, b: int, r: float) -> float:
+        """``r`` kept between component ``b``'s neighbouring increments."""
+        return min(max(float(r), self.below[b]), self.above[b])
 
     def distribution(self, x: np.ndarray) -> np.ndarray:
         """``[pi (A), U x (A), c]``: the components' probabilities, their residual means and
@@ -342,12 +343,11 @@ class SoftmaxGaussianPolicy:
         """A component from ``pi`` (one uniform draw), then its residual (one normal draw)."""
         A = len(self.actions)
         b = self.choice.sample(dist[:A], rng)
-        r = dist[A + b] + dist[2 * A] * self.half_gap[b] * rng.standard_normal()
-        return b, min(max(float(r), self.below[b]), self.above[b])
+        return b, self._within(b, dist[A + b] + dist[2 * A] * self.half_gap[b] * rng.standard_normal())
 
     def greedy(self, x: np.ndarray) -> tuple[int, float]:
         b = self.choice.greedy(x)
-        return b, self._residual(self.U_mean, b, x)
+        return b, self._within(b, self.U_mean[b] @ x)
 
     def increment(self, a) -> float:
         b, r = a
