@@ -62,6 +62,8 @@ def _snapshot(run: Path, k: int) -> str:
 
 
 def main() -> None:
+    from pursuit import checkpoint
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variant", action="append", required=True, metavar="LABEL=RUN,RUN,...")
     ap.add_argument("--curve", action="append", default=[], metavar="LABEL=RUN",
@@ -109,8 +111,6 @@ def main() -> None:
         jobs += [(str(runs[0] / "model.npz"), False, n7, s, c) for c in (False, True) for s in SPEEDS]
 
     def along(run):                      # another run's curve: the named snapshots it has, its final model
-        from pursuit import checkpoint
-
         last = checkpoint.iteration(_exists(run / "model.npz"))
         return [str(p) for k in ks if k < last and (p := run / "snapshots" / f"model_{k:09d}.npz").exists()] \
             + [str(run / "model.npz")]
@@ -129,8 +129,14 @@ def main() -> None:
             r = json.loads(line)
             done[_key(r["path"], r["strict"], r["n"], r.get("speed"), r.get("clear", False))] = r
     jobs = list(dict.fromkeys(jobs))     # a test shared by a variant and --curve/--fig7: once
+    # a run trained on since (`pursuit train` with more --iterations) has a new model.npz at the same path
+    now = {path: checkpoint.iteration(path) for path in {j[0] for j in jobs}}
+    stale = [k for k, r in done.items() if r["path"] in now and r["iteration"] != now[r["path"]]]
+    for k in stale:
+        del done[k]
     todo = [j for j in jobs if _key(*j) not in done]
-    print(f"{len(jobs)} tests, {len(jobs) - len(todo)} measured before")
+    print(f"{len(jobs)} tests, {len(jobs) - len(todo)} measured before"
+          + (f" ({len(stale)} measured of an earlier model at the same path: again)" if stale else ""))
     cache.parent.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(args.workers) as pool, open(cache, "a") as f:
         for r in pool.map(_job, todo):

@@ -128,5 +128,12 @@ def test_the_table_example_measures_runs_you_trained_and_resumes(small_cfg, text
     assert again == v["curves"][:1]                                     # the same run, the same tests
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and "40 tests, 40 measured before" in again.stdout
+    # trained on: the tests of the run's model.npz (the final three, Fig. 7's 18) are of an earlier model
+    train(small_cfg.override(["training.iterations=90", "training.snapshot_every=30"]), run,
+          progress=False, textures=[texture])
+    on = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert on.returncode == 0 and "40 tests, 19 measured before (21 measured of an earlier" in on.stdout, on.stdout
+    v = json.loads((tmp_path / "t.json").read_text())["variants"]["toy"]
+    assert [q["iteration"] for q in v["tests"] + v["curves"][0]] == [90, 30, 90]
     missing = subprocess.run(cmd + ["--fig7", f"gone={tmp_path / 'nowhere'}"], capture_output=True, text=True)
     assert missing.returncode == 1 and "nowhere/model.npz does not exist" in missing.stderr.strip().splitlines()[-1]
