@@ -1,6 +1,6 @@
 """Training throughput: the fast iteration against the plain NumPy reference, in one run.
 
-    python benchmarks/bench_training.py [--iterations 3000] [--reference-iterations 200]
+    python benchmarks/bench_training.py [--iterations 3000] [--reference-iterations 200] [--set KEY=VALUE ...]
 
 Prints it/s of the full training iteration (default configuration, bundled
 training textures; with the two scales in two threads, the default, and in
@@ -115,11 +115,13 @@ def main() -> None:
     p.add_argument("--reference-iterations", type=int, default=200)
     p.add_argument("--warmup", type=int, default=300)
     p.add_argument("--seeds", type=int, default=2, help="runs trained at once for the agent-it/s line")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a configuration override, as pursuit train's (e.g. actor_critic.policy=softmax)")
     args = p.parse_args()
 
     textures = load_set("train")
-    cfg1 = Config().override(["training.threads=1"])
-    cfg2 = Config().override(["training.threads=2"])
+    cfg1 = Config().override([*args.set, "training.threads=1"])
+    cfg2 = Config().override([*args.set, "training.threads=2"])
     with single_threaded_libraries():
         fast2_trainer = Trainer(cfg2, textures)
         fast2, *fast2_spread = rate(fast2_trainer, args.iterations, args.warmup, parts=5)
@@ -133,7 +135,8 @@ def main() -> None:
         gemm = gemm_rate(np.dtype(cfg1.coding.precision))
     flops = flops_per_iteration(cfg1)
 
-    print(f"training iteration, default configuration ({args.iterations} iterations fast, "
+    print(f"training iteration, {'the default configuration with ' + ', '.join(args.set) if args.set else 'default configuration'} "
+          f"({args.iterations} iterations fast, "
           f"{args.reference_iterations} reference); sparse coders in {cfg1.coding.precision}, "
           f"reference in float64; BLAS single-threaded")
     print(f"{'stage (1 thread)':<20}{'compiled us':>12}")

@@ -9,6 +9,12 @@ from pursuit.model.actor_critic import policy_update as policy_update_reference
 from pursuit.config import ActorCriticConfig
 
 
+def config(**kw) -> ActorCriticConfig:
+    """The actor-critic's settings with the paper's softmax unless ``kw`` names another policy
+    (``pursuit train``'s default is the softmax with a Gaussian residual)."""
+    return ActorCriticConfig(**{"policy": "softmax", **kw})
+
+
 def test_softmax_is_stable_and_normalised():
     p = softmax(np.array([1000.0, 1000.0, -1000.0]))
     np.testing.assert_allclose(p, [0.5, 0.5, 0.0])
@@ -17,7 +23,7 @@ def test_softmax_is_stable_and_normalised():
 @pytest.mark.rounding
 def test_update_against_hand_computation():
     """One step of Algorithm 3 with 2 features and 2 actions, written out by hand."""
-    cfg = ActorCriticConfig(pan_actions=(-1.0, 1.0), tilt_actions=(-1.0, 1.0), actor_init=0.0, critic_init=0.0,
+    cfg = config(pan_actions=(-1.0, 1.0), tilt_actions=(-1.0, 1.0), actor_init=0.0, critic_init=0.0,
                             alpha_p=0.4)                 # the paper's step, as written out below
     ac = NaturalActorCritic(2, cfg, np.random.default_rng(0))
     ac.v[:] = [0.5, -0.25]
@@ -46,7 +52,7 @@ def test_update_against_hand_computation():
 
 
 def test_temperature_scales_compatible_features():
-    cfg = ActorCriticConfig(temperature=2.0, actor_init=0.0, alpha_p=0.0)
+    cfg = config(temperature=2.0, actor_init=0.0, alpha_p=0.0)
     pol = SoftmaxPolicy((0.0, 1.0), 1, cfg, np.random.default_rng(0))
     x = np.array([1.0])
     pi = pol.probabilities(x)
@@ -55,7 +61,7 @@ def test_temperature_scales_compatible_features():
 
 
 def test_greedy_is_argmax():
-    cfg = ActorCriticConfig()
+    cfg = config()
     pol = SoftmaxPolicy(cfg.pan_actions, 3, cfg, np.random.default_rng(1))
     x = np.array([0.3, -1.0, 2.0])
     assert pol.greedy(x) == int(np.argmax(pol.W @ x))
@@ -63,7 +69,7 @@ def test_greedy_is_argmax():
 
 def test_learns_a_contextual_bandit():
     """With x' = 0 and gamma = 0 the critic-actor pair learns which action pays in which context."""
-    cfg = ActorCriticConfig(gamma=0.0, pan_actions=(0.0, 1.0), tilt_actions=(0.0, 1.0))
+    cfg = config(gamma=0.0, pan_actions=(0.0, 1.0), tilt_actions=(0.0, 1.0))
     ac = NaturalActorCritic(2, cfg, np.random.default_rng(2))
     rng = np.random.default_rng(3)
     for _ in range(3000):
@@ -80,7 +86,7 @@ def test_learns_a_contextual_bandit():
 
 @pytest.mark.rounding
 def test_policy_kernel_equals_reference():
-    cfg = ActorCriticConfig(temperature=0.7)
+    cfg = config(temperature=0.7)
     rng = np.random.default_rng(4)
     pol = SoftmaxPolicy(cfg.pan_actions, 576, cfg, rng)
     pol.w[:] = rng.normal(size=pol.w.shape)
@@ -108,7 +114,7 @@ def test_average_rate_memory():
 def test_greedy_policy_uses_the_averaged_weights(axis):
     """The running mean follows W with the configured memory, and greedy reads it, not W
     (pan and tilt alike: both policies learn from every transition)."""
-    cfg = ActorCriticConfig(policy_average_rate=0.1, pan_actions=(0.0, 1.0), tilt_actions=(0.0, 1.0))
+    cfg = config(policy_average_rate=0.1, pan_actions=(0.0, 1.0), tilt_actions=(0.0, 1.0))
     ac = NaturalActorCritic(2, cfg, np.random.default_rng(0))
     rng = np.random.default_rng(1)
     trail = []
@@ -129,7 +135,7 @@ def test_greedy_policy_uses_the_averaged_weights(axis):
 
     # rate 0: the greedy policy reads the current weights, all along (not only at the start,
     # where the average and the weights are equal anyway)
-    off = NaturalActorCritic(2, ActorCriticConfig(policy_average_rate=0.0), np.random.default_rng(0))
+    off = NaturalActorCritic(2, config(policy_average_rate=0.0), np.random.default_rng(0))
     start = off.policies[axis].W.copy()
     for _ in range(50):
         x = rng.normal(size=2)
@@ -140,10 +146,10 @@ def test_greedy_policy_uses_the_averaged_weights(axis):
 
 def test_state_without_averaged_weights_loads():
     """A model saved before the averaged weights existed tests with its weights W."""
-    ac = NaturalActorCritic(3, ActorCriticConfig(), np.random.default_rng(0))
+    ac = NaturalActorCritic(3, config(), np.random.default_rng(0))
     s = {k: v for k, v in ac.state_dict().items() if not k.startswith("W_mean") and k != "updates"}
     s["W_pan"], s["W_tilt"] = s["W_pan"] + 1.0, s["W_tilt"] - 1.0
-    other = NaturalActorCritic(3, ActorCriticConfig(), np.random.default_rng(1))
+    other = NaturalActorCritic(3, config(), np.random.default_rng(1))
     other.load_state_dict(s)
     np.testing.assert_array_equal(other.policies[0].W_mean, s["W_pan"])
     np.testing.assert_array_equal(other.policies[1].W_mean, s["W_tilt"])
@@ -154,7 +160,7 @@ def test_state_without_averaged_weights_loads():
 def test_sample_follows_the_probabilities(Policy):
     rng = np.random.default_rng(5)
     pi = np.array([0.1, 0.0, 0.6, 0.3])
-    policy = Policy([0.0, 1.0, 2.0, 3.0], 2, ActorCriticConfig(), np.random.default_rng(0))
+    policy = Policy([0.0, 1.0, 2.0, 3.0], 2, config(), np.random.default_rng(0))
     counts = np.bincount([policy.sample(pi, rng) for _ in range(20000)], minlength=4) / 20000
     np.testing.assert_allclose(counts, pi, atol=0.015)
     assert counts[1] == 0
@@ -183,7 +189,7 @@ def test_compiled_actor_critic_equals_the_model():
     to 1e-12 (sums in other orders), and the same samples for the same uniforms."""
     from pursuit.model.actor_critic import NaturalActorCritic as PlainActorCritic
 
-    cfg = ActorCriticConfig(policy_average_rate=0.05)
+    cfg = config(policy_average_rate=0.05)
     fast = NaturalActorCritic(40, cfg, np.random.default_rng(3))
     plain = PlainActorCritic(40, cfg, np.random.default_rng(3))
     rng = np.random.default_rng(4)
@@ -217,7 +223,7 @@ def test_gaussian_update_against_hand_computation():
     """One natural-gradient step of the Gaussian policy with 2 features, written out by hand."""
     from pursuit.model.actor_critic import GaussianPolicy
 
-    cfg = ActorCriticConfig(**GAUSS, actor_init=0.0, alpha_p=0.4)     # the step written out below
+    cfg = config(**GAUSS, actor_init=0.0, alpha_p=0.4)     # the step written out below
     pol = GaussianPolicy((-8.0, 8.0), 2, cfg, np.random.default_rng(0))
     pol.W[:] = pol.W_mean[:] = [[2.0, -1.0]]
     pol.w[:] = [0.1, 0.2, -0.3]
@@ -245,7 +251,7 @@ def test_cacla_update_against_hand_computation(delta):
     clipped to the increments' range first); a worse one teaches nothing."""
     from pursuit.model.actor_critic import GaussianPolicy
 
-    cfg = ActorCriticConfig(**{**GAUSS, "gaussian_rule": "cacla"}, cacla_rate=0.1, sigma_rate=0.01, actor_init=0.0)
+    cfg = config(**{**GAUSS, "gaussian_rule": "cacla"}, cacla_rate=0.1, sigma_rate=0.01, actor_init=0.0)
     pol = GaussianPolicy((-8.0, 8.0), 2, cfg, np.random.default_rng(0))
     pol.W[:] = pol.W_mean[:] = [[2.0, -1.0]]
     x = np.array([1.0, 0.5])
@@ -263,7 +269,7 @@ def test_cacla_update_against_hand_computation(delta):
 def test_gaussian_samples_greedy_and_limits():
     from pursuit.model.actor_critic import GaussianPolicy
 
-    cfg = ActorCriticConfig(**GAUSS)
+    cfg = config(**GAUSS)
     pol = GaussianPolicy((-32.0, 0.0, 16.0), 3, cfg, np.random.default_rng(1))
     rng = np.random.default_rng(2)
     dist = np.array([3.0, 4.0])
@@ -289,7 +295,7 @@ def test_compiled_gaussian_actor_critic_equals_the_model(rule):
     same weights, averages and sigma to 1e-12 (sums in another order)."""
     from pursuit.model.actor_critic import NaturalActorCritic as PlainActorCritic
 
-    cfg = ActorCriticConfig(**{**GAUSS, "gaussian_rule": rule}, sigma_rate=0.05, policy_average_rate=0.05)
+    cfg = config(**{**GAUSS, "gaussian_rule": rule}, sigma_rate=0.05, policy_average_rate=0.05)
     fast = NaturalActorCritic(40, cfg, np.random.default_rng(3))
     plain = PlainActorCritic(40, cfg, np.random.default_rng(3))
     assert type(fast.policies[0]).__name__ == "CompiledGaussianPolicy"
@@ -331,7 +337,7 @@ def test_gaussian_policy_learns_a_contextual_bandit(rule, mean, step):
     """Two contexts, each with its best velocity change (+10 and -6 deg/s), reward
     -((a - best) / 10)^2, no future (gamma 0): from a zero mean the greedy action comes
     within 1 deg/s of each best action, and sigma shrinks from 8, with each rule and mean."""
-    cfg = ActorCriticConfig(policy="gaussian", gaussian_rule=rule, gaussian_mean=mean, gamma=0.0, xi_J=0.01,
+    cfg = config(policy="gaussian", gaussian_rule=rule, gaussian_mean=mean, gamma=0.0, xi_J=0.01,
                             actor_init=0.0, critic_init=0.0, sigma_init=8.0, sigma_min=0.5, policy_average_rate=0.0,
                             mixture_step=step)
     pan, contexts = _bandit(cfg)
@@ -344,7 +350,7 @@ def test_cacla_mixture_step_against_hand_computation():
     """The mixture mean's CACLA step: the gradient of -(a - mu)^2 / 2 through the softmax."""
     from pursuit.model.actor_critic import GaussianPolicy
 
-    cfg = ActorCriticConfig(policy="gaussian", gaussian_mean="mixture", cacla_rate=0.1, sigma_rate=0.0,
+    cfg = config(policy="gaussian", gaussian_mean="mixture", cacla_rate=0.1, sigma_rate=0.0,
                             sigma_init=4.0, actor_init=0.0, temperature=2.0)
     pol = GaussianPolicy((-8.0, 0.0, 8.0), 2, cfg, np.random.default_rng(0))
     pol.W[:] = pol.W_mean[:] = [[0.5, 0.0], [0.0, 0.0], [0.0, 1.0]]
@@ -372,7 +378,7 @@ def test_cacla_mixture_normalised_step_moves_the_mean_as_a_linear_mean():
     x = np.array([0.6, -0.3])
     moved = {}
     for step in ("gradient", "normalised"):
-        cfg = ActorCriticConfig(policy="gaussian", gaussian_mean="mixture", cacla_rate=1e-4, sigma_rate=0.0,
+        cfg = config(policy="gaussian", gaussian_mean="mixture", cacla_rate=1e-4, sigma_rate=0.0,
                                 sigma_init=4.0, actor_init=0.0, temperature=2.0, mixture_step=step)
         for name, W0 in (("even", np.zeros((5, 2))), ("polar", np.array([[6.0, 0.0], [0, 0], [0, 0], [0, 0], [6.0, 0.0]]))):
             pol = GaussianPolicy(acts, 2, cfg, np.random.default_rng(0))
@@ -394,13 +400,13 @@ def test_softmax_gaussian_policy_refines_the_softmax_off_its_grid():
     """The softmax alone can only answer 8 or 16 for a best change of 10 (and -4 or -8 for -6);
     with the Gaussian residual the greedy increments come within 1 deg/s of both, and the
     softmax under it still picks the nearest component's neighbourhood."""
-    cfg = ActorCriticConfig(policy="softmax_gaussian", gamma=0.0, xi_J=0.01, actor_init=0.0, critic_init=0.0,
+    cfg = config(policy="softmax_gaussian", gamma=0.0, xi_J=0.01, actor_init=0.0, critic_init=0.0,
                             policy_average_rate=0.0)
     pan, contexts = _bandit(cfg)
     greedy = [pan.increment(pan.greedy(x)) for x in contexts]
     assert greedy[0] == pytest.approx(10.0, abs=1.0) and greedy[1] == pytest.approx(-6.0, abs=1.0)
     assert pan.actions[pan.greedy(contexts[0])[0]] in (8.0, 16.0)
-    softmax_only, _ = _bandit(ActorCriticConfig(policy="softmax", gamma=0.0, xi_J=0.01, actor_init=0.0,
+    softmax_only, _ = _bandit(config(policy="softmax", gamma=0.0, xi_J=0.01, actor_init=0.0,
                                                 critic_init=0.0, policy_average_rate=0.0))
     assert abs(softmax_only.increment(softmax_only.greedy(contexts[0])) - 10.0) >= 2.0
 
@@ -412,7 +418,7 @@ def test_softmax_gaussian_residual_stays_between_the_neighbours_and_resumes():
     round-trips through state_dict (actions as a checkpoint stores them: lists)."""
     from pursuit.model.actor_critic import NaturalActorCritic as PlainActorCritic
 
-    cfg = ActorCriticConfig(policy="softmax_gaussian", sigma_init=16.0, actor_init=0.3)
+    cfg = config(policy="softmax_gaussian", sigma_init=16.0, actor_init=0.3)
     fast = NaturalActorCritic(5, cfg, np.random.default_rng(2))
     plain = PlainActorCritic(5, cfg, np.random.default_rng(2))
     assert type(fast.policies[0]).__name__ == "CompiledSoftmaxGaussianPolicy"
@@ -434,3 +440,34 @@ def test_softmax_gaussian_residual_stays_between_the_neighbours_and_resumes():
     assert again.greedy(x) == pol.greedy(x)
     again.use_current_weights()
     np.testing.assert_array_equal(again.U_mean, pol.U)
+
+
+@pytest.mark.rounding
+def test_compiled_residual_policy_equals_the_model():
+    """The residual's kernels (means, CACLA step, running average, the scale's step) against
+    the model's NumPy over 200 transitions from the same state and draws: the same weights,
+    averages and scale to 1e-12 (sums in other orders), half the transitions with delta > 0."""
+    from pursuit.engine.actor_critic import CompiledSoftmaxGaussianPolicy
+    from pursuit.model.actor_critic import SoftmaxGaussianPolicy
+
+    cfg = config(policy="softmax_gaussian", sigma_init=12.0, sigma_rate=0.05, actor_init=0.3)
+    acts = cfg.pan_actions
+    plain = SoftmaxGaussianPolicy(acts, 40, cfg, np.random.default_rng(0))
+    plain.U[:] = np.random.default_rng(1).normal(0, 0.5, plain.U.shape)
+    plain.U_mean[:] = plain.U
+    fast = CompiledSoftmaxGaussianPolicy(acts, 40, cfg, np.random.default_rng(0))
+    fast.load_state_dict(plain.state_dict())
+    rng, draws = np.random.default_rng(2), np.random.default_rng(3)
+    scales = set()
+    for _ in range(200):
+        x = rng.normal(size=40) / 6
+        d_p, d_f = plain.distribution(x), fast.distribution(x)
+        np.testing.assert_allclose(d_f, d_p, rtol=1e-12, atol=1e-12)
+        a = plain.sample(d_p, draws)
+        delta = float(rng.normal())
+        plain.update(x, a, d_p, delta, cfg, 0.1)
+        fast.update(x, a, d_f, delta, cfg, 0.1)
+        scales.add(round(plain.log_c, 9))
+    for k, v in plain.state_dict().items():
+        np.testing.assert_allclose(fast.state_dict()[k], v, rtol=1e-12, atol=1e-12, err_msg=k)
+    assert len(scales) > 50 and not np.allclose(plain.U_mean, plain.U)     # both steps took part

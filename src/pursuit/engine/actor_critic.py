@@ -5,7 +5,8 @@
 :func:`_critic_update` :meth:`model.actor_critic.NaturalActorCritic.critic`,
 :func:`_policy_update` :func:`model.actor_critic.policy_update` (without forming
 ``psi``), :func:`_gaussian_update` :func:`model.actor_critic.gaussian_update` and
-:func:`_cacla_update` :func:`model.actor_critic.cacla_update`;
+:func:`_cacla_update` :func:`model.actor_critic.cacla_update`, :func:`_residual_means` and
+:func:`_residual_update` the residual of :class:`model.actor_critic.SoftmaxGaussianPolicy`;
 the tests compare each pair.
 """
 
@@ -163,10 +164,59 @@ class CompiledPolicy(SoftmaxPolicy):
                        cfg.weight_decay, mean_rate)
 
 
+@numba.njit(cache=True, nogil=True)
+def _residual_means(U, x):
+    """``U x``, the components' residual means, a new array (the model: ``U @ x``)."""
+    A, n = U.shape
+    m = np.empty(A)
+    for b in range(A):
+        s = 0.0
+        for j in range(n):
+            s += U[b, j] * x[j]
+        m[b] = s
+    return m
+
+
+@numba.njit(cache=True, nogil=True)
+def _residual_update(U, U_mean, x, actions, below, above, means, b, r, delta, rate, mean_rate):
+    """The residual means' CACLA step (every component towards the good increment ``a_b + r``,
+    as far as its span reaches) and their running average, in place; returns the chosen
+    component's error. Equals the residual part of
+    :meth:`model.actor_critic.SoftmaxGaussianPolicy.update`."""
+    A, n = U.shape
+    err_b = 0.0
+    if delta > 0.0:
+        done = actions[b] + r
+        for e in range(A):
+            err = min(max(done - actions[e], below[e]), above[e]) - min(max(means[e], below[e]), above[e])
+            if e == b:
+                err_b = err
+            for j in range(n):
+                U[e, j] += rate * (err * x[j])
+    for e in range(A):
+        for j in range(n):
+            U_mean[e, j] += mean_rate * (U[e, j] - U_mean[e, j])
+    return err_b
+
+
 class CompiledSoftmaxGaussianPolicy(SoftmaxGaussianPolicy):
-    """:class:`model.actor_critic.SoftmaxGaussianPolicy` with its softmax on the kernels."""
+    """:class:`model.actor_critic.SoftmaxGaussianPolicy` on the kernels (the softmax's, and the
+    residual's :func:`_residual_means`, :func:`_residual_update`: no GIL held, so that runs
+    stepped side by side in threads, ``pursuit train --seeds``, overlap)."""
 
     Choice = CompiledPolicy
+
+    def distribution(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate((self.choice.distribution(x), _residual_means(self.U, x), [math.exp(self.log_c)]))
+
+    def update(self, x, a, dist, delta, cfg, mean_rate: float = 1.0) -> None:
+        A = len(self.actions)
+        b, r = a
+        self.choice.update(x, b, dist[:A], delta, cfg, mean_rate)
+        err = _residual_update(self.U, self.U_mean, x, self.actions, self.below, self.above, dist[A:2 * A], b,
+                               float(r), delta, cfg.cacla_rate, mean_rate)
+        if delta > 0.0:
+            self.log_c = self._scale_step(b, err, float(dist[2 * A]), cfg)
 
 
 class CompiledActorCritic(NaturalActorCritic):

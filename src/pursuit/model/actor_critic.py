@@ -368,10 +368,14 @@ class SoftmaxGaussianPolicy:
             means = np.clip(dist[A:2 * A], self.below, self.above)
             err = np.clip(done - self.actions, self.below, self.above) - means
             self.U += cfg.cacla_rate * np.outer(err, x)
-            c = float(dist[2 * A])
-            var = c * c + cfg.sigma_rate * ((err[b] / self.half_gap[b]) ** 2 - c * c)
-            self.log_c = min(max(0.5 * math.log(max(var, 1e-12)), math.log(0.25)), math.log(2.0))
+            self.log_c = self._scale_step(b, err[b], float(dist[2 * A]), cfg)
         self.U_mean += mean_rate * (self.U - self.U_mean)
+
+    def _scale_step(self, b: int, err: float, c: float, cfg: ActorCriticConfig) -> float:
+        """The new ``log c``: ``c^2`` towards the chosen component's squared deviation over
+        ``h_b^2`` (``err``: the good increment's residual less its mean), ``c`` kept in [0.25, 2]."""
+        var = c * c + cfg.sigma_rate * ((err / self.half_gap[b]) ** 2 - c * c)
+        return min(max(0.5 * math.log(max(var, 1e-12)), math.log(0.25)), math.log(2.0))
 
     def use_current_weights(self) -> None:
         self.choice.use_current_weights()
