@@ -37,10 +37,10 @@ def test_the_variants_are_changes_to_the_papers_setup():
     three = cfg["three_fine_jumps"]
     assert three.coding.active == ("coarser", "coarse", "fine") and three.actor_critic.alpha_p == 0.2
     assert three.actor_critic.pan_actions == fine.pan_actions and three.jumps.efference_copy
-    assert default_variant() == "three_fine_jumps"        # pursuit train's defaults
     residual = cfg["continuous_three_fine_jumps"]
+    assert default_variant() == "continuous_three_fine_jumps"      # pursuit train's defaults
     assert residual.actor_critic.policy == "softmax_gaussian"
-    assert residual.override(['actor_critic.policy="softmax"']) == three
+    assert residual.override(['actor_critic.policy="softmax"']) == three     # the default before
 
 
 def _test(pan, tilt, sd=(2.0, 1.5), tail=(0.01, 0.01)):

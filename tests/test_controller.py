@@ -8,16 +8,20 @@ from pursuit.textures import load_set
 from pursuit.training import train
 
 
-@pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
+def _train(out, *extra):
+    """A toy run of pursuit train's defaults (``extra``: overrides) in ``out``."""
     from pursuit.config import Config
 
     cfg = Config().override(["coding.coarse.n_bases=32", "coding.fine.n_bases=32", "training.iterations=60",
-                             "training.metrics_every=30", "training.checkpoint_every=30"])
-    out = tmp_path_factory.mktemp("run")
+                             "training.metrics_every=30", "training.checkpoint_every=30", *extra])
     rng = np.random.default_rng(0)
     train(cfg, out, progress=False, textures=[rng.random((200, 200)).astype(np.float32)])
     return out
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    return _train(tmp_path_factory.mktemp("run"))
 
 
 def test_step_returns_commands_within_limits(run_dir):
@@ -81,34 +85,47 @@ def test_controller_learns_nothing(run_dir):
     ctrl = Controller.load(run_dir)
     agent = ctrl.agent
     before = {n: c.D.copy() for n, c in agent.coders.items()}
-    W = [p.W.copy() for p in agent.ac.policies]
+    ac = agent.ac.state_dict()                           # the critic and every policy's weights
     m1 = agent.normaliser.m1.copy()
     for i in range(5):
         ctrl.step(np.random.default_rng(i).random((240, 320)))
     for n, c in agent.coders.items():
         np.testing.assert_array_equal(c.D, before[n])
-    for p, w in zip(agent.ac.policies, W):
-        np.testing.assert_array_equal(p.W, w)
+    after = agent.ac.state_dict()
+    assert after.keys() == ac.keys()
+    for k in ac:
+        np.testing.assert_array_equal(after[k], ac[k], err_msg=k)
     assert not np.array_equal(agent.normaliser.m1, m1)   # adapting (actor_critic.adapt_at_test)
     ctrl.reset()
     np.testing.assert_array_equal(agent.normaliser.m1, m1)
 
 
-def test_paper_strict_reads_the_current_weights_and_freezes_the_normaliser(run_dir):
-    """The paper's protocol: greedy on W itself (the trained model's average differs from it),
-    and the normaliser does not move at test time."""
+@pytest.mark.parametrize("policy", ["softmax_gaussian", "softmax"])
+def test_paper_strict_reads_the_current_weights_and_freezes_the_normaliser(run_dir, tmp_path, policy):
+    """The paper's protocol: greedy on the weights themselves (the trained model's averages
+    differ from them: W_mean from W, and the residual policy's U_mean from U), and the
+    normaliser does not move at test time."""
+    from pursuit.config import Config
+
+    if policy != Config().actor_critic.policy:           # the same toy run with the other policy
+        run_dir = _train(tmp_path, f'actor_critic.policy="{policy}"')
     default, strict = Controller.load(run_dir), Controller.load(run_dir, paper_strict=True)
     for d, s in zip(default.agent.ac.policies, strict.agent.ac.policies):    # pan and tilt
-        np.testing.assert_array_equal(d.W, s.W)
-        assert not np.array_equal(d.W_mean, d.W)
-        np.testing.assert_array_equal(s.W_mean, s.W)
+        ds, ss = d.state_dict(), s.state_dict()
+        for weights, mean in (("W", "W_mean"), ("U", "U_mean")):
+            if weights in ds:
+                np.testing.assert_array_equal(ds[weights], ss[weights])
+                assert not np.array_equal(ds[mean], ds[weights])
+                np.testing.assert_array_equal(ss[mean], ss[weights])
     m1 = strict.agent.normaliser.m1.copy()
     for i in range(5):
         strict.step(np.random.default_rng(i).random((240, 320)))
     np.testing.assert_array_equal(strict.agent.normaliser.m1, m1)
-    x = np.random.default_rng(9).standard_normal(strict.agent.ac.policies[0].W.shape[1])
-    assert [p.greedy(x) for p in strict.agent.ac.policies] == [int(np.argmax(p.W @ x))
-                                                               for p in default.agent.ac.policies]
+    for d, s in zip(default.agent.ac.policies, strict.agent.ac.policies):
+        ds = d.state_dict()
+        x = np.random.default_rng(9).standard_normal(ds["W"].shape[1])
+        b = int(np.argmax(ds["W"] @ x))
+        assert s.greedy(x) == (b if "U" not in ds else (b, s._within(b, ds["U"][b] @ x)))
 
 
 def test_paper_strict_leaves_an_untrained_normaliser_adapting(run_dir):

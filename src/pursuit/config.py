@@ -1,11 +1,13 @@
 """Every parameter of the model, in one dataclass tree.
 
 Defaults are the paper's setup (Teulière et al. 2015, §2-3) completed by
-``docs/design.md``, with four additions measured to learn faster (docs/beyond.md):
-finer velocity changes (+-1 and +-2 deg/s beside the paper's nine), the eye's
-resets told to the agent (``jumps.efference_copy``), a third, coarser scale
-(``coding.scales``) and half the paper's actor step (``actor_critic.alpha_p``
-0.2). The paper's own setup is
+``docs/design.md``, with five additions measured to learn faster and track
+closer (docs/beyond.md, docs/continuous.md): finer velocity changes (+-1 and +-2
+deg/s beside the paper's nine), the eye's resets told to the agent
+(``jumps.efference_copy``), a third, coarser scale (``coding.scales``), half the
+paper's actor step (``actor_critic.alpha_p`` 0.2) and a learned Gaussian residual
+between the softmax's increments (``actor_critic.policy = "softmax_gaussian"``,
+a mixture of Gaussians). The paper's own setup is
 bundled: ``Config.from_toml("paper")``, ``pursuit train --config paper``. A
 configuration is read from TOML (``Config.from_toml``), can be overridden with
 dotted ``section.key=value`` pairs, and is validated as a whole
@@ -188,7 +190,7 @@ class ActorCriticConfig:
     alpha_n: float = _f(0.4, "natural-gradient learning rate", 0.0, 100.0)
     alpha_p: float = _f(0.2, "actor (policy) learning rate (the paper: 0.4; docs/results.md's sweep)", 0.0, 100.0)
     weight_decay: float = _f(0.01, "actor weight decay lambda", 0.0, 1.0)
-    policy: str = _f("softmax", "'softmax': the paper's discrete policy over pan_actions / tilt_actions "
+    policy: str = _f("softmax_gaussian", "'softmax': the paper's discrete policy over pan_actions / tilt_actions "
                      "(eqs. 7-8); 'gaussian': a continuous velocity change per axis, N(W x, sigma^2), "
                      "mean and sigma learned (docs/design.md §4); 'softmax_gaussian': the softmax picks an "
                      "increment, a learned Gaussian residual makes it continuous (a mixture of Gaussians)",

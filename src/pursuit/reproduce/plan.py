@@ -33,17 +33,19 @@ FINE_ACTIONS = ("actor_critic.pan_actions=[-32.0, -16.0, -8.0, -4.0, -2.0, -1.0,
                 "actor_critic.tilt_actions=[-24.0, -16.0, -8.0, -4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 24.0]")
 TOLD = ("jumps.efference_copy=true",)
 THREE = ('coding.scales="coarser+coarse+fine"', "actor_critic.alpha_p=0.2")
-DEFAULT = (*THREE, *FINE_ACTIONS, *TOLD)      # pursuit train's defaults, as changes of the paper's setup
+DISCRETE = (*THREE, *FINE_ACTIONS, *TOLD)     # pursuit train's defaults with the paper's softmax
+RESIDUAL = ('actor_critic.policy="softmax_gaussian"',)
+DEFAULT = (*RESIDUAL, *DISCRETE)              # pursuit train's defaults, as changes of the paper's setup
 VARIANTS = {
     "discrete": ("discrete (the paper's softmax)", ()),
     "discrete_jumps": ("discrete + the eye's resets told (efference copy)", TOLD),
     "fine_jumps": ("discrete, finer actions (+-1, +-2 deg/s) + resets told", (*FINE_ACTIONS, *TOLD)),
-    "three_fine_jumps": ("three scales + actor step 0.2 + finer actions + resets told", DEFAULT),
+    "three_fine_jumps": ("three scales + actor step 0.2 + finer actions + resets told", DISCRETE),
     "continuous": ("continuous (Gaussian, mixture mean, CACLA)", GAUSSIAN),
     "continuous_jumps": ("continuous + the eye's resets told", (*GAUSSIAN, *TOLD)),
     "continuous_three_fine_jumps": ("continuous (softmax + Gaussian residual), three scales + actor step 0.2 + "
                                     "finer actions + resets told",
-                                    ('actor_critic.policy="softmax_gaussian"', *DEFAULT)),
+                                    DEFAULT),
 }
 
 
