@@ -135,8 +135,8 @@ def main() -> None:
         gemm = gemm_rate(np.dtype(cfg1.coding.precision))
     flops = flops_per_iteration(cfg1)
 
-    print(f"training iteration, {'the default configuration with ' + ', '.join(args.set) if args.set else 'default configuration'} "
-          f"({args.iterations} iterations fast, "
+    what = "default configuration" + (" with " + ", ".join(args.set) if args.set else "")
+    print(f"training iteration, {what} ({args.iterations} iterations fast, "
           f"{args.reference_iterations} reference); sparse coders in {cfg1.coding.precision}, "
           f"reference in float64; BLAS single-threaded")
     print(f"{'stage (1 thread)':<20}{'compiled us':>12}")

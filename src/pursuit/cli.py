@@ -24,10 +24,11 @@ docs/continuous.md): finer velocity changes (+-1, +-2 deg/s beside the paper's
 nine), the eye's resets told to the agent (jumps.efference_copy), a third, coarser
 scale (coding.scales), half the paper's actor step (actor_critic.alpha_p = 0.2) and
 a learned Gaussian residual between the softmax's increments (actor_critic.policy =
-softmax_gaussian); --config paper trains the paper's own setup. The run directory receives config.toml, environment.json (the CPU, BLAS and
-package versions), metrics.csv (MAE over the last 1000 measurements, reward,
-reconstruction errors), initial.npz, checkpoint.npz (every
-training.checkpoint_every iterations) and model.npz at the end.
+softmax_gaussian); --config paper trains the paper's own setup. The run directory
+receives config.toml, environment.json (the CPU, BLAS and package versions),
+metrics.csv (MAE over the last 1000 measurements, reward, reconstruction errors),
+initial.npz, checkpoint.npz (every training.checkpoint_every iterations) and
+model.npz at the end.
 Running the same command on a directory that holds a checkpoint resumes it;
 Ctrl-C or SIGTERM saves a checkpoint and exits with status 130. With --seeds,
 one run per seed trains in this one process, in OUT/seed<S>: the same runs, bit
