@@ -5,7 +5,7 @@
 :func:`_critic_update` :meth:`model.actor_critic.NaturalActorCritic.critic`,
 :func:`_policy_update` :func:`model.actor_critic.policy_update` (without forming
 ``psi``), :func:`_gaussian_update` :func:`model.actor_critic.gaussian_update` and
-:func:`_cacla_update` :func:`model.actor_critic.cacla_update`, :func:`_residual_means` and
+:func:`_cacla_update` :func:`model.actor_critic.cacla_update`, :func:`_scores` (``U x``) and
 :func:`_residual_update` the residual of :class:`model.actor_critic.SoftmaxGaussianPolicy`;
 the tests compare each pair.
 """
@@ -21,16 +21,27 @@ from ..model.actor_critic import GaussianPolicy, NaturalActorCritic, SoftmaxGaus
 
 
 @numba.njit(cache=True, nogil=True)
-def _softmax_kernel(W, x, T):
-    """Eq. (8): ``softmax(W x / T)``, a new array. Equals
-    :meth:`model.actor_critic.SoftmaxPolicy.probabilities`."""
+def _scores(W, x):
+    """``W x``, a new array: the softmax's scores (eq. 7) and the residual's means ``U x``
+    (the model: ``W @ x``, ``U @ x``)."""
     A, n = W.shape
     z = np.empty(A)
     for b in range(A):
         s = 0.0
         for j in range(n):
             s += W[b, j] * x[j]
-        z[b] = s / T
+        z[b] = s
+    return z
+
+
+@numba.njit(cache=True, nogil=True)
+def _softmax_kernel(W, x, T):
+    """Eq. (8): ``softmax(W x / T)``, a new array. Equals
+    :meth:`model.actor_critic.SoftmaxPolicy.probabilities`."""
+    A = W.shape[0]
+    z = _scores(W, x)
+    for b in range(A):
+        z[b] = z[b] / T
     zmax = z.max()
     total = 0.0
     for b in range(A):
@@ -165,19 +176,6 @@ class CompiledPolicy(SoftmaxPolicy):
 
 
 @numba.njit(cache=True, nogil=True)
-def _residual_means(U, x):
-    """``U x``, the components' residual means, a new array (the model: ``U @ x``)."""
-    A, n = U.shape
-    m = np.empty(A)
-    for b in range(A):
-        s = 0.0
-        for j in range(n):
-            s += U[b, j] * x[j]
-        m[b] = s
-    return m
-
-
-@numba.njit(cache=True, nogil=True)
 def _residual_update(U, U_mean, x, actions, below, above, means, b, r, delta, rate, mean_rate):
     """The residual means' CACLA step (every component towards the good increment ``a_b + r``,
     as far as its span reaches) and their running average, in place; returns the chosen
@@ -201,13 +199,13 @@ def _residual_update(U, U_mean, x, actions, below, above, means, b, r, delta, ra
 
 class CompiledSoftmaxGaussianPolicy(SoftmaxGaussianPolicy):
     """:class:`model.actor_critic.SoftmaxGaussianPolicy` on the kernels (the softmax's, and the
-    residual's :func:`_residual_means`, :func:`_residual_update`: no GIL held, so that runs
+    residual's :func:`_scores`, :func:`_residual_update`: no GIL held, so that runs
     stepped side by side in threads, ``pursuit train --seeds``, overlap)."""
 
     Choice = CompiledPolicy
 
     def distribution(self, x: np.ndarray) -> np.ndarray:
-        return np.concatenate((self.choice.distribution(x), _residual_means(self.U, x), [math.exp(self.log_c)]))
+        return np.concatenate((self.choice.distribution(x), _scores(self.U, x), [math.exp(self.log_c)]))
 
     def update(self, x, a, dist, delta, cfg, mean_rate: float = 1.0) -> None:
         A = len(self.actions)
