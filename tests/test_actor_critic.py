@@ -24,7 +24,7 @@ def test_softmax_is_stable_and_normalised():
 def test_update_against_hand_computation():
     """One step of Algorithm 3 with 2 features and 2 actions, written out by hand."""
     cfg = config(pan_actions=(-1.0, 1.0), tilt_actions=(-1.0, 1.0), actor_init=0.0, critic_init=0.0,
-                            alpha_p=0.4)                 # the paper's step, as written out below
+                 alpha_p=0.4)                 # the paper's step, as written out below
     ac = NaturalActorCritic(2, cfg, np.random.default_rng(0))
     ac.v[:] = [0.5, -0.25]
     ac.J = 0.1
@@ -338,8 +338,8 @@ def test_gaussian_policy_learns_a_contextual_bandit(rule, mean, step):
     -((a - best) / 10)^2, no future (gamma 0): from a zero mean the greedy action comes
     within 1 deg/s of each best action, and sigma shrinks from 8, with each rule and mean."""
     cfg = config(policy="gaussian", gaussian_rule=rule, gaussian_mean=mean, gamma=0.0, xi_J=0.01,
-                            actor_init=0.0, critic_init=0.0, sigma_init=8.0, sigma_min=0.5, policy_average_rate=0.0,
-                            mixture_step=step)
+                 actor_init=0.0, critic_init=0.0, sigma_init=8.0, sigma_min=0.5, policy_average_rate=0.0,
+                 mixture_step=step)
     pan, contexts = _bandit(cfg)
     for c, best in enumerate((10.0, -6.0)):
         assert pan.greedy(contexts[c]) == pytest.approx(best, abs=1.0)
@@ -351,7 +351,7 @@ def test_cacla_mixture_step_against_hand_computation():
     from pursuit.model.actor_critic import GaussianPolicy
 
     cfg = config(policy="gaussian", gaussian_mean="mixture", cacla_rate=0.1, sigma_rate=0.0,
-                            sigma_init=4.0, actor_init=0.0, temperature=2.0)
+                 sigma_init=4.0, actor_init=0.0, temperature=2.0)
     pol = GaussianPolicy((-8.0, 0.0, 8.0), 2, cfg, np.random.default_rng(0))
     pol.W[:] = pol.W_mean[:] = [[0.5, 0.0], [0.0, 0.0], [0.0, 1.0]]
     x = np.array([1.0, 2.0])
@@ -379,7 +379,7 @@ def test_cacla_mixture_normalised_step_moves_the_mean_as_a_linear_mean():
     moved = {}
     for step in ("gradient", "normalised"):
         cfg = config(policy="gaussian", gaussian_mean="mixture", cacla_rate=1e-4, sigma_rate=0.0,
-                                sigma_init=4.0, actor_init=0.0, temperature=2.0, mixture_step=step)
+                     sigma_init=4.0, actor_init=0.0, temperature=2.0, mixture_step=step)
         for name, W0 in (("even", np.zeros((5, 2))), ("polar", np.array([[6.0, 0.0], [0, 0], [0, 0], [0, 0], [6.0, 0.0]]))):
             pol = GaussianPolicy(acts, 2, cfg, np.random.default_rng(0))
             pol.W[:] = pol.W_mean[:] = W0
@@ -401,13 +401,13 @@ def test_softmax_gaussian_policy_refines_the_softmax_off_its_grid():
     with the Gaussian residual the greedy increments come within 1 deg/s of both, and the
     softmax under it still picks the nearest component's neighbourhood."""
     cfg = config(policy="softmax_gaussian", gamma=0.0, xi_J=0.01, actor_init=0.0, critic_init=0.0,
-                            policy_average_rate=0.0)
+                 policy_average_rate=0.0)
     pan, contexts = _bandit(cfg)
     greedy = [pan.increment(pan.greedy(x)) for x in contexts]
     assert greedy[0] == pytest.approx(10.0, abs=1.0) and greedy[1] == pytest.approx(-6.0, abs=1.0)
     assert pan.actions[pan.greedy(contexts[0])[0]] in (8.0, 16.0)
     softmax_only, _ = _bandit(config(policy="softmax", gamma=0.0, xi_J=0.01, actor_init=0.0,
-                                                critic_init=0.0, policy_average_rate=0.0))
+                                     critic_init=0.0, policy_average_rate=0.0))
     assert abs(softmax_only.increment(softmax_only.greedy(contexts[0])) - 10.0) >= 2.0
 
 
