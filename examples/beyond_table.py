@@ -174,9 +174,8 @@ def main() -> None:
                                   "strict": [got(p, True, ns) for p in finals], "curves": curves, "fig7": fig7}
     Path(f"{args.out}.json").write_text(json.dumps(out, indent=1))
     from pursuit.figures import beyond_curves, fig7_variants
-    from pursuit.reproduce.beyond import _row
+    from pursuit.reproduce.beyond import HEADER as header, _row
 
-    header = ["model", "MAE", "SD", "median", "tail > 8", "MAE per trial"]
     rows = []
     for v in out["variants"].values():
         rows += [_row(v["label"], v["tests"]), _row(f"{v['label']}, paper-strict", v["strict"])]

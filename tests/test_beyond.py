@@ -4,7 +4,10 @@ import pytest
 
 from pursuit.config import Config
 from pursuit.reproduce import PRESETS, plan, reproduce
-from pursuit.reproduce.beyond import FAST, TAIL, beyond_claims, default_variant, mean_curve
+import numpy as np
+
+from pursuit.evaluation import TestResult as Measured
+from pursuit.reproduce.beyond import FAST, TAIL, _row, _stats, beyond_claims, default_variant, mean_curve
 from pursuit.reproduce.claims import onset
 from pursuit.reproduce.plan import VARIANTS
 
@@ -74,6 +77,17 @@ def test_the_targets_follow_their_rules():
     assert [x.reproduced for x in c] == [False, False, False, False]
     assert c[0].found.startswith("cj: 0.70 / 0.81")     # the better continuous variant (by pan + tilt)
     assert FAST == 200_000 and TAIL == 8.0
+
+
+def test_a_tests_bias_is_its_mean_signed_error_and_the_table_gives_its_size():
+    a = _stats(Measured(np.array([[1.0, -2.0], [3.0, -1.0], [-10.0, -3.0]]), 2, 0))
+    b = _stats(Measured(np.array([[1.0, 2.0], [1.0, 2.0]]), 1, 0))
+    assert (a["bias_pan"], a["bias_tilt"]) == (-2.0, -2.0) and a["mae_pan"] == pytest.approx(14 / 3)
+    assert (a["median_pan"], a["tail_pan"]) == (3.0, pytest.approx(1 / 3))
+    row = _row("m", [a, b])
+    assert row[5] == "1.50 / 2.00"                 # |bias| per trial, then the mean: offsets of either sign
+    old = {k: v for k, v in a.items() if not k.startswith("bias")}
+    assert _row("m", [old, b])[5] == ""            # a test measured before the bias was recorded
 
 
 def test_fig7_onset_and_the_mean_curve():

@@ -45,11 +45,13 @@ def default_variant() -> str | None:
 
 
 def _stats(r) -> dict:
-    """A test's summary with the median error and the tail share per axis."""
+    """A test's summary with the median error, the tail share and the bias (the mean signed
+    error ``v_eye - v_obj``: an offset the model holds whatever the object does) per axis."""
     e = np.abs(r.errors)
-    med, tail = np.median(e, axis=0), np.mean(e > TAIL, axis=0)
+    med, tail, bias = np.median(e, axis=0), np.mean(e > TAIL, axis=0), np.mean(r.errors, axis=0)
     return r.summary() | {"median_pan": float(med[0]), "median_tilt": float(med[1]),
-                          "tail_pan": float(tail[0]), "tail_tilt": float(tail[1])}
+                          "tail_pan": float(tail[0]), "tail_tilt": float(tail[1]),
+                          "bias_pan": float(bias[0]), "bias_tilt": float(bias[1])}
 
 
 def _servo(sequences: int) -> dict:
@@ -178,14 +180,21 @@ def beyond_claims(r: dict, preset: Preset) -> list[Claim]:
     return out
 
 
+HEADER = ["model", "MAE", "SD", "median", f"tail > {TAIL:g}", "|bias|", "MAE per trial"]
+
+
 def _pt(tests: list[dict], a: str, b: str, digits: int = 2) -> str:
     return f"{_mean(tests, a):.{digits}f} / {_mean(tests, b):.{digits}f}"
 
 
 def _row(label: str, tests: list[dict]) -> list[str]:
+    """A row of the table; the bias is the mean over trials of its size (the trials' offsets
+    differ in sign), blank where a test was measured before the bias was recorded."""
+    bias = (" / ".join(f"{np.mean([abs(t[k]) for t in tests]):.2f}" for k in ("bias_pan", "bias_tilt"))
+            if all("bias_pan" in t for t in tests) else "")
     return [label, _pt(tests, "mae_pan", "mae_tilt"), _pt(tests, "sd_pan", "sd_tilt"),
             _pt(tests, "median_pan", "median_tilt"),
-            f"{_mean(tests, 'tail_pan'):.1%} / {_mean(tests, 'tail_tilt'):.1%}",
+            f"{_mean(tests, 'tail_pan'):.1%} / {_mean(tests, 'tail_tilt'):.1%}", bias,
             ", ".join(f"{t['mae_pan']:.2f}/{t['mae_tilt']:.2f}" for t in tests)]
 
 
@@ -197,7 +206,8 @@ def write_beyond_report(rep, r: dict, preset: Preset, figs: dict) -> None:
           f"{preset.trials} trials ({preset.iterations:,} iterations each). Each variant as this project tests it "
           f"(the averaged actor weights, the feature normaliser adapting, the eye's resets told to a model that "
           f"takes them) and paper-strict (the current weights, the normaliser frozen, nothing told). Tail: the "
-          f"share of measurements that err by more than {TAIL:g} deg/s. The servo: phase correlation between the "
+          f"share of measurements that err by more than {TAIL:g} deg/s. |bias|: the size of the mean signed "
+          f"error v_eye - v_obj of each trial, mean over trials. The servo: phase correlation between the "
           f"frames, calibrated for the body (no learning). The default of pursuit train: "
           f"{v[r['default']]['label'] if r['default'] else 'none of these'}.")
     rows = []
@@ -206,8 +216,8 @@ def write_beyond_report(rep, r: dict, preset: Preset, figs: dict) -> None:
         rows.append(_row(f"{c['label']}, paper-strict", c["strict"]))
     rows.append(_row("calibrated servo", [r["servo"]]))
     rows.append(["the paper (1M iterations)", f"{PAPER['mae_pan']:g} / {PAPER['mae_tilt']:g}",
-                 f"{PAPER['sd_pan']:g} / {PAPER['sd_tilt']:g}", "", "", ""])
-    rep.table(["model", "MAE", "SD", "median", f"tail > {TAIL:g}", "MAE per trial"], rows)
+                 f"{PAPER['sd_pan']:g} / {PAPER['sd_tilt']:g}", "", "", "", ""])
+    rep.table(HEADER, rows)
     rep.figure(figs["curves"], "Learning curves: test MAE (pan, tilt) of every snapshot, "
                f"{preset.curve_sequences} sequences each, mean and SD over trials; dashed: the paper at 1M.")
     rep.h(2, "Learning curves (mean over trials)")
