@@ -1,12 +1,11 @@
 """The table beyond the paper (pursuit.reproduce.beyond): its runs, its rules, its pipeline."""
 
+import numpy as np
 import pytest
 
 from pursuit.config import Config
-from pursuit.reproduce import PRESETS, plan, reproduce
-import numpy as np
-
 from pursuit.evaluation import TestResult as Measured
+from pursuit.reproduce import PRESETS, plan, reproduce
 from pursuit.reproduce.beyond import FAST, TAIL, _row, _stats, beyond_claims, default_variant, mean_curve
 from pursuit.reproduce.claims import onset
 from pursuit.reproduce.plan import VARIANTS
