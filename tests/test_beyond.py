@@ -84,7 +84,7 @@ def test_a_tests_bias_is_its_mean_signed_error_and_the_table_gives_its_size():
     assert (a["bias_pan"], a["bias_tilt"]) == (-2.0, -2.0) and a["mae_pan"] == pytest.approx(14 / 3)
     assert (a["median_pan"], a["tail_pan"]) == (3.0, pytest.approx(1 / 3))
     row = _row("m", [a, b])
-    assert row[5] == "1.50 / 2.00"                 # |bias| per trial, then the mean: offsets of either sign
+    assert row[5] == "1.50 / 2.00"        # the size of each trial's bias, then the mean: offsets of either sign
     old = {k: v for k, v in a.items() if not k.startswith("bias")}
     assert _row("m", [old, b])[5] == ""            # a test measured before the bias was recorded
 

@@ -180,7 +180,7 @@ def beyond_claims(r: dict, preset: Preset) -> list[Claim]:
     return out
 
 
-HEADER = ["model", "MAE", "SD", "median", f"tail > {TAIL:g}", "|bias|", "MAE per trial"]
+HEADER = ["model", "MAE", "SD", "median", f"tail > {TAIL:g}", "abs. bias", "MAE per trial"]
 
 
 def _pt(tests: list[dict], a: str, b: str, digits: int = 2) -> str:
@@ -206,7 +206,7 @@ def write_beyond_report(rep, r: dict, preset: Preset, figs: dict) -> None:
           f"{preset.trials} trials ({preset.iterations:,} iterations each). Each variant as this project tests it "
           f"(the averaged actor weights, the feature normaliser adapting, the eye's resets told to a model that "
           f"takes them) and paper-strict (the current weights, the normaliser frozen, nothing told). Tail: the "
-          f"share of measurements that err by more than {TAIL:g} deg/s. |bias|: the size of the mean signed "
+          f"share of measurements that err by more than {TAIL:g} deg/s. Abs. bias: the size of the mean signed "
           f"error v_eye - v_obj of each trial, mean over trials. The servo: phase correlation between the "
           f"frames, calibrated for the body (no learning). The default of pursuit train: "
           f"{v[r['default']]['label'] if r['default'] else 'none of these'}.")
