@@ -277,3 +277,27 @@ def test_coder_learns_structure():
         coder.learn(coder.encode(batch()))
     after = np.mean([error() for _ in range(5)])
     assert after < 0.2 * before
+
+
+def test_mirrored_step_keeps_each_basis_and_its_reversal_in_the_dictionary(dictionary):
+    """After one step basis N/2 + i is basis i with its frames swapped; a batch and its
+    reversal in time are then encoded equally well, by the model and by the engine's coder."""
+    from pursuit.config import ScaleConfig
+
+    D, _ = dictionary
+    X = _batch(np.random.default_rng(12))
+    D1 = model.mirrored_step(D, model.matching_pursuit(X, D, 10), 0.5)
+    h = D.shape[0] // 2
+    np.testing.assert_array_equal(D1[h:], model.reversed_in_time(D1[:h]))
+    np.testing.assert_allclose(np.linalg.norm(D1, axis=1), 1.0, atol=1e-12)
+    for Y in (_batch(np.random.default_rng(s)) for s in (13, 14)):
+        R = model.reversed_in_time(Y)
+        assert model.reconstruction_error(R, model.matching_pursuit(R, D1, 10)) == \
+            pytest.approx(model.reconstruction_error(Y, model.matching_pursuit(Y, D1, 10)), rel=1e-12)
+    cfg = ScaleConfig(n_bases=64, eta=0.5)
+    coder = sp.CompiledSparseCoder(cfg, np.random.default_rng(9), rule=model.mirrored_step)
+    rng = np.random.default_rng(15)
+    for _ in range(20):
+        coder.step(_batch(rng, n=cfg.n_patches, dim=cfg.dim), learn=True)
+    np.testing.assert_allclose(coder.D[32:], model.reversed_in_time(coder.D[:32]), atol=1e-6)
+    np.testing.assert_allclose(coder.G, coder.D @ coder.D.T, atol=1e-5)

@@ -170,7 +170,8 @@ class CodingConfig:
     gram_refresh: int = _f(1000, "iterations between exact recomputations of the Gram matrix", 1, 10**9)
     precision: str = _f("float32", "arithmetic of the compiled sparse coders (float32: faster; "
                         "float64: as the plain model)", choices=("float32", "float64"))
-    basis_rule: str = _f("gradient", "the basis step: 'gradient' (eq. 3, a compiled kernel) or "
+    basis_rule: str = _f("gradient", "the basis step: 'gradient' (eq. 3, a compiled kernel), 'mirrored' "
+                         "(the same on bases closed under time reversal, plain NumPy: docs/continuous.md), or "
                          "'module:function' or 'path/file.py:function', a rule of your own, rule(D, code, eta) "
                          "-> D, run as plain NumPy (docs/extending.md)")
     coarser: ScaleConfig = field(default_factory=_coarser)

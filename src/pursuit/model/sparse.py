@@ -113,10 +113,36 @@ def gradient_step(D: np.ndarray, code: Code, eta: float) -> np.ndarray:
     return D / np.linalg.norm(D, axis=1, keepdims=True)
 
 
+def reversed_in_time(B: np.ndarray) -> np.ndarray:
+    """Bases (or patches) ``[p(k-1) | p(k)]`` with their two frames swapped, ``[p(k) | p(k-1)]``."""
+    half = B.shape[1] // 2
+    return np.concatenate([B[:, half:], B[:, :half]], axis=1)
+
+
+def mirrored_step(D: np.ndarray, code: Code, eta: float) -> np.ndarray:
+    """The gradient step of :func:`gradient_step` on a dictionary closed under time reversal:
+    basis ``N/2 + i`` is basis ``i`` with its frames swapped (an odd ``N``'s last basis is free).
+
+    A pair slipping by ``+s`` reversed is a pair slipping by ``-s``; with the mirrored bases
+    matching pursuit encodes the two equally well, so the expected reconstruction error, the
+    reward, is even in the slip and cannot favour an offset (docs/continuous.md). The step is
+    the gradient's projection on such dictionaries: each basis and its mirror image take the
+    mean of their two steps, then are renormalised. The first step makes a random
+    dictionary mirrored."""
+    n = code.coef.shape[0]
+    D = D + (eta / n) * (code.coef.T @ code.residual)
+    h = D.shape[0] // 2
+    shared = D[:h] + reversed_in_time(D[h:2 * h])
+    shared /= np.linalg.norm(shared, axis=1, keepdims=True)
+    D = D / np.linalg.norm(D, axis=1, keepdims=True)
+    D[:h], D[h:2 * h] = shared, reversed_in_time(shared)
+    return D
+
+
 # A basis rule: (D (N, dim), code, eta) -> the new D (unit-norm rows), plain NumPy. Named by
 # ``coding.basis_rule``: a key of this table, or "module:function" for a rule of one's own.
 BasisRule = Callable[[np.ndarray, Code, float], np.ndarray]
-BASIS_RULES: dict[str, BasisRule] = {"gradient": gradient_step}
+BASIS_RULES: dict[str, BasisRule] = {"gradient": gradient_step, "mirrored": mirrored_step}
 
 
 class SparseCoder:

@@ -1,0 +1,118 @@
+"""The coding reward as a function of the retinal slip: where a trained model's reward peaks.
+
+The reward of eq. (5), ``r = -(e^C + e^F)``, is all the actor-critic learns from, so the
+slip at which a model's reconstruction error is smallest is the slip its pursuit settles
+to. :func:`reward_by_slip` measures the error of a model's coders (bases frozen) on frame
+pairs of the held-out photographs with a slip imposed on one axis: the eye turns at the
+velocity that holds the seen point still (:meth:`World.stabilising_velocity`) plus
+``slip`` deg/s, for one frame. Every slip sees the same draws (photograph, eye angle,
+object position and velocity), so the differences between slips are paired.
+
+Not the paper's; a diagnostic of this project (docs/continuous.md: a run's velocity offset
+is where its reward peaks).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .controller import Controller
+from .evaluation import test_world
+from .model.world import gaze_angles
+from .textures import load_set
+
+AXES = ("pan", "tilt")
+
+
+@dataclass
+class SlipTuning:
+    """Reconstruction errors of frame pairs with an imposed slip.
+
+    ``errors[name]`` is ``(draws, len(slips), 2)``: scale ``name``'s normalised error ``e``
+    (eq. 3) for each draw, slip and axis (the slip on that axis only)."""
+
+    slips: np.ndarray
+    errors: dict
+
+    @property
+    def total(self) -> np.ndarray:
+        """``e^C + e^F (+ e^coarser)``, the reward negated (eq. 5): ``(draws, len(slips), 2)``."""
+        return sum(self.errors.values())
+
+    def optimum(self, axis: int, points: int = 5) -> float:
+        """The slip (deg/s) of the smallest mean error on ``axis``: the vertex of a parabola
+        fitted to the ``points`` slips around the grid's minimum (the grid point itself at
+        the grid's edge)."""
+        m = self.total[:, :, axis].mean(0)
+        j = int(np.argmin(m))
+        lo, hi = max(j - points // 2, 0), min(j + points // 2 + 1, len(m))
+        if j in (0, len(m) - 1) or hi - lo < 3:
+            return float(self.slips[j])
+        a, b, _ = np.polyfit(self.slips[lo:hi], m[lo:hi], 2)
+        return float(-b / (2 * a)) if a > 0 else float(self.slips[j])
+
+    def curvature(self, axis: int, points: int = 5) -> float:
+        """The mean error's second-order coefficient around its minimum, per (deg/s)^2."""
+        m = self.total[:, :, axis].mean(0)
+        j = int(np.argmin(m))
+        lo, hi = max(j - points // 2, 0), min(j + points // 2 + 1, len(m))
+        return float(np.polyfit(self.slips[lo:hi], m[lo:hi], 2)[0])
+
+
+def slipping_pairs(cfg, slips, draws: int, seed: int = 0, textures: list[np.ndarray] | None = None):
+    """Frame pairs of the held-out photographs (or ``textures``) with a slip imposed on one axis:
+    yields ``(draw, axis, j, before, after)``, the central windows of two successive frames,
+    ``after`` one frame on with the eye at the stabilising velocity plus ``slips[j]`` deg/s on
+    ``axis``.
+
+    A draw: a photograph (the test schedule's), the eye anywhere within 15 deg pan and 9 deg
+    tilt, the object centred up to 3 deg off the line of sight, its velocity uniform in the
+    training range; draws whose line of sight misses the plane are drawn again. Every slip and
+    axis of a draw sees the same scene."""
+    slips = np.asarray(slips, dtype=float)
+    if slips.ndim != 1 or not len(slips) or not np.all(np.isfinite(slips)):
+        raise ValueError("slips must be a non-empty 1-D sequence of finite velocities (deg/s)")
+    if draws < 1:
+        raise ValueError(f"draws must be at least 1, got {draws}")
+    world = test_world(cfg, textures if textures is not None else load_set("test"), seed)
+    rng = np.random.default_rng([seed, 11])
+    side = cfg.max_window
+    i = 0
+    while i < draws:
+        world.move()                                   # the schedule's next photograph
+        world.eye[:] = rng.uniform(-1, 1, 2) * (15.0, 9.0)
+        world.obj[:] = np.add(gaze_angles(*world.eye), rng.uniform(-3, 3, 2))
+        world.obj_velocity = rng.uniform(-world.speeds, world.speeds)
+        still = world.stabilising_velocity()
+        if np.isnan(still).any():
+            continue
+        start = world.state_dict()
+        for axis in range(2):
+            for j, s in enumerate(slips):
+                world.load_state_dict(start)
+                world.eye_velocity = still + np.eye(2)[axis] * s
+                before = world.window(side)
+                world.eye += world.eye_velocity * world.dt      # one frame on, no reset, no schedule
+                world.obj += world.obj_velocity * world.dt
+                yield i, axis, j, before, world.window(side)
+        world.load_state_dict(start)
+        i += 1
+
+
+def reward_by_slip(controller: Controller, slips, draws: int = 100, seed: int = 0,
+                   textures: list[np.ndarray] | None = None) -> SlipTuning:
+    """The coders' errors (bases frozen) on the :func:`slipping_pairs` of ``draws`` scenes at
+    each imposed ``slip`` (deg/s) on each axis."""
+    agent = controller.agent
+    slips = np.asarray(slips, dtype=float)
+    errors = {name: np.zeros((draws, len(slips), 2)) for name in agent.coders}
+    for i, axis, j, before, after in slipping_pairs(agent.cfg, slips, draws, seed, textures):
+        agent.reset()
+        agent.see(before)
+        agent.see(after)
+        for name, (_, e) in agent.code(learn=False).items():
+            errors[name][i, j, axis] = e
+    controller.reset()
+    return SlipTuning(slips, errors)

@@ -1,0 +1,52 @@
+import numpy as np
+import pytest
+
+from pursuit import engine
+from pursuit.controller import Controller
+from pursuit.slip import reward_by_slip, slipping_pairs
+
+SLIPS = np.arange(-6.0, 6.01, 1.5)
+
+
+def _taught(cfg, texture, slip: float, rule: str = "gradient") -> Controller:
+    """A model whose coders learned only from pairs slipping by ``slip`` deg/s in pan."""
+    cfg = cfg.override([f"coding.basis_rule={rule}", "coding.fine.eta=1.0", "coding.coarse.eta=1.0"])
+    agent = engine.build_agent(cfg, 3)
+    for _, axis, _, before, after in slipping_pairs(cfg, [slip], 400, seed=5, textures=[texture]):
+        if axis == 0:
+            agent.reset()
+            agent.see(before)
+            agent.see(after)
+            agent.code(learn=True)
+    return Controller(agent)
+
+
+def test_bases_that_learned_a_slip_encode_it_best_and_mirrored_ones_cannot(small_cfg, texture):
+    """The reward peaks at the slip the bases learned (how a run's pursuit can keep an offset);
+    with the mirrored rule the error is even in the slip: the learned slip and its reverse are
+    encoded alike."""
+    skewed = reward_by_slip(_taught(small_cfg, texture, 3.0), SLIPS, 40, textures=[texture])
+    assert skewed.total.shape == (40, len(SLIPS), 2)
+    assert set(skewed.errors) == {"coarse", "fine"}
+    assert 1.5 <= skewed.optimum(0) <= 4.5
+    assert skewed.curvature(0) > 0
+    mirrored = reward_by_slip(_taught(small_cfg, texture, 3.0, "mirrored"), SLIPS, 40, textures=[texture])
+    for tuning, even in ((skewed, False), (mirrored, True)):
+        m = tuning.total[:, :, 0].mean(0)
+        assert (np.max(np.abs(m - m[::-1])) < 0.2 * np.ptp(m)) == even     # measured: 0.67, 0.07
+
+
+def test_slipping_pairs_move_by_the_slip_and_name_bad_input(small_cfg, texture):
+    """At no slip the second frame shows the first one's seen point on the line of sight; a slip
+    moves the image by about ``slip * dt * focal`` pixels."""
+    pairs = list(slipping_pairs(small_cfg, [0.0, 4.0], 3, textures=[texture]))
+    assert [(i, a, j) for i, a, j, _, _ in pairs][:4] == [(0, 0, 0), (0, 0, 1), (0, 1, 0), (0, 1, 1)]
+    _, _, _, before, still = pairs[0]
+    _, _, _, _, slipped = pairs[1]
+    c = before.shape[0] // 2
+    assert np.abs(still[c - 8:c + 8, c - 8:c + 8] - before[c - 8:c + 8, c - 8:c + 8]).mean() < \
+        0.5 * np.abs(slipped[c - 8:c + 8, c - 8:c + 8] - before[c - 8:c + 8, c - 8:c + 8]).mean()
+    with pytest.raises(ValueError, match="slips must be"):
+        next(slipping_pairs(small_cfg, [[1.0]], 3, textures=[texture]))
+    with pytest.raises(ValueError, match="draws must be at least 1"):
+        next(slipping_pairs(small_cfg, [1.0], 0, textures=[texture]))
