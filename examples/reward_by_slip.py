@@ -27,6 +27,8 @@ def main() -> None:
     ap.add_argument("--draws", type=int, default=100, help="frame pairs per slip (default 100)")
     ap.add_argument("--range", type=float, default=1.5, help="slips from -RANGE to RANGE deg/s (default 1.5)")
     ap.add_argument("--step", type=float, default=0.125, help="slip step, deg/s (default 0.125)")
+    ap.add_argument("--blur", type=float, nargs="*", default=[1.0],
+                    help="also the optimum under a Gaussian spread of these SDs, deg/s (default 1)")
     ap.add_argument("--sequences", type=int, default=0, help="test sequences for the bias (default 0: none)")
     ap.add_argument("--out", help="the figure (PNG)")
     ap.add_argument("--json", help="the numbers (JSON)")
@@ -39,6 +41,7 @@ def main() -> None:
         row = {"run": run, "iteration": ctrl.iteration,
                "optimum": [tuning.optimum(a) for a in range(2)],
                "curvature": [tuning.curvature(a) for a in range(2)],
+               "blurred": {str(b): [tuning.optimum(a, b) for a in range(2)] for b in args.blur},
                "curve": [(tuning.total[:, :, a].mean(0) - tuning.total[:, slips == 0, a].mean()).tolist()
                          for a in range(2)]}
         if args.sequences:
@@ -47,7 +50,8 @@ def main() -> None:
         bias = "  bias " + " / ".join(f"{b:+.2f}" for b in row["bias"]) if "bias" in row else ""
         print(f"{run}: error smallest at slip " + " / ".join(f"{o:+.2f}" for o in row["optimum"])
               + " deg/s (pan / tilt), curvature " + " / ".join(f"{c:.4f}" for c in row["curvature"])
-              + f" per (deg/s)^2{bias}", flush=True)
+              + " per (deg/s)^2" + "".join(f"; spread {b}: " + " / ".join(f"{o:+.2f}" for o in row["blurred"][str(b)])
+                                          for b in args.blur) + bias, flush=True)
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"slips": slips.tolist(), "draws": args.draws, "sequences": args.sequences, "runs": rows},

@@ -41,11 +41,21 @@ class SlipTuning:
         """``e^C + e^F (+ e^coarser)``, the reward negated (eq. 5): ``(draws, len(slips), 2)``."""
         return sum(self.errors.values())
 
-    def optimum(self, axis: int, points: int = 5) -> float:
-        """The slip (deg/s) of the smallest mean error on ``axis``: the vertex of a parabola
-        fitted to the ``points`` slips around the grid's minimum (the grid point itself at
-        the grid's edge)."""
+    def mean(self, axis: int, blur: float = 0.0) -> np.ndarray:
+        """The mean error on ``axis`` at each slip; with ``blur`` (deg/s) its expectation under a
+        Gaussian spread of that SD around each slip (the reward an intended velocity earns when
+        the velocity reached varies), weights renormalised at the grid's edges."""
         m = self.total[:, :, axis].mean(0)
+        if not blur:
+            return m
+        w = np.exp(-0.5 * ((self.slips[None, :] - self.slips[:, None]) / blur) ** 2)
+        return (w @ m) / w.sum(1)
+
+    def optimum(self, axis: int, blur: float = 0.0, points: int = 5) -> float:
+        """The slip (deg/s) of the smallest (``blur``-ed) mean error on ``axis``: the vertex of a
+        parabola fitted to the ``points`` slips around the grid's minimum (the grid point itself
+        at the grid's edge)."""
+        m = self.mean(axis, blur)
         j = int(np.argmin(m))
         lo, hi = max(j - points // 2, 0), min(j + points // 2 + 1, len(m))
         if j in (0, len(m) - 1) or hi - lo < 3:
@@ -55,7 +65,7 @@ class SlipTuning:
 
     def curvature(self, axis: int, points: int = 5) -> float:
         """The mean error's second-order coefficient around its minimum, per (deg/s)^2."""
-        m = self.total[:, :, axis].mean(0)
+        m = self.mean(axis)
         j = int(np.argmin(m))
         lo, hi = max(j - points // 2, 0), min(j + points // 2 + 1, len(m))
         return float(np.polyfit(self.slips[lo:hi], m[lo:hi], 2)[0])
