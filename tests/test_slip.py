@@ -50,3 +50,18 @@ def test_slipping_pairs_move_by_the_slip_and_name_bad_input(small_cfg, texture):
         next(slipping_pairs(small_cfg, [[1.0]], 3, textures=[texture]))
     with pytest.raises(ValueError, match="draws must be at least 1"):
         next(slipping_pairs(small_cfg, [1.0], 0, textures=[texture]))
+
+
+def test_the_optimum_is_the_vertex_near_the_smallest_mean_and_a_spread_moves_it_downhill():
+    from pursuit.slip import SlipTuning
+
+    slips = np.arange(-2.0, 2.01, 0.25)
+    skew = np.where(slips > 0.3, 3.0, 1.0) * (slips - 0.3) ** 2       # steeper above the minimum
+    errors = np.stack([skew, (slips + 0.5) ** 2], axis=-1)[None] + np.zeros((4, 1, 1))
+    t = SlipTuning(slips, {"fine": errors})
+    assert t.optimum(1) == pytest.approx(-0.5, abs=1e-9)
+    assert t.curvature(1) == pytest.approx(1.0, abs=1e-9)
+    assert abs(t.optimum(0) - 0.3) < 0.25                       # a kink: within a grid step
+    assert t.optimum(0, blur=0.5) < t.optimum(0) - 0.05         # the spread favours the gentle side
+    rising = SlipTuning(slips, {"fine": np.stack([slips, slips], axis=-1)[None]})
+    assert rising.optimum(0) == -2.0                             # no minimum inside the grid: its edge

@@ -1,16 +1,15 @@
 """The coding reward as a function of the retinal slip: where a trained model's reward peaks.
 
 The reward of eq. (5), ``r = -(e^C + e^F)``, is all the actor-critic learns from, so the
-slip at which a model's reconstruction error is smallest is the slip its pursuit settles
-to. :func:`reward_by_slip` measures the error of a model's coders (bases frozen) on frame
-pairs of the held-out photographs with a slip imposed on one axis: the eye turns at the
-velocity that holds the seen point still (:meth:`World.stabilising_velocity`) plus
+slip at which a model's reconstruction error is smallest is the slip its reward would hold
+the eye at. :func:`reward_by_slip` measures the error of a model's coders (bases frozen) on
+frame pairs of the held-out photographs with a slip imposed on one axis: the eye turns at
+the velocity that holds the seen point still (:meth:`World.stabilising_velocity`) plus
 ``slip`` deg/s, for one frame. Every slip sees the same draws (photograph, eye angle,
 object position and velocity), so the differences between slips are paired.
 
-Not the paper's; a diagnostic of this project (docs/continuous.md: a run's velocity offset
-is where its reward peaks).
-"""
+Not the paper's; a diagnostic of this project (docs/continuous.md: by 1M each run's reward
+peaks near the velocity offset its pursuit holds)."""
 
 from __future__ import annotations
 
@@ -56,19 +55,23 @@ class SlipTuning:
         parabola fitted to the ``points`` slips around the grid's minimum (the grid point itself
         at the grid's edge)."""
         m = self.mean(axis, blur)
-        j = int(np.argmin(m))
-        lo, hi = max(j - points // 2, 0), min(j + points // 2 + 1, len(m))
-        if j in (0, len(m) - 1) or hi - lo < 3:
+        j, near = _around_minimum(m, points)
+        if j in (0, len(m) - 1) or near.stop - near.start < 3:
             return float(self.slips[j])
-        a, b, _ = np.polyfit(self.slips[lo:hi], m[lo:hi], 2)
+        a, b, _ = np.polyfit(self.slips[near], m[near], 2)
         return float(-b / (2 * a)) if a > 0 else float(self.slips[j])
 
     def curvature(self, axis: int, points: int = 5) -> float:
         """The mean error's second-order coefficient around its minimum, per (deg/s)^2."""
         m = self.mean(axis)
-        j = int(np.argmin(m))
-        lo, hi = max(j - points // 2, 0), min(j + points // 2 + 1, len(m))
-        return float(np.polyfit(self.slips[lo:hi], m[lo:hi], 2)[0])
+        _, near = _around_minimum(m, points)
+        return float(np.polyfit(self.slips[near], m[near], 2)[0])
+
+
+def _around_minimum(m: np.ndarray, points: int) -> tuple[int, slice]:
+    """The index of the smallest value and the ``points`` indices centred on it, cut at the ends."""
+    j = int(np.argmin(m))
+    return j, slice(max(j - points // 2, 0), min(j + points // 2 + 1, len(m)))
 
 
 def slipping_pairs(cfg, slips, draws: int, seed: int = 0, textures: list[np.ndarray] | None = None):
