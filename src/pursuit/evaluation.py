@@ -161,7 +161,10 @@ def _begin(world: World, speed: float, signs: np.random.Generator, clear_of_rese
     Why: 20 iterations at 12.5 deg/s or more carry an eye that starts near the centre past
     its 25 deg reset, and after the reset no pursuit that holds the image still can match the
     protocol's ``v_obj`` (:func:`perfect_stabiliser`); started clear, a sequence below
-    ``25 / (SEQUENCE dt / 2)`` = 25 deg/s reaches no reset, and its error is pursuit's.
+    ``25 / (SEQUENCE dt / 2)`` = 25 deg/s reaches no reset for an eye that pursues from its
+    first frame, and its error is pursuit's. A model's eye keeps the previous sequence's
+    velocity for a frame or two; where that sequence moved the other way it is carried past
+    its reset from about 20 deg/s (``examples/fig7_resets.py`` counts them).
     The move comes with the sequence's new photograph: the same frame pair is a jump anyway."""
     world.obj_velocity = np.array([speed * (1.0 if signs.random() < 0.5 else -1.0), 0.0])
     if clear_of_resets:
