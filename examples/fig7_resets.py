@@ -50,7 +50,9 @@ def main() -> None:
     for speed in args.speeds:
         r = sequences(args.run, speed, args.sequences)
         err, sign, reset = r[:, 0], r[:, 1], r[:, 2].astype(bool)
-        mae = lambda m: f"{np.abs(err[m]).mean():.2f}" if m.any() else "-"
+        def mae(m):
+            return f"{np.abs(err[m]).mean():.2f}" if m.any() else "-"
+
         print(f"{speed:4.0f} deg/s: MAE {np.abs(err).mean():.2f}; eye reset in {reset.mean():.0%} of the sequences "
               f"(MAE {mae(reset)}, without {mae(~reset)}); along the motion {np.mean(err * sign):+.2f} "
               f"(without a reset {np.mean((err * sign)[~reset]) if (~reset).any() else float('nan'):+.2f})",

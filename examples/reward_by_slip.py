@@ -8,7 +8,7 @@ Printed: the slip of the smallest error per axis and the bias; drawn: the mean
 error against slip, relative to its value at zero slip, a panel per axis::
 
     python examples/reward_by_slip.py runs/cont/sg_s0 runs/cont/sg_s1 --draws 200 \\
-        --sequences 1000 --out docs/reward-by-slip.png
+        --sequences 1000 --out runs/reward-by-slip.png --json runs/reward-by-slip.json
 """
 
 import argparse
@@ -33,7 +33,10 @@ def main() -> None:
     ap.add_argument("--out", help="the figure (PNG)")
     ap.add_argument("--json", help="the numbers (JSON)")
     args = ap.parse_args()
-    slips = np.round(np.arange(-args.range, args.range + 1e-9, args.step), 6)
+    if args.step <= 0 or args.range < args.step:
+        raise SystemExit(f"reward_by_slip: --step must be positive and at most --range (got {args.step}, {args.range})")
+    k = int(np.floor(args.range / args.step + 1e-9))
+    slips = np.round(args.step * np.arange(-k, k + 1), 6)           # zero on the grid: the curves' reference
     rows = []
     for run in args.runs:
         ctrl = Controller.load(run)
@@ -63,7 +66,7 @@ def main() -> None:
 
         fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
         for a, ax in enumerate(axes):
-            for i, row in enumerate(rows):
+            for row in rows:
                 line, = ax.plot(slips, row["curve"][a], label=row["run"])
                 ax.axvline(row["optimum"][a], color=line.get_color(), lw=0.8)
                 if "bias" in row:

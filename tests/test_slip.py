@@ -65,3 +65,59 @@ def test_the_optimum_is_the_vertex_near_the_smallest_mean_and_a_spread_moves_it_
     assert t.optimum(0, blur=0.5) < t.optimum(0) - 0.05         # the spread favours the gentle side
     rising = SlipTuning(slips, {"fine": np.stack([slips, slips], axis=-1)[None]})
     assert rising.optimum(0) == -2.0                             # no minimum inside the grid: its edge
+
+
+def test_the_example_measures_a_run_and_writes_its_numbers_and_figure(small_cfg, texture, tmp_path):
+    """examples/reward_by_slip.py at a toy size: the optimum, the spread's, the bias, the curve
+    (zero at zero slip), the JSON and the figure."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from pursuit.training import train
+
+    run = tmp_path / "run"
+    train(small_cfg.override(["training.iterations=40"]), run, progress=False, textures=[texture])
+    script = Path(__file__).parents[1] / "examples" / "reward_by_slip.py"
+    cmd = [sys.executable, str(script), str(run), "--draws", "2", "--range", "1", "--step", "0.4",
+           "--blur", "0.5", "--sequences", "1", "--json", str(tmp_path / "s.json"), "--out", str(tmp_path / "s.png")]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    d = json.loads((tmp_path / "s.json").read_text())
+    assert d["slips"] == [-0.8, -0.4, 0.0, 0.4, 0.8]
+    row = d["runs"][0]
+    assert row["iteration"] == 40 and len(row["bias"]) == 2 and set(row["blurred"]) == {"0.5"}
+    assert [c[2] for c in row["curve"]] == [0.0, 0.0] and (tmp_path / "s.png").stat().st_size > 1000
+    bad = subprocess.run(cmd[:3] + ["--step", "0"], capture_output=True, text=True, timeout=600)
+    assert bad.returncode != 0 and "--step must be positive" in bad.stderr
+
+
+def test_fig7_resets_replays_figure_7s_sequences_started_clear(small_cfg, texture, tmp_path):
+    """examples/fig7_resets.py at a toy size: one line per speed; its sequences are Fig. 7's
+    started clear (the same MAE as evaluate's, on the same sequences)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from pursuit.evaluation import evaluate
+    from pursuit.training import train
+
+    import importlib.util
+
+    script = Path(__file__).parents[1] / "examples" / "fig7_resets.py"
+    spec = importlib.util.spec_from_file_location("fig7_resets", script)
+    fig7_resets = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fig7_resets)
+
+    run = tmp_path / "run"
+    train(small_cfg.override(["training.iterations=40"]), run, progress=False, textures=[texture])
+    r = fig7_resets.sequences(str(run), 25.0, 3)
+    assert r.shape == (3, 3) and set(np.abs(r[:, 1])) == {1.0}
+    fig7 = evaluate(Controller.load(run), 3, 0, constant=True, speed=25.0, clear_of_resets=True)
+    np.testing.assert_allclose(np.abs(r[:, 0]), np.abs(fig7.errors[:, 0]), atol=1e-9)
+    done = subprocess.run([sys.executable, str(script), str(run), "--speeds", "10", "25", "--sequences", "2"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    lines = [ln for ln in done.stdout.splitlines() if "deg/s: MAE" in ln]
+    assert len(lines) == 2 and "eye reset in" in lines[1] and "along the motion" in lines[1]

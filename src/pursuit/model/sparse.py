@@ -125,7 +125,8 @@ def mirrored_step(D: np.ndarray, code: Code, eta: float) -> np.ndarray:
 
     A pair slipping by ``+s`` reversed is a pair slipping by ``-s``; with the mirrored bases
     matching pursuit encodes the two equally well, so the expected reconstruction error, the
-    reward, is even in the slip and cannot favour an offset (docs/continuous.md). The step is
+    reward, is even in the slip: it cannot favour one sign of slip over the other (it can
+    still favour a slip of either sign over none: docs/continuous.md). The step is
     the gradient's projection on such dictionaries: each basis and its mirror image take the
     mean of their two steps, then are renormalised. The first step makes a random
     dictionary mirrored."""
