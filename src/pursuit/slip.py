@@ -90,8 +90,11 @@ def slipping_pairs(cfg, slips, draws: int, seed: int = 0, textures: list[np.ndar
     if draws < 1:
         raise ValueError(f"draws must be at least 1, got {draws}")
     world = test_world(cfg, textures if textures is not None else load_set("test"), seed)
-    rng = np.random.default_rng([seed, 11])
-    side = cfg.max_window
+    return _pairs(world, np.random.default_rng([seed, 11]), slips, draws, cfg.max_window)
+
+
+def _pairs(world, rng: np.random.Generator, slips: np.ndarray, draws: int, side: int):
+    """:func:`slipping_pairs`' generator (its input checked when it is called, not first iterated)."""
     i = 0
     while i < draws:
         world.move()                                   # the schedule's next photograph
@@ -102,11 +105,12 @@ def slipping_pairs(cfg, slips, draws: int, seed: int = 0, textures: list[np.ndar
         if np.isnan(still).any():
             continue
         start = world.state_dict()
+        before = world.window(side)                    # frame k: the same whatever the slip
+        before.flags.writeable = False                 # (one array, yielded with every slip)
         for axis in range(2):
             for j, s in enumerate(slips):
                 world.load_state_dict(start)
                 world.eye_velocity = still + np.eye(2)[axis] * s
-                before = world.window(side)
                 world.eye += world.eye_velocity * world.dt      # one frame on, no reset, no schedule
                 world.obj += world.obj_velocity * world.dt
                 yield i, axis, j, before, world.window(side)
