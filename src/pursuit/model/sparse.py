@@ -135,7 +135,7 @@ def mirrored_step(D: np.ndarray, code: Code, eta: float) -> np.ndarray:
     h = D.shape[0] // 2
     shared = D[:h] + reversed_in_time(D[h:2 * h])
     shared /= np.linalg.norm(shared, axis=1, keepdims=True)
-    D = D / np.linalg.norm(D, axis=1, keepdims=True)
+    D[2 * h:] /= np.linalg.norm(D[2 * h:], axis=1, keepdims=True)     # an odd N's free basis
     D[:h], D[h:2 * h] = shared, reversed_in_time(shared)
     return D
 
