@@ -20,10 +20,9 @@ from pursuit.evaluation import SEQUENCE, _begin, test_world
 from pursuit.textures import load_set
 
 
-def sequences(run: str, speed: float, n: int, seed: int = 0):
+def sequences(ctrl: Controller, speed: float, n: int, seed: int = 0):
     """Per sequence of Fig. 7 started clear: (pan error v_eye - v_obj at its end, the sign of the
     motion, whether the eye was reset during it)."""
-    ctrl = Controller.load(run)
     world = test_world(ctrl.config, load_set("test"), seed, constant=True)
     signs = np.random.default_rng([seed, 7])           # as evaluate's: the same sequences
     ctrl.reset()
@@ -47,8 +46,9 @@ def main() -> None:
     ap.add_argument("--speeds", type=float, nargs="+", default=[15.0, 20.0, 25.0])
     ap.add_argument("--sequences", type=int, default=100)
     args = ap.parse_args()
+    ctrl = Controller.load(args.run)
     for speed in args.speeds:
-        r = sequences(args.run, speed, args.sequences)
+        r = sequences(ctrl, speed, args.sequences)
         err, sign, reset = r[:, 0], r[:, 1], r[:, 2].astype(bool)
         def mae(m):
             return f"{np.abs(err[m]).mean():.2f}" if m.any() else "-"

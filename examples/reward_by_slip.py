@@ -45,8 +45,7 @@ def main() -> None:
                "optimum": [tuning.optimum(a) for a in range(2)],
                "curvature": [tuning.curvature(a) for a in range(2)],
                "blurred": {str(b): [tuning.optimum(a, b) for a in range(2)] for b in args.blur},
-               "curve": [(tuning.total[:, :, a].mean(0) - tuning.total[:, slips == 0, a].mean()).tolist()
-                         for a in range(2)]}
+               "curve": [(tuning.mean(a) - tuning.mean(a)[k]).tolist() for a in range(2)]}   # slips[k] = 0
         if args.sequences:
             row["bias"] = np.mean(evaluate(ctrl, args.sequences, 0).errors, axis=0).tolist()
         rows.append(row)

@@ -112,7 +112,7 @@ def test_fig7_resets_replays_figure_7s_sequences_started_clear(small_cfg, textur
 
     run = tmp_path / "run"
     train(small_cfg.override(["training.iterations=40"]), run, progress=False, textures=[texture])
-    r = fig7_resets.sequences(str(run), 25.0, 3)
+    r = fig7_resets.sequences(Controller.load(run), 25.0, 3)
     assert r.shape == (3, 3) and set(np.abs(r[:, 1])) == {1.0}
     fig7 = evaluate(Controller.load(run), 3, 0, constant=True, speed=25.0, clear_of_resets=True)
     np.testing.assert_allclose(np.abs(r[:, 0]), np.abs(fig7.errors[:, 0]), atol=1e-9)
