@@ -244,15 +244,22 @@ def test_a_perfect_stabiliser_is_fig7s_floor_and_a_start_clear_of_resets_lifts_i
     tex = [np.random.default_rng(2).random((200, 200)).astype(np.float32)]
     cfg = Config()
     assert perfect_stabiliser(cfg, 40, 1, tex, constant=True, speed=5.0).mae[0] < 0.5
-    assert perfect_stabiliser(cfg, 40, 1, tex, constant=True, speed=20.0).mae[0] > 2.0
+    carried = perfect_stabiliser(cfg, 40, 1, tex, constant=True, speed=20.0)
+    assert carried.mae[0] > 2.0 and carried.resets.any()      # 40 deg in a sequence: past the reset,
+    assert np.abs(carried.errors[~carried.resets, 0]).max() < 1e-6   # which is all its error
     for speed in (20.0, 30.0):
-        assert perfect_stabiliser(cfg, 40, 1, tex, constant=True, speed=speed, clear_of_resets=True).mae[0] < 1e-6
+        clear = perfect_stabiliser(cfg, 40, 1, tex, constant=True, speed=speed, clear_of_resets=True)
+        # at 30 the eye passes its reset (the start is at most 24 deg out), but off the centre
+        # the stabilising velocity exceeds the eye's 30 deg/s limit, and clipped it is v_obj
+        assert clear.mae[0] < 1e-6 and clear.resets.any() == (speed > 25.0)
     assert perfect_stabiliser(cfg, 40, 1, tex, constant=True, speed=35.0, clear_of_resets=True).mae[0] == \
         pytest.approx(5.0)                            # the eye's limit
     still = evaluate(_StillEye(cfg), sequences=6, seed=1, textures=tex, constant=True, speed=10.0,
                      clear_of_resets=True)
     assert still.slips.shape == still.errors.shape and "slip_mae_pan" in still.summary()
     np.testing.assert_array_equal(np.abs(still.errors[:, 0]), 10.0)
+    assert set(np.abs(still.velocities[:, 0])) == {10.0} and still.lead[0] == -10.0   # a still eye lags
+    assert not still.resets.any() and still.summary()["reset_share"] == 0.0
     from pursuit.evaluation import TestResult
 
     off = TestResult(np.ones((2, 2)), 2, 0, slips=np.full((2, 2), np.nan)).summary()   # the plane never seen

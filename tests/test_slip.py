@@ -93,9 +93,9 @@ def test_the_example_measures_a_run_and_writes_its_numbers_and_figure(small_cfg,
     assert bad.returncode != 0 and "--step must be positive" in bad.stderr
 
 
-def test_fig7_resets_replays_figure_7s_sequences_started_clear(small_cfg, texture, tmp_path):
-    """examples/fig7_resets.py at a toy size: one line per speed; its sequences are Fig. 7's
-    started clear (the same MAE as evaluate's, on the same sequences)."""
+def test_fig7_resets_counts_the_resets_of_figure_7s_sequences_started_clear(small_cfg, texture, tmp_path):
+    """examples/fig7_resets.py at a toy size: one line per speed, its share of sequences with a
+    reset the one evaluate records for Fig. 7 started clear."""
     import subprocess
     import sys
     from pathlib import Path
@@ -103,21 +103,15 @@ def test_fig7_resets_replays_figure_7s_sequences_started_clear(small_cfg, textur
     from pursuit.evaluation import evaluate
     from pursuit.training import train
 
-    import importlib.util
-
-    script = Path(__file__).parents[1] / "examples" / "fig7_resets.py"
-    spec = importlib.util.spec_from_file_location("fig7_resets", script)
-    fig7_resets = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(fig7_resets)
-
     run = tmp_path / "run"
     train(small_cfg.override(["training.iterations=40"]), run, progress=False, textures=[texture])
-    r = fig7_resets.sequences(Controller.load(run), 25.0, 3)
-    assert r.shape == (3, 3) and set(np.abs(r[:, 1])) == {1.0}
-    fig7 = evaluate(Controller.load(run), 3, 0, constant=True, speed=25.0, clear_of_resets=True)
-    np.testing.assert_allclose(np.abs(r[:, 0]), np.abs(fig7.errors[:, 0]), atol=1e-9)
-    done = subprocess.run([sys.executable, str(script), str(run), "--speeds", "10", "25", "--sequences", "2"],
+    fig7 = evaluate(Controller.load(run), 4, 0, constant=True, speed=25.0, clear_of_resets=True)
+    assert fig7.resets.shape == (4,) and fig7.velocities.shape == (4, 2)
+    script = Path(__file__).parents[1] / "examples" / "fig7_resets.py"
+    done = subprocess.run([sys.executable, str(script), str(run), "--speeds", "10", "25", "--sequences", "4"],
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     lines = [ln for ln in done.stdout.splitlines() if "deg/s: MAE" in ln]
-    assert len(lines) == 2 and "eye reset in" in lines[1] and "along the motion" in lines[1]
+    assert len(lines) == 2 and "along the motion" in lines[1]
+    assert f"MAE {fig7.mae[0]:.2f}; eye reset in {fig7.reset_share:.0%} of the sequences" in lines[1]
+

@@ -59,6 +59,20 @@ class TestResult:
     texture: np.ndarray | None = None     # index of the texture seen at each measurement
     hold_on_jumps: bool = False
     slips: np.ndarray | None = None       # the foveal slip at each measurement (World.slip)
+    velocities: np.ndarray | None = None  # the object velocity v_obj at each measurement, (n, 2)
+    resets: np.ndarray | None = None      # was the eye re-centred since the previous measurement?
+
+    @property
+    def reset_share(self) -> float | None:
+        """The share of the measurements whose stretch (the frames since the previous
+        measurement) holds an eye reset; None if not recorded."""
+        return None if self.resets is None or not len(self.resets) else float(np.mean(self.resets))
+
+    @property
+    def lead(self) -> np.ndarray:
+        """The mean error along the motion per axis, ``(v_eye - v_obj) sign(v_obj)``, deg/s
+        (positive: the eye runs ahead of the object)."""
+        return np.mean(self.errors * np.sign(self.velocities), axis=0)
 
     @property
     def mae(self) -> np.ndarray:
@@ -73,6 +87,8 @@ class TestResult:
                "sd_pan": float(self.sd[0]), "sd_tilt": float(self.sd[1]),
                "measurements": int(len(self.errors)), "sequences": self.sequences, "seed": self.seed,
                "reset_each_sequence": self.reset_each_sequence, "hold_on_jumps": self.hold_on_jumps}
+        if self.resets is not None:
+            out["reset_share"] = self.reset_share
         if self.slips is not None:
             seen = ~np.isnan(self.slips[:, 0])
             a = np.abs(self.slips[seen])
@@ -131,7 +147,7 @@ def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
     signs = np.random.default_rng([seed, 7])          # the sign of a fixed speed, apart from the world's draws
     controller.reset()
     efference = "eye_reset" in inspect.signature(controller.step).parameters
-    errors, seen, slips = [], [], []
+    record = _Record()
     for i in range(sequences * SEQUENCE):
         if i % SEQUENCE == 0:
             if speed is not None:
@@ -143,13 +159,35 @@ def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
             v = controller.step(world.frame(), hold=True, **told)
         else:                            # the API of docs/design.md §6
             v = controller.step(world.frame(), **told)
-        if world.measuring:
-            errors.append(world.error.copy())
-            slips.append(world.slip)
-            seen.append(world.texture_index)
+        record(world, placed=i % SEQUENCE == 0 and speed is not None and clear_of_resets)
         world.advance(v)
-    return TestResult(np.array(errors), sequences, seed, reset_each_sequence, np.array(seen), hold_on_jumps,
-                      np.array(slips))
+    return record.result(sequences, seed, reset_each_sequence, hold_on_jumps)
+
+
+class _Record:
+    """The measurements of a test, frame by frame: the error, slip, texture and object velocity
+    where the world measures, and whether the eye was re-centred since the previous measurement
+    (a sequence whose eye was ``placed`` anew at its start starts afresh)."""
+
+    def __init__(self):
+        self.errors, self.slips, self.seen, self.velocities, self.resets = [], [], [], [], []
+        self.reset = False
+
+    def __call__(self, world: World, placed: bool = False) -> None:
+        self.reset = not placed and (self.reset or world.recentred)
+        if world.measuring:
+            self.errors.append(world.error.copy())
+            self.slips.append(world.slip)
+            self.seen.append(world.texture_index)
+            self.velocities.append(world.obj_velocity.copy())
+            self.resets.append(self.reset)
+            self.reset = False
+
+    def result(self, sequences: int, seed: int, reset_each_sequence: bool = False,
+               hold_on_jumps: bool = False) -> TestResult:
+        return TestResult(np.array(self.errors), sequences, seed, reset_each_sequence, np.array(self.seen),
+                          hold_on_jumps, np.array(self.slips), np.array(self.velocities),
+                          np.array(self.resets, bool))
 
 
 def _begin(world: World, speed: float, signs: np.random.Generator, clear_of_resets: bool) -> None:
@@ -188,16 +226,13 @@ def perfect_stabiliser(cfg: Config, sequences: int = 200, seed: int = 0,
                        IDEAL_BODY)
     signs = np.random.default_rng([seed, 7])
     limits = np.array([cfg.eye.max_pan_velocity, cfg.eye.max_tilt_velocity])
-    errors, seen, slips = [], [], []
+    record = _Record()
     for i in range(sequences * SEQUENCE):
         if i % SEQUENCE == 0 and speed is not None:
             _begin(world, speed, signs, clear_of_resets)
         v = world.stabilising_velocity()
         if not np.isnan(v).any():
             world.eye_velocity = np.clip(v, -limits, limits)
-        if world.measuring:
-            errors.append(world.error.copy())
-            slips.append(world.slip)
-            seen.append(world.texture_index)
+        record(world, placed=i % SEQUENCE == 0 and speed is not None and clear_of_resets)
         world.move()
-    return TestResult(np.array(errors), sequences, seed, False, np.array(seen), False, np.array(slips))
+    return record.result(sequences, seed)
