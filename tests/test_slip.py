@@ -115,3 +115,66 @@ def test_fig7_resets_counts_the_resets_of_figure_7s_sequences_started_clear(smal
     assert len(lines) == 2 and "along the motion" in lines[1]
     assert f"MAE {fig7.mae[0]:.2f}; eye reset in {fig7.reset_share:.0%} of the sequences" in lines[1]
 
+
+def test_a_readout_of_the_features_tells_the_slip_on_new_scenes(small_cfg, texture):
+    """fit_readout on the features of slipping pairs (labels: the imposed slips) estimates the
+    slip of pairs from other draws far better than their mean does."""
+    from pursuit.slip import fit_readout, slip_features
+
+    ctrl = Controller(engine.build_agent(small_cfg, 3))             # the initial, random bases
+    slips = np.linspace(-3.0, 3.0, 7)
+    F, S = slip_features(ctrl, slips, 30, seed=1, textures=[texture])
+    assert F.shape == (30 * 2 * 7, 64) and S.shape == (30 * 2 * 7, 2)
+    assert set(np.abs(S).sum(1)) == set(np.abs(slips)) and not np.any(S[:, 0] * S[:, 1])   # one axis at a time
+    readout = fit_readout(F, S, ridge=1.0)
+    Ft, St = slip_features(ctrl, slips, 20, seed=0, textures=[texture])
+    guess = np.abs(St - S.mean(0)).mean(0)                         # the slips' own spread: 0.86 per axis
+    assert np.all(readout.errors(Ft, St).mean(0) < 0.6 * guess) and readout.range == 3.0   # measured 0.39 / 0.36
+    with pytest.raises(ValueError, match="fit_readout needs"):
+        fit_readout(F, S[:, :1])
+
+
+def test_readout_pursuit_replaces_only_the_small_changes(small_cfg, texture, tmp_path):
+    """With no change small enough it is the Controller, error for error; with a read-out that
+    always says 'no slip', every small change becomes a hold (v(k+1) = v(k-1))."""
+    from pursuit.evaluation import evaluate
+    from pursuit.slip import ReadoutPursuit, SlipReadout
+    from pursuit.training import train
+
+    run = tmp_path / "run"
+    train(small_cfg.override(["training.iterations=60"]), run, progress=False, textures=[texture])
+    n = sum(c.D.shape[0] for c in Controller.load(run).agent.coders.values())   # pooled features
+    still = SlipReadout(np.zeros(n), np.ones(n), np.zeros((n, 2)), np.zeros(2), 3.0)
+    plain = evaluate(Controller.load(run), 3, 0, textures=[texture])
+    never = evaluate(ReadoutPursuit(Controller.load(run), still, small=-1.0), 3, 0, textures=[texture])
+    np.testing.assert_array_equal(plain.errors, never.errors)
+    rng = np.random.default_rng(0)
+    frames = [rng.random((240, 320)).astype(np.float32) for _ in range(6)]
+    for small, held in ((1e9, True), (-1.0, False)):
+        ctrl = ReadoutPursuit(Controller.load(run), still, small=small)
+        ctrl.agent.history[:] = [[3.0, -1.0], [5.0, 2.0]]           # v(k-1), v(k): the eye moving
+        commands = [ctrl.step(f) for f in frames]
+        assert (commands == [(3.0, -1.0), (5.0, 2.0)] * 3) == held  # each the one two steps back
+
+
+def test_the_slip_readout_example_runs_end_to_end(small_cfg, texture, tmp_path):
+    """examples/slip_readout.py at a toy size: the read-out's error, the model with and without it."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from pursuit.training import train
+
+    run = tmp_path / "run"
+    train(small_cfg.override(["training.iterations=40"]), run, progress=False, textures=[texture])
+    script = Path(__file__).parents[1] / "examples" / "slip_readout.py"
+    cmd = [sys.executable, str(script), str(run), "--draws", "3", "--slips", "3", "--sequences", "2",
+           "--json", str(tmp_path / "r.json")]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert "the read-out errs" in done.stdout and "from the read-out: mae" in done.stdout
+    row = json.loads((tmp_path / "r.json").read_text())["runs"][0]
+    assert len(row["readout_mae"]) == 2 and len(row["policy"]["median"]) == 2 and row["iteration"] == 40
+    bad = subprocess.run(cmd[:3] + ["--slips", "1"], capture_output=True, text=True, timeout=600)
+    assert bad.returncode != 0 and "--slips at least 2" in bad.stderr

@@ -9,7 +9,13 @@ the velocity that holds the seen point still (:meth:`World.stabilising_velocity`
 object position and velocity), so the differences between slips are paired.
 
 Not the paper's; a diagnostic of this project (docs/continuous.md: by 1M each run's reward
-peaks near the velocity offset its pursuit holds)."""
+peaks near the velocity offset its pursuit holds).
+
+:func:`fit_readout` asks the other half of the question, how much of the slip the model's
+features hold: a ridge read-out of the slip from the pooled features of such pairs, fitted
+with the imposed slips as labels (which the model never has). :class:`ReadoutPursuit` runs a
+model with that read-out in place of its policy's small increments: the precision its
+perception allows, beside the precision its learning reached."""
 
 from __future__ import annotations
 
@@ -18,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .controller import Controller
+from .model.retina import central
 from .evaluation import test_world
 from .model.world import gaze_angles
 from .textures import load_set
@@ -133,3 +140,80 @@ def reward_by_slip(controller: Controller, slips, draws: int = 100, seed: int = 
             errors[name][i, j, axis] = e
     controller.reset()
     return SlipTuning(slips, errors)
+
+
+def slip_features(controller: Controller, slips, draws: int = 100, seed: int = 0,
+                  textures: list[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The pooled features (eq. 4, before the normaliser) of the :func:`slipping_pairs` of
+    ``draws`` scenes and the slip imposed on each: ``(F, S)``, ``(pairs, n_features)`` and
+    ``(pairs, 2)`` deg/s (pan, tilt; zero on the axis not slipped)."""
+    agent = controller.agent
+    slips = np.asarray(slips, dtype=float)
+    F, S = [], []
+    for _, axis, j, before, after in slipping_pairs(agent.cfg, slips, draws, seed, textures):
+        agent.reset()
+        agent.see(before)
+        agent.see(after)
+        F.append(np.concatenate([f for f, _ in agent.code(learn=False).values()]))
+        S.append(np.eye(2)[axis] * slips[j])
+    controller.reset()
+    return np.array(F), np.array(S)
+
+
+@dataclass
+class SlipReadout:
+    """A linear read-out of the slip (deg/s, pan and tilt) from pooled features:
+    ``((f - mean) / scale) @ weights + offset``, fitted on the slips ``range`` reaches."""
+
+    mean: np.ndarray
+    scale: np.ndarray
+    weights: np.ndarray
+    offset: np.ndarray
+    range: float
+
+    def __call__(self, F: np.ndarray) -> np.ndarray:
+        return ((F - self.mean) / self.scale) @ self.weights + self.offset
+
+    def errors(self, F: np.ndarray, S: np.ndarray) -> np.ndarray:
+        """``|estimate - slip|`` per pair and axis."""
+        return np.abs(self(F) - S)
+
+
+def fit_readout(F: np.ndarray, S: np.ndarray, ridge: float = 1.0) -> SlipReadout:
+    """Ridge regression of the slips ``S`` on the features ``F`` (each feature z-scored over
+    ``F``), the penalty ``ridge`` per pair: ``W = (A^T A + ridge n I)^-1 A^T (S - mean S)``."""
+    F, S = np.asarray(F, float), np.asarray(S, float)
+    if F.ndim != 2 or S.shape != (len(F), 2) or len(F) < 2:
+        raise ValueError(f"fit_readout needs features (pairs, n) and slips (pairs, 2), got {F.shape} and {S.shape}")
+    mean, scale = F.mean(0), F.std(0) + 1e-12
+    A = (F - mean) / scale
+    W = np.linalg.solve(A.T @ A + ridge * len(A) * np.eye(A.shape[1]), A.T @ (S - S.mean(0)))
+    return SlipReadout(mean, scale, W, S.mean(0), float(np.abs(S).max()))
+
+
+class ReadoutPursuit(Controller):
+    """A model whose small velocity changes come from a :class:`SlipReadout` of its own features.
+
+    Each step runs the model as a :class:`Controller` does; where its greedy change on an
+    axis is at most ``small`` deg/s and the read-out's slip is within the slips it was
+    fitted on, the change becomes ``-slip`` (eq. 9: ``v(k+1) = v(k-1) - slip``). Large
+    changes (a reversal, a new object) stay the policy's. Not a model: a measure of what the
+    features allow near pursuit, the read-out trained on labels the model never has."""
+
+    def __init__(self, controller: Controller, readout: SlipReadout, small: float = 2.5):
+        self.readout, self.small = readout, float(small)
+        super().__init__(controller.agent, controller.iteration)
+
+    def step(self, frame, hold: bool = False, eye_reset: bool = False) -> tuple[float, float]:
+        agent = self.agent
+        earlier = agent.history[0].copy()                             # v(k-1)
+        v, info = agent.step(central(self._check(frame), agent.window), learn=False, hold=hold,
+                             eye_reset=eye_reset)
+        if info.actions is not None:
+            f = np.concatenate([f for f, _ in agent.code(learn=False).values()])   # this pair's again
+            slip = self.readout(f)
+            for axis, policy in enumerate(agent.ac.policies):
+                if abs(policy.increment(info.actions[axis])) <= self.small and abs(slip[axis]) <= self.readout.range:
+                    v[axis] = np.clip(earlier[axis] - slip[axis], -agent.limits[axis], agent.limits[axis])
+            agent.history[1] = v                                       # v(k+1), as eq. (9) keeps it
+        return float(v[0]), float(v[1])
