@@ -264,3 +264,4 @@ def test_a_perfect_stabiliser_is_fig7s_floor_and_a_start_clear_of_resets_lifts_i
 
     off = TestResult(np.ones((2, 2)), 2, 0, slips=np.full((2, 2), np.nan)).summary()   # the plane never seen
     assert off["slip_measurements"] == 0 and off["slip_mae_pan"] is None
+    assert "reset_share" not in off and np.isnan(TestResult(np.ones((2, 2)), 2, 0).lead).all()   # not recorded

@@ -71,7 +71,9 @@ class TestResult:
     @property
     def lead(self) -> np.ndarray:
         """The mean error along the motion per axis, ``(v_eye - v_obj) sign(v_obj)``, deg/s
-        (positive: the eye runs ahead of the object)."""
+        (positive: the eye runs ahead of the object); NaN if the velocities were not recorded."""
+        if self.velocities is None:
+            return np.full(2, np.nan)
         return np.mean(self.errors * np.sign(self.velocities), axis=0)
 
     @property

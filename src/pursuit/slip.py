@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .controller import Controller
-from .model.retina import central
 from .evaluation import test_world
+from .model.retina import central
 from .model.world import gaze_angles
 from .textures import load_set
 
