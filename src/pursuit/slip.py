@@ -129,17 +129,25 @@ def reward_by_slip(controller: Controller, slips, draws: int = 100, seed: int = 
                    textures: list[np.ndarray] | None = None) -> SlipTuning:
     """The coders' errors (bases frozen) on the :func:`slipping_pairs` of ``draws`` scenes at
     each imposed ``slip`` (deg/s) on each axis."""
-    agent = controller.agent
     slips = np.asarray(slips, dtype=float)
-    errors = {name: np.zeros((draws, len(slips), 2)) for name in agent.coders}
+    errors = {name: np.zeros((draws, len(slips), 2)) for name in controller.agent.coders}
+    for i, axis, j, coded in _coded(controller, slips, draws, seed, textures):
+        for name, (_, e) in coded.items():
+            errors[name][i, j, axis] = e
+    return SlipTuning(slips, errors)
+
+
+def _coded(controller: Controller, slips: np.ndarray, draws: int, seed: int, textures):
+    """``(draw, axis, j, {scale: (f, e)})``: each :func:`slipping_pairs` pair coded by the model's
+    frozen coders (the features are the coders' own buffers: copy what is kept); the
+    controller is reset when done."""
+    agent = controller.agent
     for i, axis, j, before, after in slipping_pairs(agent.cfg, slips, draws, seed, textures):
         agent.reset()
         agent.see(before)
         agent.see(after)
-        for name, (_, e) in agent.code(learn=False).items():
-            errors[name][i, j, axis] = e
+        yield i, axis, j, agent.code(learn=False)
     controller.reset()
-    return SlipTuning(slips, errors)
 
 
 def slip_features(controller: Controller, slips, draws: int = 100, seed: int = 0,
@@ -147,16 +155,11 @@ def slip_features(controller: Controller, slips, draws: int = 100, seed: int = 0
     """The pooled features (eq. 4, before the normaliser) of the :func:`slipping_pairs` of
     ``draws`` scenes and the slip imposed on each: ``(F, S)``, ``(pairs, n_features)`` and
     ``(pairs, 2)`` deg/s (pan, tilt; zero on the axis not slipped)."""
-    agent = controller.agent
     slips = np.asarray(slips, dtype=float)
     F, S = [], []
-    for _, axis, j, before, after in slipping_pairs(agent.cfg, slips, draws, seed, textures):
-        agent.reset()
-        agent.see(before)
-        agent.see(after)
-        F.append(np.concatenate([f for f, _ in agent.code(learn=False).values()]))
+    for _, axis, j, coded in _coded(controller, slips, draws, seed, textures):
+        F.append(np.concatenate([f for f, _ in coded.values()]))
         S.append(np.eye(2)[axis] * slips[j])
-    controller.reset()
     return np.array(F), np.array(S)
 
 
