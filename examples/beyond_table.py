@@ -19,6 +19,10 @@ the paper-strict row on fewer sequences than the final models (e.g. 1,000 for th
 table, 200 for the curve); ``--curve LABEL=RUN`` and ``--fig7 LABEL=MODEL``
 draw the learning curve of another run and Fig. 7 of another model beside the variants'
 (the model before a change, or a snapshot: ``runs/paper/snapshots/model_000600000.npz``).
+``--measured LABEL=FILE.json#ENTRY`` puts a variant measured before (its entry ENTRY, by
+default LABEL, in an earlier OUT.json, e.g. ``docs/continuous-residual-1m.json``) beside
+the new ones under LABEL: its rows, its learning curve and its Fig. 7 as they were
+measured then, not measured again (its runs need not exist any more).
 """
 
 from __future__ import annotations
@@ -72,6 +76,9 @@ def main() -> None:
     ap.add_argument("--fig7", action="append", default=[], metavar="LABEL=RUN|MODEL",
                     help="Fig. 7 of another run's model.npz (or of a model file: RUN/snapshots/model_*.npz) "
                          "beside the variants' (e.g. the model before a change)")
+    ap.add_argument("--measured", action="append", default=[], metavar="LABEL=FILE.json[#ENTRY]",
+                    help="a variant measured before: the entry ENTRY (default: LABEL) of an earlier OUT.json, "
+                         "shown as LABEL beside the new variants as it was measured (not measured again)")
     ap.add_argument("--snapshots", default="", help="iterations of the learning curve, e.g. 50000,100000")
     ap.add_argument("--sequences", type=int, default=200, help="test sequences of each final model")
     ap.add_argument("--strict-sequences", type=int, default=None,
@@ -98,6 +105,23 @@ def main() -> None:
         if not sep or not run or "," in run:
             raise SystemExit(f"beyond_table: --curve {v!r} is not LABEL=RUN")
         extra_curves[label] = Path(run)
+    measured = {}
+    for v in args.measured:
+        label, sep, file = v.partition("=")
+        file, _, entry = file.partition("#")
+        entry = entry or label
+        if not sep or not file:
+            raise SystemExit(f"beyond_table: --measured {v!r} is not LABEL=FILE.json[#ENTRY]")
+        try:
+            earlier = json.loads(Path(file).read_text())["variants"]
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise SystemExit(f"beyond_table: --measured {file}: not a beyond_table OUT.json ({e})") from None
+        if entry not in earlier:
+            raise SystemExit(f"beyond_table: --measured {file} has no variant {entry!r} "
+                             f"(it has: {', '.join(map(repr, earlier))})")
+        if label in variants:
+            raise SystemExit(f"beyond_table: --measured {label!r} is also a --variant's label")
+        measured[label] = {**earlier[entry], "label": label, "measured_in": file}
     ks = [int(k) for k in args.snapshots.split(",") if k]
     n, n7 = args.sequences, args.fig7_sequences
     nc = n if args.curve_sequences is None else args.curve_sequences
@@ -172,6 +196,7 @@ def main() -> None:
         out["variants"][label] = {"label": label, "runs": [str(r) for r in runs],
                                   "tests": [got(p, False, n) for p in finals],
                                   "strict": [got(p, True, ns) for p in finals], "curves": curves, "fig7": fig7}
+    out["variants"] = {**measured, **out["variants"]}     # the earlier first: before, then after
     Path(f"{args.out}.json").write_text(json.dumps(out, indent=1))
     from pursuit.figures import beyond_curves, fig7_variants
     from pursuit.reproduce.beyond import HEADER as header, _row

@@ -148,5 +148,16 @@ def test_the_table_example_measures_runs_you_trained_and_resumes(small_cfg, text
     assert on.returncode == 0 and "40 tests, 19 measured before (21 measured of an earlier" in on.stdout, on.stdout
     v = json.loads((tmp_path / "t.json").read_text())["variants"]["toy"]
     assert [q["iteration"] for q in v["tests"] + v["curves"][0]] == [90, 30, 90]
+    # a variant measured before, beside the new one as it was measured: nothing measured again
+    earlier = tmp_path / "earlier.json"
+    earlier.write_text((tmp_path / "t.json").read_text())
+    both = subprocess.run(cmd + ["--measured", f"before={earlier}#toy"], capture_output=True, text=True)
+    assert both.returncode == 0 and "40 tests, 40 measured before" in both.stdout, both.stderr
+    vs = json.loads((tmp_path / "t.json").read_text())["variants"]
+    assert list(vs) == ["before", "toy"] and vs["before"]["tests"] == v["tests"]
+    assert vs["before"]["label"] == "before" and vs["before"]["measured_in"] == str(earlier)
+    assert "| before |" in both.stdout and "| toy |" in both.stdout
+    wrong = subprocess.run(cmd + ["--measured", f"before={earlier}#nothing"], capture_output=True, text=True)
+    assert wrong.returncode == 1 and "has no variant 'nothing' (it has: 'toy')" in wrong.stderr.strip().splitlines()[-1]
     missing = subprocess.run(cmd + ["--fig7", f"gone={tmp_path / 'nowhere'}"], capture_output=True, text=True)
     assert missing.returncode == 1 and "nowhere/model.npz does not exist" in missing.stderr.strip().splitlines()[-1]
