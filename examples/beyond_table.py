@@ -22,7 +22,14 @@ draw the learning curve of another run and Fig. 7 of another model beside the va
 ``--measured LABEL=FILE.json#ENTRY`` puts a variant measured before (its entry ENTRY, by
 default LABEL, in an earlier OUT.json, e.g. ``docs/continuous-residual-1m.json``) beside
 the new ones under LABEL: its rows, its learning curve and its Fig. 7 as they were
-measured then, not measured again (its runs need not exist any more).
+measured then, not measured again (its runs need not exist any more). One LABEL named
+more than once (by ``--measured``, or by ``--measured`` and ``--variant``) is one variant of all
+their runs, the ones measured before first, and Fig. 7 of the first's: the seeds of one setup
+trained and measured at different times, on the same snapshots and sequences (e.g. seeds 0-1
+in one session, 2-3 in the next)::
+
+    python examples/beyond_table.py --measured "stride 4=runs/fs4_01.json" \
+        --variant "stride 4=runs/fs4/seed2,runs/fs4/seed3" --snapshots 50000,100000 ...
 """
 
 from __future__ import annotations
@@ -65,6 +72,25 @@ def _snapshot(run: Path, k: int) -> str:
     return str(p)
 
 
+def _merge(label: str, parts: list[dict]) -> dict:
+    """One variant of the runs of ``parts`` (entries of an OUT.json, in order), Fig. 7 the first's;
+    they must have been tested alike (the same sequences, the same curve iterations)."""
+    if len(parts) == 1:
+        return parts[0]
+
+    def alike(what, of):
+        seen = {json.dumps(of(p)) for p in parts}
+        if len(seen) > 1:
+            raise SystemExit(f"beyond_table: the parts of {label!r} differ in {what}: {' against '.join(sorted(seen))}")
+
+    alike("their final tests' sequences", lambda p: sorted({t["n"] for t in p["tests"]}))
+    alike("their paper-strict tests' sequences", lambda p: sorted({t["n"] for t in p["strict"]}))
+    alike("their learning curves' iterations and sequences",
+          lambda p: sorted({json.dumps([(q["iteration"], q["n"]) for q in c]) for c in p["curves"]}))
+    return {"label": label, **{k: [x for p in parts for x in p[k]] for k in ("runs", "tests", "strict", "curves")},
+            "fig7": parts[0]["fig7"], "measured_in": [f for p in parts for f in p.get("measured_in", [])]}
+
+
 def main() -> None:
     from pursuit import checkpoint
 
@@ -78,7 +104,8 @@ def main() -> None:
                          "beside the variants' (e.g. the model before a change)")
     ap.add_argument("--measured", action="append", default=[], metavar="LABEL=FILE.json[#ENTRY]",
                     help="a variant measured before: the entry ENTRY (default: LABEL) of an earlier OUT.json, "
-                         "shown as LABEL beside the new variants as it was measured (not measured again)")
+                         "shown as LABEL beside the new variants as it was measured (not measured again); "
+                         "a LABEL given more than once, or also a --variant's, is one variant of all their runs")
     ap.add_argument("--snapshots", default="", help="iterations of the learning curve, e.g. 50000,100000")
     ap.add_argument("--sequences", type=int, default=200, help="test sequences of each final model")
     ap.add_argument("--strict-sequences", type=int, default=None,
@@ -119,20 +146,19 @@ def main() -> None:
         if entry not in earlier:
             raise SystemExit(f"beyond_table: --measured {file} has no variant {entry!r} "
                              f"(it has: {', '.join(map(repr, earlier))})")
-        if label in variants:
-            raise SystemExit(f"beyond_table: --measured {label!r} is also a --variant's label")
-        measured[label] = {**earlier[entry], "label": label, "measured_in": file}
+        measured.setdefault(label, []).append({**earlier[entry], "label": label, "measured_in": [file]})
     ks = [int(k) for k in args.snapshots.split(",") if k]
     n, n7 = args.sequences, args.fig7_sequences
     nc = n if args.curve_sequences is None else args.curve_sequences
     ns = n if args.strict_sequences is None else args.strict_sequences
     jobs = []
-    for runs in variants.values():
+    for label, runs in variants.items():
         for run in runs:
             final = str(run / "model.npz")
             jobs += [(final, False, n, None, False), (final, True, ns, None, False)]
             jobs += [(_snapshot(run, k), False, nc, None, False) for k in ks] + [(final, False, nc, None, False)]
-        jobs += [(str(runs[0] / "model.npz"), False, n7, s, c) for c in (False, True) for s in SPEEDS]
+        if label not in measured:                 # else Fig. 7 is the first measured's
+            jobs += [(str(runs[0] / "model.npz"), False, n7, s, c) for c in (False, True) for s in SPEEDS]
 
     def along(run):                      # another run's curve: the named snapshots it has, its final model
         last = checkpoint.iteration(_exists(run / "model.npz"))
@@ -192,11 +218,14 @@ def main() -> None:
         finals = [run / "model.npz" for run in runs]
         curves = [[got(_snapshot(run, k), False, nc) for k in ks] + [got(run / "model.npz", False, nc)]
                   for run in runs]
-        fig7 = fig7_of(finals[0])
         out["variants"][label] = {"label": label, "runs": [str(r) for r in runs],
                                   "tests": [got(p, False, n) for p in finals],
-                                  "strict": [got(p, True, ns) for p in finals], "curves": curves, "fig7": fig7}
-    out["variants"] = {**measured, **out["variants"]}     # the earlier first: before, then after
+                                  "strict": [got(p, True, ns) for p in finals], "curves": curves,
+                                  "fig7": None if label in measured else fig7_of(finals[0])}
+    for label, parts in measured.items():           # the earlier first: before, then after
+        out["variants"][label] = _merge(label, parts + [out["variants"][label]] if label in variants else parts)
+    out["variants"] = {**{k: out["variants"][k] for k in measured if k not in variants},
+                       **{k: out["variants"][k] for k in variants}}
     Path(f"{args.out}.json").write_text(json.dumps(out, indent=1))
     from pursuit.figures import beyond_curves, fig7_variants
     from pursuit.reproduce.beyond import HEADER as header, _row

@@ -155,8 +155,19 @@ def test_the_table_example_measures_runs_you_trained_and_resumes(small_cfg, text
     assert both.returncode == 0 and "40 tests, 40 measured before" in both.stdout, both.stderr
     vs = json.loads((tmp_path / "t.json").read_text())["variants"]
     assert list(vs) == ["before", "toy"] and vs["before"]["tests"] == v["tests"]
-    assert vs["before"]["label"] == "before" and vs["before"]["measured_in"] == str(earlier)
+    assert vs["before"]["label"] == "before" and vs["before"]["measured_in"] == [str(earlier)]
     assert "| before |" in both.stdout and "| toy |" in both.stdout
+    # the seeds of one setup measured at different times: one variant of all their runs
+    seeds = subprocess.run(cmd + ["--measured", f"toy={earlier}"], capture_output=True, text=True)
+    assert seeds.returncode == 0 and "22 tests, 22 measured before" in seeds.stdout, seeds.stderr  # no Fig. 7
+    toy = json.loads((tmp_path / "t.json").read_text())["variants"]["toy"]
+    assert toy["runs"] == [str(run)] * 2 and toy["tests"] == v["tests"] * 2 and toy["curves"] == v["curves"] * 2
+    assert toy["fig7"] == v["fig7"] and toy["measured_in"] == [str(earlier)]
+    assert f"| toy | {_row('toy', v['tests'])[1]} |" in seeds.stdout         # the mean of the two: the same
+    unlike = subprocess.run(cmd[:cmd.index("--sequences") + 1] + ["4"] + cmd[cmd.index("--sequences") + 2:]
+                            + ["--measured", f"toy={earlier}"], capture_output=True, text=True)
+    assert unlike.returncode == 1 and unlike.stderr.strip().splitlines()[-1] == (
+        "beyond_table: the parts of 'toy' differ in their final tests' sequences: [3] against [4]")
     wrong = subprocess.run(cmd + ["--measured", f"before={earlier}#nothing"], capture_output=True, text=True)
     assert wrong.returncode == 1 and "has no variant 'nothing' (it has: 'toy')" in wrong.stderr.strip().splitlines()[-1]
     missing = subprocess.run(cmd + ["--fig7", f"gone={tmp_path / 'nowhere'}"], capture_output=True, text=True)
