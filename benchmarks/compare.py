@@ -1,10 +1,10 @@
 """Training speed of this working tree against a git revision, in one process, paired.
 
-    python benchmarks/compare.py [REV] [--threads 2] [--rounds 30] [--chunk 200]
+    python benchmarks/compare.py [REV] [--threads 2] [--rounds 30] [--chunk 200] [--set KEY=VALUE ...]
 
 REV (default ``HEAD``: the last commit) is exported into a temporary folder and
 imported under another package name beside this tree's ``pursuit``. Both train
-the default configuration, in turns of ``--chunk`` iterations (after a few to
+the default configuration (or it with ``--set`` overrides, as ``pursuit train``'s), in turns of ``--chunk`` iterations (after a few to
 refill the caches), the order alternating; the ratio of each pair of turns
 cancels most of a shared host's drift (``bench_training.py``'s absolute it/s
 moved by 20 % between runs here; the same code against itself, ``REV = HEAD``
@@ -43,11 +43,14 @@ def export(rev: str, into: Path, name: str) -> None:
     (into / "src" / "pursuit").rename(into / name)
 
 
-def trainer(package: str, threads: int):
+def trainer(package: str, threads: int, overrides: list[str]):
     config = importlib.import_module(f"{package}.config")
     training = importlib.import_module(f"{package}.training")
     textures = importlib.import_module(f"{package}.textures")
-    cfg = config.Config().override([f"training.threads={threads}"])
+    try:
+        cfg = config.Config().override([*overrides, f"training.threads={threads}"])
+    except config.ConfigError as e:
+        sys.exit(f"compare: --set: {e}")
     return training.Trainer(cfg, textures.load_set("train"))
 
 
@@ -65,6 +68,8 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=2, choices=(1, 2))
     p.add_argument("--rounds", type=int, default=30)
     p.add_argument("--chunk", type=int, default=200)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a configuration override, as pursuit train's (e.g. coding.fine.stride=4)")
     args = p.parse_args()
 
     from pursuit.engine.timing import single_threaded_libraries
@@ -74,7 +79,7 @@ def main() -> None:
         sys.path.insert(0, tmp)
         names = {"this tree": "pursuit", args.rev: "pursuit_at_rev"}
         with single_threaded_libraries():
-            trainers = {label: trainer(pkg, args.threads) for label, pkg in names.items()}
+            trainers = {label: trainer(pkg, args.threads, args.set) for label, pkg in names.items()}
             for t in trainers.values():
                 for _ in range(300):
                     t.step()
@@ -94,7 +99,8 @@ def main() -> None:
     a, b = labels
     ratios = sorted(x / y for x, y in zip(rates[a], rates[b]))
     q = [ratios[int(f * (len(ratios) - 1))] for f in (0.25, 0.5, 0.75)]
-    print(f"default configuration, {args.threads} thread(s), {args.rounds} turns of {args.chunk} iterations each")
+    setup = "default configuration" + (f" with {', '.join(args.set)}" if args.set else "")
+    print(f"{setup}, {args.threads} thread(s), {args.rounds} turns of {args.chunk} iterations each")
     for label in labels:
         print(f"  {label:<14} median {statistics.median(rates[label]):7.0f} it/s")
     print(f"  this tree / {b}: {q[1]:.3f} (quartiles of the paired turns {q[0]:.3f} - {q[2]:.3f})")

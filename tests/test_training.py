@@ -117,16 +117,19 @@ def test_two_threads_give_the_same_run(small_cfg, texture, precision, scales):
 
 
 @pytest.mark.rounding
-@pytest.mark.parametrize("threads, scales", [(1, "coarse+fine"), (2, "coarse+fine"), (2, "coarser+coarse+fine")])
-def test_rendering_ahead_is_the_plain_loop(small_cfg, texture, threads, scales):
+@pytest.mark.parametrize("threads, scales, fine_stride", [(1, "coarse+fine", 8), (2, "coarse+fine", 8),
+                                                         (2, "coarser+coarse+fine", 8), (2, "coarser+coarse+fine", 4)])
+def test_rendering_ahead_is_the_plain_loop(small_cfg, texture, threads, scales, fine_stride):
     """The trainer renders frame k+1 during step k (beside the coding in two threads): the
-    same run as the loop written plainly, each frame rendered when it is due.
+    same run as the loop written plainly, each frame rendered when it is due (three scales:
+    on the fine scale's thread, or, with overlapping fine patches, on the two coarser ones').
 
     One thread: the same kernels called in another order, so the same bits. Two: the
     renderer is inlined in the parallel kernel (another compilation of fast-math code), so
     each pixel to one float32 ulp and the run to :data:`agreement.TRAJECTORY`."""
     cfg = small_cfg.override([f"training.threads={threads}", "world.texture_interval=30",
-                              f'coding.scales="{scales}"', "coding.coarser.n_bases=32"])
+                              f'coding.scales="{scales}"', "coding.coarser.n_bases=32",
+                              f"coding.fine.stride={fine_stride}"])
     a = Trainer(cfg, [texture, texture[::-1].copy()])
     b = Trainer(cfg, [texture, texture[::-1].copy()])
     for _ in range(90):

@@ -48,18 +48,20 @@ def _code_pair_kernel(args0, args1, out, render, tex, p, row0, col0, img):
 
 
 @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
-def _code_three_kernel(args0, args1, args2, out, render, tex, p, row0, col0, img):
+def _code_three_kernel(args0, args1, args2, out, render, render_on, tex, p, row0, col0, img):
     """Three scales on two threads (:func:`_code_pair_kernel`'s twin): the first thread codes
-    the first two (the coarser and the coarse scale), the second the fine one and then
-    renders the next frame; the three steps cost about the same, the frame less."""
+    the first two (the coarser and the coarse scale), the second the fine one; the thread
+    ``render_on`` then renders the next frame. With the default's patches the three steps
+    cost about the same and the frame less, so it goes on the second thread; with more fine
+    patches (``coding.fine.stride = 4``: 289 against 81 + 81) on the first."""
     for s in numba.prange(2):
         if s == 0:
             _put(out, 0, _code_kernel(*args0))
             _put(out, 1, _code_kernel(*args1))
         else:
             _put(out, 2, _code_kernel(*args2))
-            if render:
-                _render_kernel(tex, p, row0, col0, img)
+        if render and s == render_on:
+            _render_kernel(tex, p, row0, col0, img)
 
 
 # the render arguments' types when there is no frame to render (not read)
@@ -75,7 +77,11 @@ def _step_pair(coders: list[CompiledSparseCoder], Xs: list[np.ndarray], learn: b
     out = np.empty((len(coders), 3))
     job = (True, *render) if render is not None else (False, *_NO_FRAME)
     args = [c._kernel_args(X, learn and c.compiled_rule) for c, X in zip(coders, Xs)]
-    (_code_pair_kernel if len(coders) == 2 else _code_three_kernel)(*args, out, *job)
+    if len(coders) == 2:
+        _code_pair_kernel(*args, out, *job)
+    else:                                           # the frame beside the thread of fewer patches
+        first, second = coders[0].cfg.n_patches + coders[1].cfg.n_patches, coders[2].cfg.n_patches
+        _code_three_kernel(*args, out, job[0], 0 if second > first else 1, *job[1:])
     return [c._finish(float(o[0]), float(o[1]), bool(o[2]), learn) for c, o in zip(coders, out)]
 
 
