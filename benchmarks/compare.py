@@ -4,8 +4,9 @@
 
 REV (default ``HEAD``: the last commit) is exported into a temporary folder and
 imported under another package name beside this tree's ``pursuit``. Both train
-the default configuration (or it with ``--set`` overrides, as ``pursuit train``'s), in turns of ``--chunk`` iterations (after a few to
-refill the caches), the order alternating; the ratio of each pair of turns
+the default configuration (with ``--set`` overrides, as ``pursuit train``'s, if
+given), in turns of ``--chunk`` iterations (after a few to refill the caches),
+the order alternating; the ratio of each pair of turns
 cancels most of a shared host's drift (``bench_training.py``'s absolute it/s
 moved by 20 % between runs here; the same code against itself, ``REV = HEAD``
 on a clean tree, gave 0.98 with quartiles 0.95-1.04 over 40 turns: it resolves
