@@ -132,6 +132,7 @@ def test_rendering_ahead_is_the_plain_loop(small_cfg, texture, threads, scales, 
                               f"coding.fine.stride={fine_stride}"])
     a = Trainer(cfg, [texture, texture[::-1].copy()])
     b = Trainer(cfg, [texture, texture[::-1].copy()])
+    assert a.agent.render_on == (0 if fine_stride == 4 else 1)      # 289 fine patches against 81 + 81
     for _ in range(90):
         a.step()
         window = b.world.window(b.agent.window)

@@ -69,19 +69,18 @@ _NO_FRAME = (np.zeros((2, 2), np.float32), np.zeros(20), 0, 0, np.zeros((1, 1), 
 
 
 def _step_pair(coders: list[CompiledSparseCoder], Xs: list[np.ndarray], learn: bool,
-               render: tuple | None) -> list[tuple[np.ndarray, float]]:
+               render: tuple | None, render_on: int) -> list[tuple[np.ndarray, float]]:
     """:meth:`CompiledSparseCoder.step` of two (or three) coders in two parallel threads (the
     same results to rounding: the kernels inlined in a parallel region are another
     compilation of them), and the ``render`` job (:meth:`CompiledWorld.window_job`) if
-    given. A coder whose basis rule has no kernel codes here and learns after, in plain NumPy."""
+    given (three coders: on thread ``render_on``, :attr:`CompiledAgent.render_on`). A coder whose basis rule has no kernel codes here and learns after, in plain NumPy."""
     out = np.empty((len(coders), 3))
     job = (True, *render) if render is not None else (False, *_NO_FRAME)
     args = [c._kernel_args(X, learn and c.compiled_rule) for c, X in zip(coders, Xs)]
     if len(coders) == 2:
         _code_pair_kernel(*args, out, *job)
-    else:                                           # the frame beside the thread of fewer patches
-        first, second = coders[0].cfg.n_patches + coders[1].cfg.n_patches, coders[2].cfg.n_patches
-        _code_three_kernel(*args, out, job[0], 0 if second > first else 1, *job[1:])
+    else:
+        _code_three_kernel(*args, out, job[0], render_on, *job[1:])
     return [c._finish(float(o[0]), float(o[1]), bool(o[2]), learn) for c, o in zip(coders, out)]
 
 
@@ -104,6 +103,8 @@ class CompiledAgent(Agent):
     def __init__(self, cfg: Config, seed: np.random.SeedSequence | int, threads: int = 1):
         super().__init__(cfg, seed)
         self.parallel = threads > 1 and len(self.scales) in (2, 3)
+        n = [sc.n_patches for sc in self.scales.values()]   # three scales: the first thread codes two
+        self.render_on = 0 if len(n) == 3 and n[2] > n[0] + n[1] else 1   # the frame beside fewer patches
         self.timer = None                          # a StageTimer, for benchmarks
         self._job = None
 
@@ -144,7 +145,8 @@ class CompiledAgent(Agent):
         """
         timer, names = self.timer, list(self.coders)
         if self.parallel:
-            results = _step_pair([self.coders[n] for n in names], [self.X[n] for n in names], learn, self._job)
+            results = _step_pair([self.coders[n] for n in names], [self.X[n] for n in names], learn, self._job,
+                                 self.render_on)
             out = dict(zip(names, results))
             for name, (f, e) in out.items():
                 self.check(name, f, e)
