@@ -40,9 +40,12 @@ def test_the_variants_are_changes_to_the_papers_setup():
     assert three.coding.active == ("coarser", "coarse", "fine") and three.actor_critic.alpha_p == 0.2
     assert three.actor_critic.pan_actions == fine.pan_actions and three.jumps.efference_copy
     residual = cfg["continuous_three_fine_jumps"]
-    assert default_variant() == "continuous_three_fine_jumps"      # pursuit train's defaults
     assert residual.actor_critic.policy == "softmax_gaussian"
-    assert residual.override(['actor_critic.policy="softmax"']) == three     # the default before
+    assert residual.override(['actor_critic.policy="softmax"']) == three     # the default before that
+    overlap = cfg["continuous_three_fine_jumps_overlap"]
+    assert default_variant() == "continuous_three_fine_jumps_overlap"      # pursuit train's defaults
+    assert overlap.coding.fine.n_patches == 289 and three.coding.fine.n_patches == 81
+    assert overlap.override(["coding.fine.stride=8"]) == residual     # the default before
 
 
 def _test(pan, tilt, sd=(2.0, 1.5), tail=(0.01, 0.01)):

@@ -42,7 +42,7 @@ def test_matching_pursuit_on_tiny_input(X):
 def test_patches_of_any_window(img, scale):
     sc = getattr(Config().coding, scale)
     p = retina.scale_patches(img, sc)
-    assert p.shape == (81, 64) and np.all(np.isfinite(p))
+    assert p.shape == (sc.n_patches, 64) and np.all(np.isfinite(p))
     norms = np.linalg.norm(p, axis=1)
     assert np.all((np.abs(norms - 1) < 1e-9) | (norms == 0))   # unit norm, or zero if flat
     np.testing.assert_allclose(p, model_retina.scale_patches(img, sc), atol=1e-9)

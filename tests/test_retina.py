@@ -6,12 +6,13 @@ from pursuit.model import retina
 from pursuit.config import Config
 
 
-@pytest.mark.parametrize("scale", ["coarse", "fine"])
-def test_patch_shapes_and_normalisation(texture, scale):
-    sc = getattr(Config().coding, scale)
+@pytest.mark.parametrize("scale, setup, n", [("coarse", "paper", 81), ("fine", "paper", 81),
+                                             ("fine", "default", 289)])    # the default's 17 x 17 at stride 4
+def test_patch_shapes_and_normalisation(texture, scale, setup, n):
+    sc = getattr((Config.from_toml("paper") if setup == "paper" else Config()).coding, scale)
     window = texture[:96, :96]
     p = retina.scale_patches(window, sc)
-    assert p.shape == (81, 64)
+    assert p.shape == (n, 64)
     np.testing.assert_allclose(p.mean(axis=1), 0, atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(p, axis=1), 1, atol=1e-12)
 

@@ -1,6 +1,7 @@
 """Foveal windows, Gaussian pyramid and patches (paper §2.2.1, eq. 1), plain NumPy.
 
-Fine scale: the central 72x72 pixels, 81 non-overlapping 8x8 patches. Coarse
+Fine scale: the central 72x72 pixels, 81 non-overlapping 8x8 patches (the
+paper's; pursuit's default overlaps them at stride 4: 289). Coarse
 scale: the central 96x96 pixels reduced by 4 with two ``cv2.pyrDown`` steps to
 24x24, 81 overlapping 8x8 patches at stride 2. Each patch is made zero-mean and
 unit-norm; a flat patch (no contrast) becomes the zero vector. With a contrast

@@ -35,7 +35,8 @@ TOLD = ("jumps.efference_copy=true",)
 THREE = ('coding.scales="coarser+coarse+fine"', "actor_critic.alpha_p=0.2")
 DISCRETE = (*THREE, *FINE_ACTIONS, *TOLD)     # pursuit train's defaults with the paper's softmax
 RESIDUAL = ('actor_critic.policy="softmax_gaussian"',)
-DEFAULT = (*RESIDUAL, *DISCRETE)              # pursuit train's defaults, as changes of the paper's setup
+OVERLAP = ("coding.fine.stride=4",)           # 289 overlapping fine patches instead of the paper's 81
+DEFAULT = (*OVERLAP, *RESIDUAL, *DISCRETE)    # pursuit train's defaults, as changes of the paper's setup
 VARIANTS = {
     "discrete": ("discrete (the paper's softmax)", ()),
     "discrete_jumps": ("discrete + the eye's resets told (efference copy)", TOLD),
@@ -45,7 +46,10 @@ VARIANTS = {
     "continuous_jumps": ("continuous + the eye's resets told", (*GAUSSIAN, *TOLD)),
     "continuous_three_fine_jumps": ("continuous (softmax + Gaussian residual), three scales + actor step 0.2 + "
                                     "finer actions + resets told",
-                                    DEFAULT),
+                                    (*RESIDUAL, *DISCRETE)),
+    "continuous_three_fine_jumps_overlap": ("continuous (softmax + Gaussian residual), three scales + actor step "
+                                            "0.2 + finer actions + resets told + overlapping fine patches",
+                                            DEFAULT),
 }
 
 
