@@ -29,8 +29,12 @@ def test_train_test_plot(tmp_path, capsys):
     assert sum(r["measurements"] for r in per.values()) == 12 and res["reset_each_sequence"] is True
     mean_pan = sum(r["mae_pan"] * r["measurements"] for r in per.values()) / 12
     assert mean_pan == pytest.approx(res["mae_pan"])
-    assert main(["test", str(out), "--sequences", "2", "--per-texture"]) == 0
-    assert "per texture" in capsys.readouterr().out
+    assert main(["test", str(out), "--sequences", "2", "--per-texture", "--by-speed"]) == 0
+    table = capsys.readouterr().out
+    assert "per texture" in table and "by the object's speed" in table and "after an eye reset" in table
+    assert main(["test", str(out), "--sequences", "3", "--by-speed", "--json"]) == 0
+    by = json.loads(capsys.readouterr().out)["by_speed"]
+    assert sum(x["measurements"] for x in by["pan"]) == 6 == sum(x["measurements"] for x in by["tilt"])
     assert main(["test", str(out), "--sequences", "2", "--body", "pan_gain=-1"]) == 0
     assert "body pan_gain=-1" in capsys.readouterr().out
 

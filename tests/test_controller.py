@@ -265,3 +265,22 @@ def test_a_perfect_stabiliser_is_fig7s_floor_and_a_start_clear_of_resets_lifts_i
     off = TestResult(np.ones((2, 2)), 2, 0, slips=np.full((2, 2), np.nan)).summary()   # the plane never seen
     assert off["slip_measurements"] == 0 and off["slip_mae_pan"] is None
     assert "reset_share" not in off and np.isnan(TestResult(np.ones((2, 2)), 2, 0).lead).all()   # not recorded
+
+
+def test_where_the_error_lies_by_speed():
+    from pursuit.evaluation import TestResult
+
+    v = np.array([[2.0, -1.0], [-12.0, 14.0], [25.0, 15.0], [24.0, 0.0]])      # 25 and 15: the limits
+    err = np.array([[1.0, 0.5], [-2.0, -1.0], [3.0, 0.0], [-1.0, 2.0]])     # v_eye - v_obj
+    r = TestResult(err, 2, 0, velocities=v, resets=np.array([False, False, True, False]))
+    b = r.by_speed((25.0, 15.0))
+    pan, tilt = b["pan"], b["tilt"]
+    assert [x["measurements"] for x in pan] == [1, 0, 1, 0, 2] and pan[1]["share"] == 0.0
+    assert "mae" not in pan[1]                                          # an empty bin
+    assert pan[2]["mae"] == 2.0 and pan[2]["lead"] == 2.0     # at -12 deg/s an eye 2 faster along it: ahead
+    assert pan[4]["mae"] == 2.0 and pan[4]["lead"] == 1.0 and pan[4]["mae_no_reset"] == 1.0
+    assert [x["measurements"] for x in tilt] == [2, 0, 0, 0, 2] and tilt[0]["mae"] == 1.25
+    assert b["reset"] == {"measurements": 1, "mae_pan": 3.0, "mae_tilt": 0.0}
+    assert b["no_reset"]["mae_pan"] == pytest.approx(4 / 3)
+    with pytest.raises(ValueError, match="velocities"):
+        TestResult(err, 2, 0).by_speed((25.0, 15.0))

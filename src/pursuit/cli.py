@@ -163,6 +163,9 @@ def _parser() -> argparse.ArgumentParser:
                         "reset or a texture change, and let it hold its command there (the difference is what those "
                         "pairs cost)")
     e.add_argument("--per-texture", action="store_true", help="also the MAE on each test texture")
+    e.add_argument("--by-speed", action="store_true",
+                   help="also where the error lies: the MAE, median and lead by the object's speed (five "
+                        "bins per axis), and with and without an eye reset since the previous measurement")
     e.add_argument("--paper-strict", action="store_true",
                    help="test as the paper's protocol measures: the current actor weights (not their running "
                         "average) and the feature normaliser frozen")
@@ -318,13 +321,16 @@ def _test(args) -> int:
     textures = load_set(args.textures)
     names = set_names(args.textures)
 
-    def test(path, per_texture=False):
+    def test(path, trained=False):
         ctrl = Controller.load(path, paper_strict=args.paper_strict)
         print(f"testing {path} ({args.sequences} sequences)...", file=sys.stderr, flush=True)
         r = evaluate(ctrl, args.sequences, args.seed, textures, args.reset_each_sequence,
                      hold_on_jumps=args.hold_on_jumps, body=body, simulator=args.world)
+        w = ctrl.config.world
         return {**r.summary(), "paper_strict": args.paper_strict,
-                **({"per_texture": r.per_texture(names)} if per_texture else {})}
+                **({"per_texture": r.per_texture(names)} if trained and args.per_texture else {}),
+                **({"by_speed": r.by_speed((w.max_pan_speed, w.max_tilt_speed))}
+                   if trained and args.by_speed else {})}
 
     if args.servo:
         from .servo import VisualServo
@@ -342,7 +348,7 @@ def _test(args) -> int:
             print(f"{'MAE pan':>10}{'SD pan':>10}{'MAE tilt':>10}{'SD tilt':>10}   (deg/s)")
             print(f"{res['mae_pan']:>10.2f}{res['sd_pan']:>10.2f}{res['mae_tilt']:>10.2f}{res['sd_tilt']:>10.2f}")
         return 0
-    res = {"trained": test(args.run, args.per_texture)}
+    res = {"trained": test(args.run, trained=True)}
     run_dir = args.run if args.run.is_dir() else args.run.parent
     if run_dir.name == "snapshots":
         run_dir = run_dir.parent
@@ -384,12 +390,31 @@ def _test(args) -> int:
             print(f"{'texture':<24}{'MAE pan':>10}{'MAE tilt':>10}{'n':>6}")
             for name, r in res["trained"]["per_texture"].items():
                 print(f"{name:<24}{r['mae_pan']:>10.2f}{r['mae_tilt']:>10.2f}{r['measurements']:>6}")
+        if args.by_speed:
+            _print_by_speed(res["trained"]["by_speed"])
         if "curve" in res:
             print(f"\nlearning curve ({run_dir / 'test_curve.csv'}):")
             print(f"{'iteration':>10}{'MAE pan':>10}{'MAE tilt':>10}")
             for r in res["curve"]:
                 print(f"{r['iteration']:>10,}{r['mae_pan']:>10.2f}{r['mae_tilt']:>10.2f}")
     return 0
+
+
+def _print_by_speed(b: dict) -> None:
+    def f(x, sign=""):
+        return "" if x is None else format(x, f"{sign}.2f")
+
+    print("\ntrained model by the object's speed (lead: the mean error along the motion, + ahead):")
+    print(f"{'axis':<6}{'|v_obj| deg/s':>14}{'share':>8}{'MAE':>8}{'median':>8}{'lead':>8}{'MAE, no reset':>15}")
+    for axis in ("pan", "tilt"):
+        for r in b[axis]:
+            print(f"{axis:<6}{r['from']:>6.0f} - {r['to']:<5.0f}{r['share']:>8.0%}{f(r.get('mae')):>8}"
+                  f"{f(r.get('median')):>8}{f(r.get('lead'), '+'):>8}"
+                  f"{f(r.get('mae_no_reset')):>15}")
+    n = b["reset"]["measurements"] + b["no_reset"]["measurements"]
+    print(f"measurements after an eye reset (since the previous one): {b['reset']['measurements'] / n:.1%}, "
+          f"MAE {f(b['reset']['mae_pan'])} / {f(b['reset']['mae_tilt'])}; "
+          f"the others {f(b['no_reset']['mae_pan'])} / {f(b['no_reset']['mae_tilt'])}")
 
 
 def _track(args) -> int:

@@ -99,6 +99,34 @@ class TestResult:
                        slip_measurements=int(seen.sum()))
         return out
 
+    def by_speed(self, limits: tuple[float, float], bins: int = 5) -> dict:
+        """Where the error lies: per axis, the measurements binned by the object's speed
+        ``|v_obj|`` into ``bins`` equal bins of ``[0, limit]`` (the world's ``max_pan_speed``,
+        ``max_tilt_speed``; a speed at the limit falls in the last bin), each bin's share, MAE,
+        median, lead (:attr:`lead`) and the MAE of its measurements whose stretch holds no eye
+        reset; then the MAE of the measurements with and without a reset."""
+        if self.velocities is None or self.resets is None:
+            raise ValueError("by_speed needs the object velocities and the eye's resets of the test")
+        e, s, clear = np.abs(self.errors), np.abs(self.velocities), ~self.resets
+        out: dict = {}
+        for axis, name, limit in ((0, "pan", limits[0]), (1, "tilt", limits[1])):
+            edges = np.linspace(0.0, limit, bins + 1)
+            at = np.clip(np.searchsorted(edges, s[:, axis], side="right") - 1, 0, bins - 1)
+            rows = []
+            for b in range(bins):
+                m = at == b
+                rows.append({"from": float(edges[b]), "to": float(edges[b + 1]), "measurements": int(m.sum()),
+                             "share": float(m.mean()),
+                             **({"mae": float(e[m, axis].mean()), "median": float(np.median(e[m, axis])),
+                                 "lead": float(np.mean(self.errors[m, axis] * np.sign(self.velocities[m, axis]))),
+                                 "mae_no_reset": float(e[m & clear, axis].mean()) if (m & clear).any() else None}
+                                if m.any() else {})})
+            out[name] = rows
+        for key, m in (("no_reset", clear), ("reset", ~clear)):
+            out[key] = {"measurements": int(m.sum()), "mae_pan": float(e[m, 0].mean()) if m.any() else None,
+                        "mae_tilt": float(e[m, 1].mean()) if m.any() else None}
+        return out
+
     def per_texture(self, names: list[str]) -> dict:
         """MAE, SD and the number of measurements per texture (``names`` in the set's order)."""
         out = {}
