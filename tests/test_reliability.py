@@ -189,6 +189,7 @@ def test_sigkill_at_random_points_then_resume_is_bit_identical(tmp_path, texture
     folder = texture_folder
     rng = np.random.default_rng(2)
     sets = [f"world.textures={folder}", "coding.coarse.n_bases=24", "coding.fine.n_bases=24",
+            "coding.fine.stride=8",                 # checkpoints under kills, not the model: 81 fine patches
             "training.iterations=10000", "training.checkpoint_every=10", "training.metrics_every=50",
             "training.snapshot_every=0", "training.mae_window=20", "training.threads=1"]
     script = tmp_path / "run.py"

@@ -13,8 +13,9 @@ from pursuit import checkpoint
 from pursuit.config import ConfigError
 from pursuit.sweep import load, sweep
 
-SMALL = ["coding.coarse.n_bases=24", "coding.fine.n_bases=24", "training.metrics_every=50",
-         "training.mae_window=20", "training.snapshot_every=0"]
+# the machinery, not the model: small coders, and the paper's 81 fine patches (half the cost of 289)
+SMALL = ["coding.coarse.n_bases=24", "coding.fine.n_bases=24", "coding.fine.stride=8",
+         "training.metrics_every=50", "training.mae_window=20", "training.snapshot_every=0"]
 
 
 def _sets(sets) -> str:
