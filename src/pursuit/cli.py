@@ -412,7 +412,7 @@ def _print_by_speed(b: dict) -> None:
                   f"{f(r.get('median')):>8}{f(r.get('lead'), '+'):>8}"
                   f"{f(r.get('mae_no_reset')):>15}")
     n = b["reset"]["measurements"] + b["no_reset"]["measurements"]
-    print(f"measurements after an eye reset (since the previous one): {b['reset']['measurements'] / n:.1%}, "
+    print(f"measurements after an eye reset (since the previous one): {b['reset']['measurements'] / max(n, 1):.1%}, "
           f"MAE {f(b['reset']['mae_pan'])} / {f(b['reset']['mae_tilt'])}; "
           f"the others {f(b['no_reset']['mae_pan'])} / {f(b['no_reset']['mae_tilt'])}")
 
