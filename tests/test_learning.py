@@ -18,7 +18,7 @@ from pursuit.evaluation import evaluate
 from pursuit.textures import load_set
 from pursuit.training import train
 
-SHORT = ["training.iterations=80000", "training.snapshot_every=0", "training.checkpoint_every=20000",
+SHORT = ["training.iterations=50000", "training.snapshot_every=0", "training.checkpoint_every=20000",
          "training.threads=2"]
 
 
@@ -27,15 +27,15 @@ def test_error_falls_with_training(tmp_path):
     train(Config().override(SHORT), tmp_path, progress=False)
     rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
     first, last = rows[0], rows[-1]
-    # measured, seed 0, the paper's setup (the default until finer actions and the told resets):
+    # measured, seed 0, the paper's setup at 80k (the default until finer actions and the told resets):
     # pan 22.0 -> 7.7, tilt 15.4 -> 5.6 deg/s (exploring policy; ratios 0.35, 0.36); today's default
-    # (three scales, actor step 0.2) learns faster (docs/beyond.md, 4 seeds at 100k: 2.33 / 2.11 deg/s
-    # on the held-out test against the paper's setup's 5.79 / 5.42)
-    assert float(last["mae_pan"]) < 0.6 * float(first["mae_pan"])
-    assert float(last["mae_tilt"]) < 0.6 * float(first["mae_tilt"])
+    # learns faster: at 50k pan 24.8 -> 3.8, tilt 14.3 -> 3.1 (ratios 0.15, 0.22)
+    assert float(last["mae_pan"]) < 0.4 * float(first["mae_pan"])
+    assert float(last["mae_tilt"]) < 0.4 * float(first["mae_tilt"])
 
     textures = load_set("test")
     initial = evaluate(Controller.load(tmp_path / "initial.npz"), 30, 0, textures).mae
     trained = evaluate(Controller.load(tmp_path), 30, 0, textures).mae
-    # measured, seed 0, the paper's setup: 24.6 -> 6.7 pan, 17.8 -> 5.5 tilt deg/s (ratios 0.27, 0.31)
-    assert trained[0] < 0.5 * initial[0] and trained[1] < 0.5 * initial[1], (initial, trained)
+    # measured, seed 0: the paper's setup at 80k 24.6 -> 6.7 pan, 17.8 -> 5.5 tilt deg/s (ratios 0.27,
+    # 0.31); today's default at 50k 18.5 -> 2.5 pan, 15.1 -> 2.2 tilt (ratios 0.14, 0.15)
+    assert trained[0] < 0.3 * initial[0] and trained[1] < 0.3 * initial[1], (initial, trained)
