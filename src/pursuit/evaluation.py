@@ -74,7 +74,7 @@ class TestResult:
         (positive: the eye runs ahead of the object); NaN if the velocities were not recorded."""
         if self.velocities is None:
             return np.full(2, np.nan)
-        return np.mean(self.errors * np.sign(self.velocities), axis=0)
+        return _lead(self.errors, self.velocities)
 
     @property
     def mae(self) -> np.ndarray:
@@ -118,7 +118,7 @@ class TestResult:
                 rows.append({"from": float(edges[b]), "to": float(edges[b + 1]), "measurements": int(m.sum()),
                              "share": float(m.mean()),
                              **({"mae": float(e[m, axis].mean()), "median": float(np.median(e[m, axis])),
-                                 "lead": float(np.mean(self.errors[m, axis] * np.sign(self.velocities[m, axis]))),
+                                 "lead": float(_lead(self.errors[m, axis], self.velocities[m, axis])),
                                  "mae_no_reset": float(e[m & clear, axis].mean()) if (m & clear).any() else None}
                                 if m.any() else {})})
             out[name] = rows
@@ -137,6 +137,11 @@ class TestResult:
                              "sd_pan": float(e[:, 0].std()), "sd_tilt": float(e[:, 1].std()),
                              "measurements": int(len(e))}
         return out
+
+
+def _lead(errors: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+    """The mean error along the motion, ``(v_eye - v_obj) sign(v_obj)``, per axis (or of one)."""
+    return np.mean(errors * np.sign(velocities), axis=0)
 
 
 def test_world(cfg: Config, textures: list[np.ndarray], seed: int, constant: bool = False,

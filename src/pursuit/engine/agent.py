@@ -73,7 +73,8 @@ def _step_pair(coders: list[CompiledSparseCoder], Xs: list[np.ndarray], learn: b
     """:meth:`CompiledSparseCoder.step` of two (or three) coders in two parallel threads (the
     same results to rounding: the kernels inlined in a parallel region are another
     compilation of them), and the ``render`` job (:meth:`CompiledWorld.window_job`) if
-    given (three coders: on thread ``render_on``, :attr:`CompiledAgent.render_on`). A coder whose basis rule has no kernel codes here and learns after, in plain NumPy."""
+    given (three coders: on thread ``render_on``, :attr:`CompiledAgent.render_on`). A coder
+    whose basis rule has no kernel codes here and learns after, in plain NumPy."""
     out = np.empty((len(coders), 3))
     job = (True, *render) if render is not None else (False, *_NO_FRAME)
     args = [c._kernel_args(X, learn and c.compiled_rule) for c, X in zip(coders, Xs)]
