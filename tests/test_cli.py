@@ -118,3 +118,19 @@ def test_interrupted_training_exits_130(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(training.Run, "step", real)
     assert main(["train", "--iterations", "40", "--out", str(tmp_path), *SMALL]) == 0
     assert "40 iterations" in capsys.readouterr().out
+
+
+def test_calibrate_writes_the_slip_sense_that_test_then_uses(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--iterations", "40", "--seed", "3", "--out", str(out), *SMALL]) == 0
+    assert main(["calibrate", str(out), "--sigma", "-1"]) == 2
+    assert "--sigma = -1.0 must be >= 0" in capsys.readouterr().err
+    assert main(["calibrate", str(out), "--sequences", "2", "--textures", "test"]) == 0
+    said = capsys.readouterr().out
+    assert "slip sense:" in said and f"wrote it into {out / 'model.npz'}" in said
+    assert main(["test", str(out), "--sequences", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["slip_sense"] is True
+    assert main(["test", str(out), "--sequences", "2", "--no-sense", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["slip_sense"] is False
+    assert main(["test", str(out), "--sequences", "2", "--paper-strict"]) == 0
+    assert "slip sense" not in capsys.readouterr().out

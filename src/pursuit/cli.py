@@ -66,6 +66,23 @@ examples:
 """
 
 
+CALIBRATE_HELP = """\
+Calibrate a trained model's slip sense from its own commands and write it into
+the model file (docs/continuous.md, "A slip sense from the efference copy").
+The model watches the training photographs move with its greedy policy, its
+commands jittered by --sigma deg/s; it fits a linear read-out of the slip from
+the difference between each frame pair's features and those of the pair played
+backwards, on the changes of the velocities it commanded itself: no label from
+the world. From then on `pursuit test`, `track` and Controller.load use it for
+the small velocity changes (--no-sense / paper_strict leave it out);
+calibrating again replaces it.
+
+examples:
+  pursuit calibrate runs/default
+  pursuit calibrate runs/default --sequences 100 && pursuit test runs/default
+"""
+
+
 TRACK_HELP = """\
 Move a virtual eye over a video: the model sees a 320x240 window of each frame
 (the camera), and its velocity commands move the window (deg/s at the camera's
@@ -181,6 +198,21 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     e.add_argument("--snapshots", action="store_true",
                    help="test every snapshot of the run too: the learning curve (written to test_curve.csv)")
+    e.add_argument("--no-sense", action="store_true",
+                   help="leave out a slip sense the model file holds (pursuit calibrate): the policy's own changes")
+    c = sub.add_parser("calibrate", help="calibrate a trained model's slip sense from its own commands",
+                       description=CALIBRATE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    c.add_argument("run", type=Path, help="run directory (or a checkpoint file); the sense is written into it")
+    c.add_argument("--sequences", type=int, default=300,
+                   help="sequences of 20 frames watched (default 300, ~6,000 frame pairs)")
+    c.add_argument("--sigma", type=float, default=1.0, help="jitter on each command, deg/s (default 1)")
+    c.add_argument("--ridge", type=float, default=1.0, help="the read-out's ridge penalty per pair (default 1)")
+    c.add_argument("--small", type=float, default=2.5,
+                   help="the policy's changes up to this size (deg/s) come from the sense (default 2.5)")
+    c.add_argument("--span", type=float, default=3.0,
+                   help="the largest sensed slip trusted, deg/s (default 3)")
+    c.add_argument("--seed", type=int, default=1, help="seed of the sequences watched (default 1)")
+    c.add_argument("--textures", default="train", help="'train' (default), 'test' or a folder")
     r = sub.add_parser("reproduce", help="regenerate the paper's figures and check its claims",
                        description=REPRODUCE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("--preset", default="quick", choices=("smoke", "quick", "paper", "body", "body-smoke", "beyond", "beyond-quick",
@@ -323,11 +355,13 @@ def _test(args) -> int:
 
     def test(path, trained=False):
         ctrl = Controller.load(path, paper_strict=args.paper_strict)
+        if args.no_sense:
+            ctrl.sense = None
         print(f"testing {path} ({args.sequences} sequences)...", file=sys.stderr, flush=True)
         r = evaluate(ctrl, args.sequences, args.seed, textures, args.reset_each_sequence,
                      hold_on_jumps=args.hold_on_jumps, body=body, simulator=args.world)
         w = ctrl.config.world
-        return {**r.summary(), "paper_strict": args.paper_strict,
+        return {**r.summary(), "paper_strict": args.paper_strict, "slip_sense": ctrl.sense is not None,
                 **({"per_texture": r.per_texture(names)} if trained and args.per_texture else {}),
                 **({"by_speed": r.by_speed((w.max_pan_speed, w.max_tilt_speed))}
                    if trained and args.by_speed else {})}
@@ -377,6 +411,7 @@ def _test(args) -> int:
               f"controller reset {reset}" + ("; command held on the frame pairs across a jump (diagnostic)"
                                              if args.hold_on_jumps else "")
               + ("; paper-strict: current weights, normaliser frozen" if args.paper_strict else "")
+              + ("; with its slip sense" if res["trained"]["slip_sense"] else "")
               + (f"; body {' '.join(args.body)}" if args.body else "")
               + (f"; world {args.world}" if args.world else ""))
         print(f"{'model':<10}{'MAE pan':>10}{'SD pan':>10}{'MAE tilt':>10}{'SD tilt':>10}   (deg/s)")
@@ -397,6 +432,29 @@ def _test(args) -> int:
             print(f"{'iteration':>10}{'MAE pan':>10}{'MAE tilt':>10}")
             for r in res["curve"]:
                 print(f"{r['iteration']:>10,}{r['mae_pan']:>10.2f}{r['mae_tilt']:>10.2f}")
+    return 0
+
+
+def _calibrate(args) -> int:
+    from .controller import Controller
+    from .sense import calibrate, describe, save_sense
+    from .textures import load_set
+
+    if args.sequences < 1:
+        raise ConfigError(f"--sequences = {args.sequences} must be >= 1")
+    for name in ("sigma", "ridge", "small", "span"):
+        value = getattr(args, name)
+        if not (value >= 0 if name in ("sigma", "small") else value > 0):
+            raise ConfigError(f"--{name} = {value} must be {'>= 0' if name in ('sigma', 'small') else '> 0'}")
+    ctrl = Controller.load(args.run)
+    ctrl.sense = None                                   # calibrated on the policy alone
+    print(f"calibrating the slip sense of {args.run} on {args.sequences} sequences of the {args.textures} "
+          f"textures...", file=sys.stderr, flush=True)
+    sense = calibrate(ctrl, args.sequences, args.sigma, args.seed, load_set(args.textures), args.ridge,
+                      args.small, args.span, stream=sys.stderr)
+    path = save_sense(args.run, sense)
+    print(describe(sense))
+    print(f"wrote it into {path}")
     return 0
 
 
@@ -458,7 +516,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return {"train": _train, "test": _test, "plot": _plot, "reproduce": _reproduce, "track": _track,
-                "sweep": _sweep}[args.command](args)
+                "sweep": _sweep, "calibrate": _calibrate}[args.command](args)
     except (ConfigError, TextureError, CheckpointError, VideoError) as exc:
         print(f"pursuit {args.command}: error: {exc}", file=sys.stderr)
         return 2

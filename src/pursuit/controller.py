@@ -17,6 +17,9 @@ adapting to what it sees (``actor_critic.adapt_at_test``), from the state that
 slow moments), so that a new scene starts from the same state whichever
 texture training ended on.
 After ``reset`` the controller assumes the eye is at rest.
+
+A model file that holds a slip sense (``pursuit calibrate``, :mod:`pursuit.model.sense`)
+gives a controller whose small velocity changes come from it; ``paper_strict`` leaves it out.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from . import engine
 from .config import Config
 from .model.agent import Agent
 from .model.retina import central
+from .model.sense import SlipSense
 
 MODEL_FILES = ("model.npz", "checkpoint.npz")
 
@@ -49,9 +53,10 @@ def resolve(path: str | Path) -> Path:
 class Controller:
     """A frozen, greedy model that maps camera frames to eye velocity commands."""
 
-    def __init__(self, agent: Agent, iteration: int | None = None):
+    def __init__(self, agent: Agent, iteration: int | None = None, sense: SlipSense | None = None):
         self.agent = agent
         self.iteration = iteration          # of the training the model comes from, if known
+        self.sense = sense                  # the model's slip sense, if calibrated
         cam = agent.cfg.camera
         self.shape = (cam.height, cam.width)
         self._normaliser = agent.normaliser.state_dict()   # the trained state, restored by reset
@@ -65,10 +70,11 @@ class Controller:
         greedy policy reads the current actor weights (not their running average), the
         feature normaliser is frozen (at the long-memory state ``reset`` restores), and an
         ``eye_reset`` from the driver is ignored (a learned jump detector is the model's
-        own and stays). An
+        own and stays), and so is a slip sense the model file holds. An
         untrained model's normaliser has seen nothing to freeze (it would map every frame
         to zero features): it adapts, as by default."""
-        state = checkpoint.load(resolve(path))
+        path = resolve(path)
+        state = checkpoint.load(path)
         cfg = Config.from_dict(state["config"])
         trained_normaliser = int(state["agent"]["normaliser"]["t"]) > 0
         if paper_strict:                   # the paper's protocol tells a model nothing of its resets
@@ -79,7 +85,17 @@ class Controller:
         if paper_strict:
             for policy in agent.ac.policies:
                 policy.use_current_weights()
-        return cls(agent, int(state["iteration"]))
+        sense = None
+        if "sense" in state and not paper_strict:
+            try:
+                sense = SlipSense.from_state(state["sense"])
+            except (KeyError, TypeError, ValueError) as exc:
+                raise checkpoint.CheckpointError(f"checkpoint {path}: its slip sense is damaged ({exc})") from None
+            n = sum(sc.n_bases for sc in agent.scales.values())
+            if sense.n_features != n:
+                raise checkpoint.CheckpointError(f"checkpoint {path}: its slip sense reads {sense.n_features} "
+                                                 f"features, the model has {n}")
+        return cls(agent, int(state["iteration"]), sense)
 
     @property
     def config(self) -> Config:
@@ -108,7 +124,10 @@ class Controller:
         cannot tell from a large slip; the test's ``--hold-on-jumps`` diagnostic uses it.
         """
         img = self._check(frame)
-        v, _ = self.agent.step(central(img, self.agent.window), learn=False, hold=hold, eye_reset=eye_reset)
+        earlier = self.agent.history[0].copy()                        # v(k-1)
+        v, info = self.agent.step(central(img, self.agent.window), learn=False, hold=hold, eye_reset=eye_reset)
+        if self.sense is not None and info.actions is not None:
+            v = self.sense.correct(self.agent, earlier, info)
         return float(v[0]), float(v[1])
 
     def _check(self, frame) -> np.ndarray:

@@ -60,6 +60,7 @@ class StepInfo:
     actions: tuple          # actions (pan, tilt): indices (softmax) or deg/s (Gaussian); None on the
                             # first frame or a jump
     jump: bool = False      # the pair (k-1, k) was taken to span a jump ([jumps])
+    features: np.ndarray | None = None   # f(k), the pooled features (eq. 4) before the normaliser
 
 
 class Agent:
@@ -152,7 +153,7 @@ class Agent:
         if learn and self.detector is not None:
             self.practise(x, errors, told)
         actions = self.act(x, learn, hold or jump)                 # eqs. (7)-(8)
-        return self.command(actions), StepInfo(errors, reward, actions, jump)   # eq. (9)
+        return self.command(actions), StepInfo(errors, reward, actions, jump, f)   # eq. (9)
 
     def practise(self, x: np.ndarray, errors: dict[str, float], told: bool) -> None:
         """The jump detector's lesson (:mod:`.jumps`): every ``jumps.every`` steps the real pair

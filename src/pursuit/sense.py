@@ -1,0 +1,96 @@
+"""Calibrating a trained model's slip sense (:mod:`pursuit.model.sense`) from its own commands.
+
+The model watches moving textures (by default the training photographs, on the test
+schedule) with its greedy policy, its commands jittered by ``N(0, sigma)`` deg/s, as an eye
+that drifts a little; at each frame pair it keeps its odd features ``D``, the velocity it
+held across the pair and whether it knows the pair spans a jump (its efference copy of an
+eye reset, its jump detector). Nothing the world knows enters the fit: the renderer only
+makes the frames. :func:`save_sense` writes the result into the model file, where
+:meth:`pursuit.Controller.load` finds it (``pursuit calibrate RUN``).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import checkpoint
+from .controller import Controller, resolve
+from .evaluation import SEQUENCE, evaluate
+from .model.retina import central
+from .model.sense import SlipSense, fit_sense, odd_features
+from .progress import eta
+from .textures import load_set
+
+
+class _Jittered(Controller):
+    """The greedy model (no slip sense), each command jittered; keeps the rows :func:`fit_sense` reads."""
+
+    def __init__(self, controller: Controller, sigma: float, seed: int, total: int, stream=None):
+        self.rows, self.sigma, self.rng = [], float(sigma), np.random.default_rng([seed, 13])
+        self.total, self.stream, self.t0 = total, stream, time.perf_counter()
+        self.last = self.t0
+        super().__init__(controller.agent, controller.iteration)
+
+    def reset(self) -> None:
+        super().reset()
+        self.rows.append(None)
+
+    def step(self, frame, hold: bool = False, eye_reset: bool = False) -> tuple[float, float]:
+        agent = self.agent
+        held = agent.history[0].copy()                     # v(k-1): the eye's velocity across this pair
+        v, info = agent.step(central(self._check(frame), agent.window), learn=False, hold=hold,
+                             eye_reset=eye_reset)
+        self.rows.append((odd_features(agent, info.features), held, bool(eye_reset or info.jump)) if info.errors else None)
+        v = np.clip(v + self.rng.normal(0.0, self.sigma, 2), -agent.limits, agent.limits)
+        agent.history[1] = v
+        self._report()
+        return float(v[0]), float(v[1])
+
+    def _report(self) -> None:
+        now = time.perf_counter()
+        if self.stream is None or now - self.last < 30.0:
+            return
+        self.last = now
+        k = len(self.rows)
+        rate = k / (now - self.t0)
+        self.stream.write(f"slip sense: {k:,}/{self.total:,} frames, {rate:.0f} frames/s, "
+                          f"ETA {eta((self.total - k) / rate)}\n")
+        self.stream.flush()
+
+
+def calibrate(controller: Controller, sequences: int = 300, sigma: float = 1.0, seed: int = 1,
+              textures: list[np.ndarray] | None = None, ridge: float = 1.0, small: float = 2.5,
+              span: float = 3.0, stream=None) -> SlipSense:
+    """The slip sense of ``controller``'s model, fitted on ``sequences`` test-schedule sequences
+    of ``textures`` (default: the training photographs; seed ``seed``) with the commands
+    jittered by ``sigma`` deg/s. ``stream``: where a progress line goes every 30 s."""
+    if sequences < 1 or sigma < 0:
+        raise ValueError(f"calibrate needs sequences >= 1 and sigma >= 0, got {sequences} and {sigma}")
+    jittered = _Jittered(controller, sigma, seed, sequences * SEQUENCE, stream)
+    evaluate(jittered, sequences, seed, textures if textures is not None else load_set("train"))
+    controller.reset()
+    return fit_sense(jittered.rows, ridge, small=small, span=span)
+
+
+def save_sense(path: str | Path, sense: SlipSense) -> Path:
+    """Write ``sense`` into the model file behind ``path`` (a run directory or a checkpoint),
+    atomically (the model is never half-written); returns the file."""
+    path = resolve(path)
+    state = checkpoint.load(path)
+    n = sum(int(np.size(c["D"], 0)) for c in state["agent"]["coders"].values())
+    if sense.n_features != n:
+        raise ValueError(f"the slip sense reads {sense.n_features} features, the model in {path} has {n}")
+    state["sense"] = sense.state_dict()
+    checkpoint.save(path, state)
+    return path
+
+
+def describe(sense: SlipSense) -> str:
+    """One line: what the fit kept and how closely it fits the command changes."""
+    return (f"slip sense: {sense.n_features} odd features; kept {sense.kept[0]:.0%} / {sense.kept[1]:.0%} of the "
+            f"command changes (pan / tilt), their residual {sense.spread[0]:.2f} / {sense.spread[1]:.2f} deg/s; "
+            f"replaces the policy's changes up to {sense.small:g} deg/s where the sensed slip is within "
+            f"{sense.span:g} deg/s")
