@@ -169,7 +169,7 @@ def test_a_self_calibrated_sense_reads_the_slip_it_never_saw_labelled(small_cfg,
         world.steer(np.where(np.isnan(u), world.obj_velocity, u) + rng.normal(0, 1.0, 2))
         held = world.eye_velocity.copy()
         world.move()
-    sense = fit_sense(rows)
+    sense = fit_sense(rows, ridge=1.0)         # 64 features, not the default model's 864
     slips = np.linspace(-2, 2, 5)
     read = {0: [], 1: []}
     for _, axis, j, before, after in slipping_pairs(cfg, slips, 12, seed=9, textures=[texture]):

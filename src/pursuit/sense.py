@@ -62,7 +62,7 @@ class _Jittered(Controller):
 
 
 def calibrate(controller: Controller, sequences: int = 300, sigma: float = 1.0, seed: int = 1,
-              textures: list[np.ndarray] | None = None, ridge: float = 1.0, small: float = 2.5,
+              textures: list[np.ndarray] | None = None, ridge: float = 3.0, small: float = 2.5,
               span: float = 3.0, stream=None) -> SlipSense:
     """The slip sense of ``controller``'s model, fitted on ``sequences`` test-schedule sequences
     of ``textures`` (default: the training photographs; seed ``seed``) with the commands
