@@ -12,6 +12,7 @@ paper-strict (which leaves it out). The runs are measured in parallel, one proce
 
 import argparse
 import json
+import time
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -24,10 +25,12 @@ from pursuit.sense import calibrate
 from pursuit.slip import slipping_pairs
 
 
-def _row(r) -> dict:
+def _row(ctrl, sequences: int) -> dict:
+    t = time.perf_counter()
+    r = evaluate(ctrl, sequences, 0)
     a = np.abs(r.errors)
     return {"mae": r.mae.tolist(), "sd": r.sd.tolist(), "median": np.median(a, 0).tolist(),
-            "tail_8": (a > 8).mean(0).tolist()}
+            "tail_8": (a > 8).mean(0).tolist(), "seconds": time.perf_counter() - t}
 
 
 def accuracy(ctrl: Controller, slips: np.ndarray, draws: int) -> list[dict]:
@@ -57,17 +60,19 @@ def measure(run: str, args) -> dict:
 def _measure(run: str, args) -> dict:
     ctrl = Controller.load(run)
     calibrated_here = ctrl.sense is None
+    t = time.perf_counter()
     if calibrated_here:
         ctrl.sense = calibrate(ctrl, args.calibrate)
-    row = {"run": run, "iteration": ctrl.iteration, "calibrated_here": calibrated_here,
+    seconds = time.perf_counter() - t
+    row = {"run": run, "iteration": ctrl.iteration, "calibrated_here": calibrated_here, "calibration_seconds": seconds,
            "kept": list(ctrl.sense.kept), "spread": list(ctrl.sense.spread),
            "accuracy": accuracy(ctrl, np.linspace(-args.range, args.range, args.slips), args.draws)}
     sense = ctrl.sense
-    row["with_sense"] = _row(evaluate(ctrl, args.sequences, 0))
+    row["with_sense"] = _row(ctrl, args.sequences)
     ctrl.sense = None
-    row["without"] = _row(evaluate(ctrl, args.sequences, 0))
+    row["without"] = _row(ctrl, args.sequences)
     if args.strict_sequences:
-        row["paper_strict"] = _row(evaluate(Controller.load(run, paper_strict=True), args.strict_sequences, 0))
+        row["paper_strict"] = _row(Controller.load(run, paper_strict=True), args.strict_sequences)
     ctrl.sense = sense
     return row
 
