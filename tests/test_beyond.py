@@ -78,6 +78,9 @@ def test_the_targets_follow_their_rules():
     c = beyond_claims({"variants": v, "default": "discrete", "servo": _test(1, 1)}, PRESETS["beyond"])
     assert [x.reproduced for x in c] == [False, False, False, False]
     assert c[0].found.startswith("cj: 0.70 / 0.81")     # the better continuous variant (by pan + tilt)
+    sensed = {"variants": v, "default": "discrete", "servo": _test(1, 1), "sense": [_test(0.6, 0.5)] * 2}
+    c = beyond_claims(sensed, PRESETS["beyond"])
+    assert c[0].reproduced and c[0].found.startswith("d + its slip sense: 0.60 / 0.50")
     assert FAST == 200_000 and TAIL == 8.0
 
 
@@ -109,6 +112,8 @@ def test_beyond_smoke_preset_end_to_end(tmp_path):
     for label, _ in VARIANTS.values():
         assert f"| {label} |" in md and f"| {label}, paper-strict |" in md
     assert "| calibrated servo |" in md and "| the paper (1M iterations) |" in md
+    default = VARIANTS[default_variant()][0]
+    assert f"| {default} + its slip sense |" in md                   # calibrated from its own commands
     for fig in ("beyond_curves", "fig7_variants"):
         assert (tmp_path / "b" / "figures" / f"{fig}.png").stat().st_size > 1000
 

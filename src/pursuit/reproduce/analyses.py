@@ -90,6 +90,23 @@ def _test_job(path: str, kw: dict):
         return evaluate(Controller.load(path, paper_strict=strict), textures=textures, seed=0, **kw)
 
 
+def _sensed_test_job(path: str, kw: dict):
+    """The test protocol of a model with a slip sense calibrated here (``kw["calibrate"]``
+    sequences of the training photographs, :func:`pursuit.sense.calibrate`); the model file
+    is left as it is."""
+    from ..controller import Controller
+    from ..evaluation import evaluate
+    from ..engine.timing import single_threaded_libraries
+    from ..sense import calibrate
+
+    kw = dict(kw)
+    n = kw.pop("calibrate")
+    with single_threaded_libraries():
+        ctrl = Controller.load(path)
+        ctrl.sense = calibrate(ctrl, n, textures=_texture_set("train"))
+        return evaluate(ctrl, textures=_texture_set("test"), seed=0, **kw)
+
+
 def fig5_accuracy(lab: Lab) -> dict:
     """Test errors of the initial and the trained two-scale models (Fig. 5), every trial."""
     paths = [lab.model(f"two_scale/seed{s}") for s in range(lab.preset.trials)]

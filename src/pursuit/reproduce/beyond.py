@@ -13,7 +13,10 @@ each this measures
 - the learning curve: every snapshot of every trial, tested with ``curve_sequences``;
 - Fig. 7 (pan MAE against a constant object speed) of trial 0, all variants in one figure;
 
-and once the calibrated visual servo (:mod:`pursuit.servo`), the engineered baseline.
+once the default variant with its slip sense (:mod:`pursuit.model.sense`: each trial's
+model calibrated from its own commands on the training photographs, as ``pursuit
+calibrate`` does, then tested as above); and once the calibrated visual servo
+(:mod:`pursuit.servo`), the engineered baseline.
 The targets of each addition are checked as claims by stated rules (:func:`beyond_claims`).
 """
 
@@ -24,7 +27,7 @@ import numpy as np
 from .. import checkpoint
 from ..config import Config
 from ..figures import PAPER
-from .analyses import Lab, _texture_set, models_along, stabiliser_floor
+from .analyses import Lab, _sensed_test_job, _texture_set, models_along, stabiliser_floor
 from .body import _mean
 from .claims import Claim, onset
 from .plan import BASE, VARIANTS, Preset, run_dir
@@ -33,6 +36,7 @@ TAIL = 8.0                  # deg/s: an error beyond this is a failure, not impr
 TARGET_CONTINUOUS = (0.8, 0.8)                  # MAE pan / tilt below the discrete actions' floor
 TARGET_JUMPS = {"mae": (1.5, 1.3), "sd": (PAPER["sd_pan"], PAPER["sd_tilt"])}
 FAST = 200_000              # "faster learning": the paper's MAE reached by this iteration
+SENSE_SEQUENCES = 300       # sequences a slip sense is calibrated on (pursuit calibrate's default)
 
 
 def default_variant() -> str | None:
@@ -94,6 +98,16 @@ def beyond_table(lab: Lab) -> dict:
 
         c["fig7"] = lab.cached(f"beyond_fig7_{name}", lab.key(paths[0], speeds=list(p.speeds), clear=True), speed)
         out["variants"][name] = {"label": label, "sets": list(sets), **c}
+    if out["default"] is not None:
+        paths = [lab.model(f"{out['default']}/seed{s}") for s in range(p.trials)]
+        n_cal = min(SENSE_SEQUENCES, p.sequences)
+
+        def sensed(paths=paths, n_cal=n_cal):
+            res = lab.map(_sensed_test_job, [str(q) for q in paths],
+                          [{"sequences": p.sequences, "calibrate": n_cal}] * len(paths))
+            return [_stats(r) for r in res]
+
+        out["sense"] = lab.cached("beyond_sense", lab.key(*paths, calibrate=n_cal), sensed)
     out["servo"] = lab.cached("beyond_servo", {"sequences": p.sequences, "servo": 1}, lambda: _servo(p.sequences))
     return out
 
@@ -133,13 +147,15 @@ def beyond_claims(r: dict, preset: Preset) -> list[Claim]:
     """The targets of each addition, each by a stated rule."""
     v = r["variants"]
     out = []
-    best = min((n for n in v if n.startswith("continuous")),
-               key=lambda n: _mean(v[n]["tests"], "mae_pan") + _mean(v[n]["tests"], "mae_tilt"))
-    pan, tilt = _mean(v[best]["tests"], "mae_pan"), _mean(v[best]["tests"], "mae_tilt")
+    candidates = {v[n]["label"]: v[n]["tests"] for n in v if n.startswith("continuous")}
+    if r.get("sense") and r.get("default"):
+        candidates[sensed_label(v[r["default"]]["label"])] = r["sense"]
+    best = min(candidates, key=lambda n: _mean(candidates[n], "mae_pan") + _mean(candidates[n], "mae_tilt"))
+    pan, tilt = _mean(candidates[best], "mae_pan"), _mean(candidates[best], "mae_tilt")
     out.append(Claim("A continuous policy tracks below the discrete actions' floor.",
-                     f"mean test MAE over the trials of the better continuous variant <= "
-                     f"{TARGET_CONTINUOUS[0]:g} pan and <= {TARGET_CONTINUOUS[1]:g} tilt",
-                     f"{v[best]['label']}: {pan:.2f} / {tilt:.2f} deg/s",
+                     f"mean test MAE over the trials of the better continuous variant (or the default with "
+                     f"its slip sense) <= {TARGET_CONTINUOUS[0]:g} pan and <= {TARGET_CONTINUOUS[1]:g} tilt",
+                     f"{best}: {pan:.2f} / {tilt:.2f} deg/s",
                      pan <= TARGET_CONTINUOUS[0] and tilt <= TARGET_CONTINUOUS[1]))
     told = min((n for n in v if n.endswith("_jumps") and not n.startswith("continuous")),
                key=lambda n: _mean(v[n]["tests"], "mae_pan") + _mean(v[n]["tests"], "mae_tilt"))
@@ -180,6 +196,10 @@ def beyond_claims(r: dict, preset: Preset) -> list[Claim]:
     return out
 
 
+def sensed_label(label: str) -> str:
+    return f"{label} + its slip sense"
+
+
 HEADER = ["model", "MAE", "SD", "median", f"tail > {TAIL:g}", "abs. bias", "MAE per trial"]
 
 
@@ -208,12 +228,16 @@ def write_beyond_report(rep, r: dict, preset: Preset, figs: dict) -> None:
           f"takes them) and paper-strict (the current weights, the normaliser frozen, nothing told). Tail: the "
           f"share of measurements that err by more than {TAIL:g} deg/s. Abs. bias: the size of the mean signed "
           f"error v_eye - v_obj of each trial, mean over trials. The servo: phase correlation between the "
-          f"frames, calibrated for the body (no learning). The default of pursuit train: "
+          f"frames, calibrated for the body (no learning). The slip sense: each trial's default model "
+          f"calibrated from its own jittered commands on {min(SENSE_SEQUENCES, preset.sequences)} sequences of the "
+          f"training photographs (pursuit calibrate), its small changes read from it. The default of pursuit train: "
           f"{v[r['default']]['label'] if r['default'] else 'none of these'}.")
     rows = []
     for name, c in v.items():
         rows.append(_row(c["label"], c["tests"]))
         rows.append(_row(f"{c['label']}, paper-strict", c["strict"]))
+    if r.get("sense"):
+        rows.append(_row(sensed_label(v[r["default"]]["label"]), r["sense"]))
     rows.append(_row("calibrated servo", [r["servo"]]))
     rows.append(["the paper (1M iterations)", f"{PAPER['mae_pan']:g} / {PAPER['mae_tilt']:g}",
                  f"{PAPER['sd_pan']:g} / {PAPER['sd_tilt']:g}", "", "", "", ""])
