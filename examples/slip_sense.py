@@ -30,7 +30,8 @@ def _row(ctrl, sequences: int) -> dict:
     r = evaluate(ctrl, sequences, 0)
     a = np.abs(r.errors)
     return {"mae": r.mae.tolist(), "sd": r.sd.tolist(), "median": np.median(a, 0).tolist(),
-            "tail_8": (a > 8).mean(0).tolist(), "seconds": time.perf_counter() - t}
+            "tail_8": (a > 8).mean(0).tolist(), "seconds": time.perf_counter() - t,
+            "errors": np.round(r.errors, 4).tolist()}
 
 
 def accuracy(ctrl: Controller, slips: np.ndarray, draws: int) -> list[dict]:
@@ -48,7 +49,8 @@ def accuracy(ctrl: Controller, slips: np.ndarray, draws: int) -> list[dict]:
         s, e = np.array(read[axis]).T
         gain, bias = np.polyfit(s, e, 1)
         out.append({"gain": float(gain), "bias": float(bias), "mae": float(np.abs(e - s).mean()),
-                    "mae_within_1": float(np.abs(e - s)[np.abs(s) <= 1].mean())})
+                    "mae_within_1": float(np.abs(e - s)[np.abs(s) <= 1].mean()),
+                    "slips": s.tolist(), "read": np.round(e, 4).tolist()})
     return out
 
 
@@ -77,6 +79,43 @@ def _measure(run: str, args) -> dict:
     return row
 
 
+def draw(rows: list[dict], out: str) -> None:
+    """Per axis: the sensed slip against the imposed one (mean and SD over the held-out scenes,
+    each run), and the share of test measurements within each error, with and without the sense."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 2, figsize=(10, 8))
+    for i, name in enumerate(("pan", "tilt")):
+        a = ax[0, i]
+        for row in rows:
+            s, e = np.array(row["accuracy"][i]["slips"]), np.array(row["accuracy"][i]["read"])
+            grid = np.unique(s)
+            m = np.array([e[s == g].mean() for g in grid])
+            sd = np.array([e[s == g].std() for g in grid])
+            a.errorbar(grid, m, sd, marker="o", capsize=3, label=f"{row['run']} ({row['iteration']:,})")
+        lim = max(abs(np.array(rows[0]["accuracy"][i]["slips"])).max(), 0.5)
+        a.plot([-lim, lim], [-lim, lim], "k--", lw=1, label="the slip itself")
+        a.set(xlabel=f"imposed {name} slip (deg/s)", ylabel="sensed slip (deg/s)",
+              title=f"{name}: the self-calibrated sense on labelled held-out pairs")
+        a.legend(fontsize=7)
+        b = ax[1, i]
+        for row, style in zip(rows, ("-", "--", ":", "-.") * len(rows)):
+            for key, colour in (("with_sense", "C0"), ("without", "C3")):
+                err = np.sort(np.abs(np.array(row[key]["errors"])[:, i]))
+                b.plot(err, np.arange(1, len(err) + 1) / len(err), style, color=colour,
+                       label=f"{row['run']}, {key.replace('_', ' ')}")
+        b.set(xlim=(0, 4), ylim=(0, 1), xlabel=f"|v_eye - v_obj| {name} (deg/s)",
+              ylabel="share of test measurements within", title=f"{name}: the test's errors")
+        b.axvline(0.8, color="grey", lw=0.8)
+        b.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    print(f"wrote {out}")
+
+
 def _say(row: dict) -> str:
     lines = [f"{row['run']} ({row['iteration']:,} iterations; sense {'calibrated here' if row['calibrated_here'] else 'from the file'}, "
              f"kept {row['kept'][0]:.0%} / {row['kept'][1]:.0%}):"]
@@ -103,6 +142,8 @@ def main() -> None:
     ap.add_argument("--strict-sequences", type=int, default=200, help="paper-strict test sequences (default 200; 0: none)")
     ap.add_argument("--workers", type=int, default=2, help="runs measured at once (default 2)")
     ap.add_argument("--json", help="the numbers (JSON)")
+    ap.add_argument("--out", help="a figure (PNG): the sensed slip against the imposed one, and the test's errors "
+                    "with and without the sense")
     args = ap.parse_args()
     if min(args.calibrate, args.draws, args.sequences, args.workers) < 1 or args.range <= 0 or args.slips < 2:
         raise SystemExit("slip_sense: --calibrate, --draws, --sequences and --workers must be >= 1, --range > 0, --slips >= 2")
@@ -116,6 +157,8 @@ def main() -> None:
                 m = np.mean([r[key]["mae"] for r in rows], 0)
                 sd = np.mean([r[key]["sd"] for r in rows], 0)
                 print(f"mean of {len(rows)}, {key.replace('_', ' ')}: MAE {m[0]:.2f} / {m[1]:.2f}  SD {sd[0]:.2f} / {sd[1]:.2f}")
+    if args.out:
+        draw(rows, args.out)
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"sequences": args.sequences, "strict_sequences": args.strict_sequences, "calibrate": args.calibrate,
