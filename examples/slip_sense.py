@@ -1,7 +1,7 @@
 """The slip sense a model calibrates from its own commands: how well it reads the slip, and what it buys.
 
 For each run (a run directory or a model file): the model's slip sense, calibrated here as
-``pursuit calibrate`` does (on the *training* photographs, the commands jittered by 1 deg/s)
+``pursuit calibrate`` does (on the *training* photographs, the commands jittered by 2 deg/s)
 unless the file holds one; its error on labelled slipping pairs of the *held-out*
 photographs (gain, bias and MAE per axis: labels the sense never had); then the test
 protocol (held-out photographs, test seed 0) of the model with its sense, without it, and

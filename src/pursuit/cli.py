@@ -205,8 +205,9 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("run", type=Path, help="run directory (or a checkpoint file); the sense is written into it")
     c.add_argument("--sequences", type=int, default=300,
                    help="sequences of 20 frames watched (default 300, ~6,000 frame pairs)")
-    c.add_argument("--sigma", type=float, default=1.0, help="jitter on each command, deg/s (default 1)")
-    c.add_argument("--ridge", type=float, default=3.0, help="the read-out's ridge penalty per change (default 3: chosen on the training photographs)")
+    c.add_argument("--sigma", type=float, default=2.0,
+                   help="jitter on each command, deg/s (default 2; it and --ridge chosen on the training photographs)")
+    c.add_argument("--ridge", type=float, default=1.0, help="the read-out's ridge penalty per change (default 1)")
     c.add_argument("--small", type=float, default=2.5,
                    help="the policy's changes up to this size (deg/s) come from the sense (default 2.5)")
     c.add_argument("--span", type=float, default=3.0,

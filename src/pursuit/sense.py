@@ -1,7 +1,7 @@
 """Calibrating a trained model's slip sense (:mod:`pursuit.model.sense`) from its own commands.
 
 The model watches moving textures (by default the training photographs, on the test
-schedule) with its greedy policy, its commands jittered by ``N(0, sigma)`` deg/s, as an eye
+schedule) with its greedy policy, its commands jittered by ``N(0, sigma)`` deg/s (2 by default), as an eye
 that drifts a little; at each frame pair it keeps its odd features ``D``, the velocity it
 held across the pair and whether it knows the pair spans a jump (its efference copy of an
 eye reset, its jump detector). Nothing the world knows enters the fit: the renderer only
@@ -61,8 +61,8 @@ class _Jittered(Controller):
         self.stream.flush()
 
 
-def calibrate(controller: Controller, sequences: int = 300, sigma: float = 1.0, seed: int = 1,
-              textures: list[np.ndarray] | None = None, ridge: float = 3.0, small: float = 2.5,
+def calibrate(controller: Controller, sequences: int = 300, sigma: float = 2.0, seed: int = 1,
+              textures: list[np.ndarray] | None = None, ridge: float = 1.0, small: float = 2.5,
               span: float = 3.0, stream=None) -> SlipSense:
     """The slip sense of ``controller``'s model, fitted on ``sequences`` test-schedule sequences
     of ``textures`` (default: the training photographs; seed ``seed``) with the commands

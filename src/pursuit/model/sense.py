@@ -130,7 +130,7 @@ def command_changes(rows: list) -> tuple[np.ndarray, np.ndarray]:
     return np.array(dD), np.array(dv)
 
 
-def fit_sense(rows: list, ridge: float = 3.0, trim: float = 3.0, passes: int = 4,
+def fit_sense(rows: list, ridge: float = 1.0, trim: float = 3.0, passes: int = 4,
               small: float = 2.5, span: float = 3.0) -> SlipSense:
     """Fit a :class:`SlipSense` to the agent's own experience ``rows`` (:func:`command_changes`).
 
