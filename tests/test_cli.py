@@ -125,6 +125,8 @@ def test_calibrate_writes_the_slip_sense_that_test_then_uses(tmp_path, capsys):
     assert main(["train", "--iterations", "40", "--seed", "3", "--out", str(out), *SMALL]) == 0
     assert main(["calibrate", str(out), "--sigma", "-1"]) == 2
     assert "--sigma = -1.0 must be >= 0" in capsys.readouterr().err
+    assert main(["calibrate", str(out), "--seed", "-2"]) == 2
+    assert "--seed = -2 >= 0" in capsys.readouterr().err
     assert main(["calibrate", str(out), "--sequences", "2", "--textures", "test"]) == 0
     said = capsys.readouterr().out
     assert "slip sense:" in said and f"wrote it into {out / 'model.npz'}" in said

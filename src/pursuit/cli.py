@@ -441,8 +441,8 @@ def _calibrate(args) -> int:
     from .sense import calibrate, describe, save_sense
     from .textures import load_set
 
-    if args.sequences < 1:
-        raise ConfigError(f"--sequences = {args.sequences} must be >= 1")
+    if args.sequences < 1 or args.seed < 0:
+        raise ConfigError(f"--sequences = {args.sequences} must be >= 1 and --seed = {args.seed} >= 0")
     for name in ("sigma", "ridge", "small", "span"):
         value = getattr(args, name)
         if not (value >= 0 if name in ("sigma", "small") else value > 0):
