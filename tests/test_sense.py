@@ -117,7 +117,7 @@ def test_the_sense_replaces_the_small_changes_within_its_span(run_dir):
         checked.add(replaced)
         expect = np.clip(earlier[0] - 1.0, -agent.limits[0], agent.limits[0]) if replaced else policy[0]
         assert corrected[0] == pytest.approx(expect)
-    assert checked == {True, False} or checked == {True}
+    assert True in checked                          # small = inf replaced every pan change it saw
 
 
 def test_calibrate_save_load_and_paper_strict(run_dir, tmp_path):

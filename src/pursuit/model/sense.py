@@ -36,8 +36,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-AXES = ("pan", "tilt")
-
 
 def pair_features(agent, reverse: bool = False) -> np.ndarray:
     """The pooled features (eq. 4, before the normaliser) of the agent's current frame pair
