@@ -5,7 +5,8 @@ import pytest
 from pursuit.cli import main
 
 SMALL = ["--set", "coding.coarse.n_bases=24", "--set", "coding.fine.n_bases=24",
-         "--set", "training.metrics_every=20", "--set", "training.checkpoint_every=20", "--quiet"]
+         "--set", "training.metrics_every=20", "--set", "training.checkpoint_every=20",
+         "--set", "sense.calibrate=false", "--quiet"]    # the slip sense: tests of its own
 
 
 def test_train_test_plot(tmp_path, capsys):
@@ -136,3 +137,14 @@ def test_calibrate_writes_the_slip_sense_that_test_then_uses(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["slip_sense"] is False
     assert main(["test", str(out), "--sequences", "2", "--paper-strict"]) == 0
     assert "slip sense" not in capsys.readouterr().out
+
+
+def test_train_calibrates_the_slip_sense_by_its_config(tmp_path, capsys):
+    out = tmp_path / "run"
+    sets = [*SMALL, "--set", "sense.calibrate=true", "--set", "sense.sequences=2", "--set", "sense.span=2"]
+    assert main(["train", "--iterations", "20", "--out", str(out), *sets]) == 0
+    said = capsys.readouterr().out
+    assert "slip sense: 336 odd features" in said and "within 2 deg/s" in said     # 24 + 24 + 288 bases
+    assert main(["calibrate", str(out)]) == 0              # the run's [sense]: 2 sequences, span 2
+    got = capsys.readouterr()
+    assert "on 2 sequences of the train textures" in got.err and "within 2 deg/s" in got.out

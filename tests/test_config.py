@@ -15,9 +15,10 @@ def test_the_paper_and_the_defaults():
     assert paper.actor_critic.tilt_actions == (-24, -16, -8, -4, 0, 4, 8, 16, 24)
     assert not paper.jumps.efference_copy and paper.training.iterations == 1_000_000
     # the defaults: the paper's model with a third, coarser scale, half the actor's step, finer
-    # actions, the eye's resets told, a Gaussian residual beside the softmax and overlapping fine
-    # patches, nothing else
+    # actions, the eye's resets told, a Gaussian residual beside the softmax, overlapping fine
+    # patches and a slip sense calibrated when the training completes, nothing else
     cfg = Config()
+    assert cfg.sense.calibrate and not paper.sense.calibrate
     assert cfg.coding.active == ("coarser", "coarse", "fine") and cfg.actor_critic.alpha_p == 0.2
     assert cfg.actor_critic.policy == "softmax_gaussian"
     assert cfg.actor_critic.pan_actions == (-32, -16, -8, -4, -2, -1, 0, 1, 2, 4, 8, 16, 32)
@@ -26,7 +27,8 @@ def test_the_paper_and_the_defaults():
     assert cfg.override(['coding.scales="coarse+fine"', "coding.fine.stride=8", "actor_critic.alpha_p=0.4",
                          "actor_critic.pan_actions=[-32, -16, -8, -4, 0, 4, 8, 16, 32]",
                          "actor_critic.tilt_actions=[-24, -16, -8, -4, 0, 4, 8, 16, 24]",
-                         "jumps.efference_copy=false", 'actor_critic.policy="softmax"']) == paper
+                         "jumps.efference_copy=false", 'actor_critic.policy="softmax"',
+                         "sense.calibrate=false"]) == paper
 
 
 def test_toml_round_trip(tmp_path):

@@ -13,7 +13,8 @@ def _train(out, *extra):
     from pursuit.config import Config
 
     cfg = Config().override(["coding.coarse.n_bases=32", "coding.fine.n_bases=32", "training.iterations=60",
-                             "training.metrics_every=30", "training.checkpoint_every=30", *extra])
+                             "training.metrics_every=30", "training.checkpoint_every=30", "sense.calibrate=false",
+                             *extra])
     rng = np.random.default_rng(0)
     train(cfg, out, progress=False, textures=[rng.random((200, 200)).astype(np.float32)])
     return out

@@ -191,7 +191,7 @@ def test_sigkill_at_random_points_then_resume_is_bit_identical(tmp_path, texture
     sets = [f"world.textures={folder}", "coding.coarse.n_bases=24", "coding.fine.n_bases=24",
             "coding.fine.stride=8",                 # checkpoints under kills, not the model: 81 fine patches
             "training.iterations=10000", "training.checkpoint_every=10", "training.metrics_every=50",
-            "training.snapshot_every=0", "training.mae_window=20", "training.threads=1"]
+            "training.snapshot_every=0", "training.mae_window=20", "training.threads=1", "sense.calibrate=false"]
     script = tmp_path / "run.py"
     script.write_text(KILL_SCRIPT)
     env = dict(os.environ, PYTHONUNBUFFERED="1")

@@ -146,6 +146,47 @@ def test_calibrate_save_load_and_paper_strict(run_dir, tmp_path):
         Controller.load(model)
 
 
+def test_training_ends_with_its_slip_sense_calibrated_once(tmp_path, monkeypatch):
+    """pursuit train's default: a completed run calibrates its sense into model.npz by its
+    [sense] (as pursuit.sense.calibrate_run would), once; opened again, the run keeps its model
+    file; a run resumes under other [sense] values; a stopped calibration leaves the model
+    without a sense, and the next call calibrates it; the paper's setup calibrates none."""
+    from pursuit import training
+    from pursuit.config import Config
+    from pursuit.sense import calibrate_run
+
+    out = _train(tmp_path / "run", "sense.calibrate=true", "sense.sequences=3", "sense.small=1.5")
+    model = out / "model.npz"
+    sense = Controller.load(out).sense
+    assert sense is not None and sense.small == 1.5
+    copy = tmp_path / "copy.npz"
+    state = checkpoint.load(model)
+    del state["sense"]
+    checkpoint.save(copy, state)
+    rng = np.random.default_rng(0)
+    again = calibrate_run(copy, [rng.random((200, 200)).astype(np.float32)])   # _train's texture
+    # training limits BLAS to one thread; here it has the cores: the same fit to rounding
+    np.testing.assert_allclose(again.weights, sense.weights, rtol=1e-3, atol=1e-6)
+
+    before = model.read_bytes()
+    called = []
+    monkeypatch.setattr("pursuit.sense.calibrate", lambda *a, **k: called.append(1))
+    _train(out, "sense.calibrate=true", "sense.sequences=5")   # complete, [sense] changed: resumes
+    assert model.read_bytes() == before and not called
+    monkeypatch.undo()
+
+    cfg = Config.from_dict(checkpoint.load(model)["config"])
+    result = training.TrainResult(out, 60, 0.0, 0.0, 0.0, 60)
+    checkpoint.save(model, state)                       # the sense taken out again
+    stopped = training._sense(result, cfg, None, False, stop=lambda: True)
+    assert stopped.sense_stopped and stopped.sense is None and "sense" not in checkpoint.load(model)
+    _train(out, "sense.calibrate=true", "sense.sequences=3", "sense.small=1.5")
+    np.testing.assert_array_equal(Controller.load(out).sense.weights, sense.weights)
+
+    paper = Config.from_toml("paper")
+    assert not paper.sense.calibrate and Config().sense.calibrate
+
+
 def test_a_self_calibrated_sense_reads_the_slip_it_never_saw_labelled(small_cfg, texture):
     """Behaviour, on rendered frames: bases taught on slipping pairs of a texture; an eye that
     holds the image nearly still (the world's stabilising velocity plus N(0, 1) deg/s, as a

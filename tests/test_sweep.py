@@ -15,7 +15,8 @@ from pursuit.sweep import load, sweep
 
 # the machinery, not the model: small coders, and the paper's 81 fine patches (half the cost of 289)
 SMALL = ["coding.coarse.n_bases=24", "coding.fine.n_bases=24", "coding.fine.stride=8",
-         "training.metrics_every=50", "training.mae_window=20", "training.snapshot_every=0"]
+         "training.metrics_every=50", "training.mae_window=20", "training.snapshot_every=0",
+         "sense.calibrate=false"]
 
 
 def _sets(sets) -> str:

@@ -29,7 +29,9 @@ the paper has 81); --config paper trains the paper's own setup. The run director
 receives config.toml, environment.json (the CPU, BLAS and package versions),
 metrics.csv (MAE over the last 1000 measurements, reward, reconstruction errors),
 initial.npz, checkpoint.npz (every training.checkpoint_every iterations) and
-model.npz at the end.
+model.npz at the end. A completed training then calibrates the model's slip
+sense from its own commands into model.npz (half a minute: pursuit calibrate,
+[sense]; sense.calibrate = false, as in the paper's setup, leaves it out).
 Running the same command on a directory that holds a checkpoint resumes it;
 Ctrl-C or SIGTERM saves a checkpoint and exits with status 130. With --seeds,
 one run per seed trains in this one process, in OUT/seed<S>: the same runs, bit
@@ -75,7 +77,8 @@ the difference between each frame pair's features and those of the pair played
 backwards, on the changes of the velocities it commanded itself: no label from
 the world. From then on `pursuit test`, `track` and Controller.load use it for
 the small velocity changes (--no-sense / paper_strict leave it out);
-calibrating again replaces it.
+calibrating again replaces it. `pursuit train` does this when a training
+completes (sense.calibrate); the options' defaults are the run's [sense].
 
 examples:
   pursuit calibrate runs/default
@@ -203,17 +206,17 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("calibrate", help="calibrate a trained model's slip sense from its own commands",
                        description=CALIBRATE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     c.add_argument("run", type=Path, help="run directory (or a checkpoint file); the sense is written into it")
-    c.add_argument("--sequences", type=int, default=300,
-                   help="sequences of 20 frames watched (default 300, ~6,000 frame pairs)")
-    c.add_argument("--sigma", type=float, default=2.0,
-                   help="jitter on each command, deg/s (default 2; it and --ridge chosen on the training photographs)")
-    c.add_argument("--ridge", type=float, default=1.0, help="the read-out's ridge penalty per change (default 1)")
-    c.add_argument("--small", type=float, default=2.5,
-                   help="the policy's changes up to this size (deg/s) come from the sense (default 2.5)")
-    c.add_argument("--span", type=float, default=3.0,
-                   help="the largest sensed slip trusted, deg/s (default 3)")
+    c.add_argument("--sequences", type=int,
+                   help="sequences of 20 frames watched (default: the run's sense.sequences, 300: ~6,000 frame pairs)")
+    c.add_argument("--sigma", type=float,
+                   help="jitter on each command, deg/s (default: sense.sigma, 2; it and --ridge chosen on the "
+                        "training photographs)")
+    c.add_argument("--ridge", type=float, help="the read-out's ridge penalty per change (default: sense.ridge, 1)")
+    c.add_argument("--small", type=float,
+                   help="the policy's changes up to this size (deg/s) come from the sense (default: sense.small, 2.5)")
+    c.add_argument("--span", type=float, help="the largest sensed slip trusted, deg/s (default: sense.span, 3)")
     c.add_argument("--seed", type=int, default=1, help="seed of the sequences watched (default 1)")
-    c.add_argument("--textures", default="train", help="'train' (default), 'test' or a folder")
+    c.add_argument("--textures", help="'train', 'test' or a folder (default: the run's training textures)")
     r = sub.add_parser("reproduce", help="regenerate the paper's figures and check its claims",
                        description=REPRODUCE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("--preset", default="quick", choices=("smoke", "quick", "paper", "body", "body-smoke", "beyond", "beyond-quick",
@@ -332,8 +335,13 @@ def _train(args) -> int:
     for res in results:
         print(f"{res.iterations:,} iterations in {res.seconds:.0f} s; training MAE pan {res.mae_pan:.2f} "
               f"tilt {res.mae_tilt:.2f} deg/s; run in {res.out}")
+        if res.sense is not None:
+            from .sense import describe
+
+            print(describe(res.sense))
     # interrupted (saved, resumable): not a success, so that `pursuit train ... && pursuit test ...` stops
-    return 0 if all(r.iterations >= cfg.training.iterations for r in results) else 130
+    done = all(r.iterations >= cfg.training.iterations and not r.sense_stopped for r in results)
+    return 0 if done else 130
 
 
 def _test(args) -> int:
@@ -441,17 +449,22 @@ def _calibrate(args) -> int:
     from .sense import calibrate, describe, save_sense
     from .textures import load_set
 
+    ctrl = Controller.load(args.run)
+    ctrl.sense = None                                   # calibrated on the policy alone
+    cfg = ctrl.config
+    for name in ("sequences", "sigma", "ridge", "small", "span"):   # unset: the run's [sense]
+        if getattr(args, name) is None:
+            setattr(args, name, getattr(cfg.sense, name))
+    textures = args.textures if args.textures is not None else cfg.world.textures
     if args.sequences < 1 or args.seed < 0:
         raise ConfigError(f"--sequences = {args.sequences} must be >= 1 and --seed = {args.seed} >= 0")
     for name in ("sigma", "ridge", "small", "span"):
         value = getattr(args, name)
         if not (value >= 0 if name in ("sigma", "small") else value > 0):
             raise ConfigError(f"--{name} = {value} must be {'>= 0' if name in ('sigma', 'small') else '> 0'}")
-    ctrl = Controller.load(args.run)
-    ctrl.sense = None                                   # calibrated on the policy alone
-    print(f"calibrating the slip sense of {args.run} on {args.sequences} sequences of the {args.textures} "
+    print(f"calibrating the slip sense of {args.run} on {args.sequences} sequences of the {textures} "
           f"textures...", file=sys.stderr, flush=True)
-    sense = calibrate(ctrl, args.sequences, args.sigma, args.seed, load_set(args.textures), args.ridge,
+    sense = calibrate(ctrl, args.sequences, args.sigma, args.seed, load_set(textures), args.ridge,
                       args.small, args.span, stream=sys.stderr)
     path = save_sense(args.run, sense)
     print(describe(sense))

@@ -262,6 +262,24 @@ class JumpsConfig:
 
 
 @dataclass
+class SenseConfig:
+    """The slip sense a trained model calibrates from its own commands (:mod:`pursuit.sense`,
+    docs/continuous.md): at the end of ``pursuit train`` (or by ``pursuit calibrate``) the
+    greedy model watches the training textures on the test schedule, its commands jittered,
+    and fits a read-out of the retinal slip on the changes of the velocities it commanded (the
+    efference copy; no label from the world). It is kept in the model file, and the model then
+    takes its small velocity changes from it. Not part of training: it changes nothing the
+    training learns, so a run may be resumed under other values."""
+
+    calibrate: bool = _f(True, "calibrate the slip sense when the training completes (the paper: no such sense)")
+    sequences: int = _f(300, "test-schedule sequences of the training textures it is calibrated on", 1, 10**6)
+    sigma: float = _f(2.0, "SD of the jitter added to the greedy commands while it calibrates, deg/s", 0.0, 100.0)
+    ridge: float = _f(1.0, "ridge penalty of its regression", 0.0, 1e9, True)
+    small: float = _f(2.5, "it replaces the policy's velocity changes up to this size, deg/s", 0.0, 1000.0)
+    span: float = _f(3.0, "... where the slip it senses is within this, deg/s", 0.0, 1000.0, True)
+
+
+@dataclass
 class TrainingConfig:
     """The online training loop and what it records."""
 
@@ -292,6 +310,7 @@ class Config:
     coding: CodingConfig = field(default_factory=CodingConfig)
     actor_critic: ActorCriticConfig = field(default_factory=ActorCriticConfig)
     jumps: JumpsConfig = field(default_factory=JumpsConfig)
+    sense: SenseConfig = field(default_factory=SenseConfig)
     training: TrainingConfig = field(default_factory=TrainingConfig)
 
     # ------------------------------------------------------------------ I/O

@@ -25,12 +25,16 @@ from .progress import eta
 from .textures import load_set
 
 
+class _Stopped(Exception):
+    """The calibration was asked to stop (a signal)."""
+
+
 class _Jittered(Controller):
     """The greedy model (no slip sense), each command jittered; keeps the rows :func:`fit_sense` reads."""
 
-    def __init__(self, controller: Controller, sigma: float, seed: int, total: int, stream=None):
+    def __init__(self, controller: Controller, sigma: float, seed: int, total: int, stream=None, stop=None):
         self.rows, self.sigma, self.rng = [], float(sigma), np.random.default_rng([seed, 13])
-        self.total, self.stream, self.t0 = total, stream, time.perf_counter()
+        self.total, self.stream, self.stop, self.t0 = total, stream, stop, time.perf_counter()
         self.last = self.t0
         super().__init__(controller.agent, controller.iteration)
 
@@ -39,6 +43,8 @@ class _Jittered(Controller):
         self.rows.append(None)
 
     def step(self, frame, hold: bool = False, eye_reset: bool = False) -> tuple[float, float]:
+        if self.stop is not None and self.stop():
+            raise _Stopped
         agent = self.agent
         held = agent.history[0].copy()                     # v(k-1): the eye's velocity across this pair
         v, info = agent.step(central(self._check(frame), agent.window), learn=False, hold=hold,
@@ -63,16 +69,38 @@ class _Jittered(Controller):
 
 def calibrate(controller: Controller, sequences: int = 300, sigma: float = 2.0, seed: int = 1,
               textures: list[np.ndarray] | None = None, ridge: float = 1.0, small: float = 2.5,
-              span: float = 3.0, stream=None) -> SlipSense:
+              span: float = 3.0, stream=None, stop=None) -> SlipSense | None:
     """The slip sense of ``controller``'s model, fitted on ``sequences`` test-schedule sequences
     of ``textures`` (default: the training photographs; seed ``seed``) with the commands
-    jittered by ``sigma`` deg/s. ``stream``: where a progress line goes every 30 s."""
+    jittered by ``sigma`` deg/s. ``stream``: where a progress line goes every 30 s; ``stop``,
+    asked at every frame: ends the calibration early, and then it returns None."""
     if sequences < 1 or sigma < 0:
         raise ValueError(f"calibrate needs sequences >= 1 and sigma >= 0, got {sequences} and {sigma}")
-    jittered = _Jittered(controller, sigma, seed, sequences * SEQUENCE, stream)
-    evaluate(jittered, sequences, seed, textures if textures is not None else load_set("train"))
-    controller.reset()
+    jittered = _Jittered(controller, sigma, seed, sequences * SEQUENCE, stream, stop)
+    try:
+        evaluate(jittered, sequences, seed, textures if textures is not None else load_set("train"))
+    except _Stopped:
+        return None
+    finally:
+        controller.reset()
     return fit_sense(jittered.rows, ridge, small=small, span=span)
+
+
+def calibrate_run(path: str | Path, textures: list[np.ndarray] | None = None, stream=None,
+                  stop=None) -> SlipSense | None:
+    """Calibrate the model behind ``path`` (a run directory or a model file) by its own
+    configuration's ``[sense]`` (on ``textures``, default its training textures) and write the
+    sense into the file: what ``pursuit train`` does when a training completes. None where
+    ``stop`` ended it (the file is left as it was)."""
+    ctrl = Controller.load(path)
+    ctrl.sense = None                                   # calibrated on the policy alone
+    s = ctrl.config.sense
+    sense = calibrate(ctrl, s.sequences, s.sigma, textures=textures if textures is not None
+                      else load_set(ctrl.config.world.textures), ridge=s.ridge, small=s.small, span=s.span,
+                      stream=stream, stop=stop)
+    if sense is not None:
+        save_sense(path, sense)
+    return sense
 
 
 def save_sense(path: str | Path, sense: SlipSense) -> Path:

@@ -23,6 +23,7 @@ and ``mae_tilt`` are the mean over the last ``mae_window`` (1000) measurements.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import os
 import sys
@@ -60,6 +61,8 @@ class TrainResult:
     mae_pan: float
     mae_tilt: float
     resumed_from: int
+    sense: object = None        # the slip sense calibrated by this call ([sense]; a SlipSense)
+    sense_stopped: bool = False  # the training complete, its calibration was stopped: none in model.npz
 
 
 class Trainer:
@@ -186,8 +189,10 @@ def _write_metrics(path: Path, rows: list[dict]) -> None:
 
 
 def _same_model(saved: dict, cfg: Config) -> bool:
-    """A checkpoint may be resumed under a config that differs only in run length or logging."""
+    """A checkpoint may be resumed under a config that differs only in run length, logging or
+    the slip sense calibrated after the training (``[sense]``)."""
     a, b = Config.from_dict(saved).to_dict(), cfg.to_dict()
+    a.pop("sense"), b.pop("sense")
     a_tr, b_tr = dict(a.pop("training")), dict(b.pop("training"))
     a_tr.pop("iterations"), b_tr.pop("iterations")
     for key in ("checkpoint_every", "snapshot_every", "threads", "engine"):
@@ -353,10 +358,36 @@ class Run:
         """Write the final state: the checkpoint (unless the last step has just written it, which
         would replace the previous good one with a copy of itself) and, if the run is complete,
         ``model.npz``."""
-        self._save(self.trainer.iteration != self.saved_at, [self.out / "model.npz"] if self.done else [])
+        model = self.out / "model.npz"
+        # a completed run opened again keeps its model file (and the slip sense calibrated into it)
+        fresh = self.trainer.iteration != self.resumed_from or not model.exists()
+        self._save(self.trainer.iteration != self.saved_at, [model] if self.done and fresh else [])
         mae = self.trainer.mae()
         return TrainResult(self.out, self.trainer.iteration, time.perf_counter() - self.t0, mae[0], mae[1],
                            self.resumed_from)
+
+
+def _sense(result: TrainResult, cfg: Config, textures, progress: bool, stop=None) -> TrainResult:
+    """A completed run's slip sense (``[sense]``, :func:`pursuit.sense.calibrate_run`): calibrated
+    once into ``model.npz``, unless that file holds one already. SIGINT/SIGTERM stop it; the
+    model is then kept without it, and the same command calibrates it."""
+    model = result.out / "model.npz"
+    if not (cfg.sense.calibrate and result.iterations >= cfg.training.iterations and model.exists()) \
+            or "sense" in checkpoint.load(model):
+        return result
+    from .sense import calibrate_run
+
+    if progress:
+        print(f"calibrating the slip sense of {result.out} on {cfg.sense.sequences} sequences of its training "
+              f"textures (--set sense.calibrate=false skips it)...", file=sys.stderr, flush=True)
+    with StopOnSignal() as signals:
+        sense = calibrate_run(model, textures, sys.stderr if progress else None,
+                              lambda: signals.stop or (stop is not None and stop()))
+    if sense is None:
+        print(f"interrupted while calibrating the slip sense of {result.out}: the model is kept without one; "
+              f"run the same command (or pursuit calibrate {result.out}) to calibrate it", file=sys.stderr)
+        return dataclasses.replace(result, sense_stopped=True)
+    return dataclasses.replace(result, sense=sense)
 
 
 def _numerical(exc: NumericalError, out: Path) -> NumericalError:
@@ -379,7 +410,8 @@ def _train(cfg, out, progress, textures, start_from=None, stop=None) -> TrainRes
         bar(run.trainer.iteration, run.trainer.mae, force=True)
     if not run.done:
         print(f"interrupted at iteration {result.iterations:,}; run the same command to resume", file=sys.stderr)
-    return result
+        return result
+    return _sense(result, cfg, textures, progress, stop)
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -421,7 +453,14 @@ def train_seeds(cfg: Config, seeds: list[int], out: str | Path, workers: int | N
     with single_threaded_libraries():
         runs = [Run(cfg.override([f"training.seed={s}", "training.threads=1"]), out / f"seed{s}", textures)
                 for s in seeds]
-        return _train_many(runs, workers, progress)
+        results = _train_many(runs, workers, progress)
+        if not all(r.iterations >= cfg.training.iterations for r in results):
+            return results
+        stopped = False
+        for i, r in enumerate(results):        # one at a time; a signal stops the rest as well
+            results[i] = r = _sense(r, cfg, textures, progress, stop=lambda: stopped)
+            stopped = stopped or r.sense_stopped
+        return results
 
 
 def _train_many(runs: list[Run], workers: int, progress: bool) -> list[TrainResult]:

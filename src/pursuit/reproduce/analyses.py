@@ -103,7 +103,9 @@ def _sensed_test_job(path: str, kw: dict):
     n = kw.pop("calibrate")
     with single_threaded_libraries():
         ctrl = Controller.load(path)
-        ctrl.sense = calibrate(ctrl, n, textures=_texture_set("train"))
+        s = ctrl.config.sense                   # [sense] as pursuit train would calibrate it
+        ctrl.sense = calibrate(ctrl, n, s.sigma, textures=_texture_set("train"), ridge=s.ridge, small=s.small,
+                               span=s.span)
         return evaluate(ctrl, textures=_texture_set("test"), seed=0, **kw)
 
 

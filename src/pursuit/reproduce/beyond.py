@@ -36,13 +36,14 @@ TAIL = 8.0                  # deg/s: an error beyond this is a failure, not impr
 TARGET_CONTINUOUS = (0.8, 0.8)                  # MAE pan / tilt below the discrete actions' floor
 TARGET_JUMPS = {"mae": (1.5, 1.3), "sd": (PAPER["sd_pan"], PAPER["sd_tilt"])}
 FAST = 200_000              # "faster learning": the paper's MAE reached by this iteration
-SENSE_SEQUENCES = 300       # sequences a slip sense is calibrated on (pursuit calibrate's default)
+SENSE_SEQUENCES = Config().sense.sequences    # sequences a slip sense is calibrated on (pursuit train's)
 
 
 def default_variant() -> str | None:
-    """The variant whose model is ``pursuit train``'s default, if one is ([training] aside)."""
+    """The variant whose model is ``pursuit train``'s default, if one is ([training] aside, and
+    [sense]: the variants are trained without one, and the default's is its own row)."""
     def model(cfg: Config) -> dict:
-        return {k: v for k, v in cfg.to_dict().items() if k != "training"}
+        return {k: v for k, v in cfg.to_dict().items() if k not in ("training", "sense")}
 
     base = Config.from_toml(BASE)
     return next((n for n, (_, sets) in VARIANTS.items() if model(base.override(list(sets))) == model(Config())), None)
@@ -231,7 +232,7 @@ def write_beyond_report(rep, r: dict, preset: Preset, figs: dict) -> None:
           f"frames, calibrated for the body (no learning). The slip sense: each trial's default model "
           f"calibrated from its own jittered commands on {min(SENSE_SEQUENCES, preset.sequences)} sequences of the "
           f"training photographs (pursuit calibrate), its small changes read from it. The default of pursuit train: "
-          f"{v[r['default']]['label'] if r['default'] else 'none of these'}.")
+          f"{sensed_label(v[r['default']]['label']) if r['default'] else 'none of these'}.")
     rows = []
     for name, c in v.items():
         rows.append(_row(c["label"], c["tests"]))
