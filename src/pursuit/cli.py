@@ -19,13 +19,14 @@ Train the model online on the bundled training textures (or your own folder).
 
 The defaults are the paper's setup (1,000,000 iterations of 100 ms, the object
 velocity redrawn every 20 iterations and reversed every 10, a new texture every
-200) with six additions measured to learn faster and track closer (docs/beyond.md,
+200) with seven additions measured to learn faster and track closer (docs/beyond.md,
 docs/continuous.md): finer velocity changes (+-1, +-2 deg/s beside the paper's
 nine), the eye's resets told to the agent (jumps.efference_copy), a third, coarser
 scale (coding.scales), half the paper's actor step (actor_critic.alpha_p = 0.2), a
 learned Gaussian residual between the softmax's increments (actor_critic.policy =
-softmax_gaussian) and overlapping fine patches (coding.fine.stride = 4: 289 where
-the paper has 81); --config paper trains the paper's own setup. The run directory
+softmax_gaussian), overlapping fine patches (coding.fine.stride = 4: 289 where
+the paper has 81) and a slip sense (below); --config paper trains the paper's
+own setup. The run directory
 receives config.toml, environment.json (the CPU, BLAS and package versions),
 metrics.csv (MAE over the last 1000 measurements, reward, reconstruction errors),
 initial.npz, checkpoint.npz (every training.checkpoint_every iterations) and

@@ -1,14 +1,16 @@
 """Every parameter of the model, in one dataclass tree.
 
 Defaults are the paper's setup (Teulière et al. 2015, §2-3) completed by
-``docs/design.md``, with six additions measured to learn faster and track
+``docs/design.md``, with seven additions measured to learn faster and track
 closer (docs/beyond.md, docs/continuous.md): finer velocity changes (+-1 and +-2
 deg/s beside the paper's nine), the eye's resets told to the agent
 (``jumps.efference_copy``), a third, coarser scale (``coding.scales``), half the
 paper's actor step (``actor_critic.alpha_p`` 0.2), a learned Gaussian residual
 between the softmax's increments (``actor_critic.policy = "softmax_gaussian"``,
-a mixture of Gaussians) and overlapping fine patches (``coding.fine.stride`` 4:
-289 patches of the 72 px window where the paper tiles it with 81). The paper's
+a mixture of Gaussians), overlapping fine patches (``coding.fine.stride`` 4:
+289 patches of the 72 px window where the paper tiles it with 81) and a slip
+sense calibrated from the model's own commands when the training completes
+(``sense.calibrate``). The paper's
 own setup is bundled: ``Config.from_toml("paper")``, ``pursuit train --config
 paper``. A configuration is read from TOML (``Config.from_toml``), can be
 overridden with dotted ``section.key=value`` pairs, and is validated as a whole
