@@ -180,8 +180,12 @@ def test_training_ends_with_its_slip_sense_calibrated_once(tmp_path, monkeypatch
     checkpoint.save(model, state)                       # the sense taken out again
     stopped = training._sense(result, cfg, None, False, stop=lambda: True)
     assert stopped.sense_stopped and stopped.sense is None and "sense" not in checkpoint.load(model)
+    # a sweep or reproduction reuses a run only when it is complete: here, with its sense
+    assert not training.complete(out, cfg) and training.complete(out, cfg.override(["sense.calibrate=false"]))
     _train(out, "sense.calibrate=true", "sense.sequences=3", "sense.small=1.5")
     np.testing.assert_array_equal(Controller.load(out).sense.weights, sense.weights)
+    assert training.complete(out, cfg) and not training.complete(out, cfg.override(["training.iterations=61"]))
+    assert not training.complete(tmp_path / "nothing", cfg)
 
     paper = Config.from_toml("paper")
     assert not paper.sense.calibrate and Config().sense.calibrate

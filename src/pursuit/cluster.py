@@ -39,7 +39,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from . import checkpoint
 from .config import Config, ConfigError
 from .progress import StopOnSignal, eta
 
@@ -137,8 +136,11 @@ class Job:
 
     @property
     def finished(self) -> bool:
-        """Its run holds its final model (a run reused, not trained again)."""
-        return checkpoint.iteration(self.out / "model.npz") == self.cfg.training.iterations
+        """Its run holds its final model, with its slip sense where [sense] asks for one (a run
+        reused, not trained again; one whose calibration was stopped is opened again for it)."""
+        from .training import complete
+
+        return complete(self.out, self.cfg)
 
     @property
     def length(self) -> int:
@@ -224,7 +226,7 @@ def _child(fd: int) -> None:
     try:
         with RunLock(job.out, wait=RunLock.LEASE):
             res = train(job.cfg, job.out, progress=False, start_from=job.start_from, stop=orphaned)
-            finished = res.iterations >= job.cfg.training.iterations
+            finished = res.iterations >= job.cfg.training.iterations and not res.sense_stopped
             extra = job.after(job.out) if finished and job.after and not orphaned() else None
         result = {"name": job.name, "iterations": res.iterations, "seconds": res.seconds,
                   "finished": finished, "after": extra, "resumed_from": res.resumed_from}

@@ -156,7 +156,8 @@ class _Test:
         from .evaluation import evaluate
         from .textures import load_set
 
-        key = {"iteration": int(checkpoint.load(run / "model.npz")["iteration"]), "sequences": self.sequences}
+        state = checkpoint.load(run / "model.npz")
+        key = {"iteration": int(state["iteration"]), "sequences": self.sequences, "sense": "sense" in state}
         saved = checkpoint.read_cached(run / "test.json", key)
         if saved is not None:
             return saved[0]

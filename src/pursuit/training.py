@@ -367,6 +367,15 @@ class Run:
                            self.resumed_from)
 
 
+def complete(out: str | Path, cfg: Config) -> bool:
+    """The run in ``out`` holds its final model, with its slip sense where ``[sense]`` asks for one."""
+    try:
+        state = checkpoint.load(Path(out) / "model.npz")
+    except checkpoint.CheckpointError:                  # none yet, or unreadable: train it
+        return False
+    return int(state["iteration"]) == cfg.training.iterations and (not cfg.sense.calibrate or "sense" in state)
+
+
 def _sense(result: TrainResult, cfg: Config, textures, progress: bool, stop=None) -> TrainResult:
     """A completed run's slip sense (``[sense]``, :func:`pursuit.sense.calibrate_run`): calibrated
     once into ``model.npz``, unless that file holds one already. SIGINT/SIGTERM stop it; the
