@@ -446,30 +446,23 @@ def _test(args) -> int:
 
 
 def _calibrate(args) -> int:
-    from .controller import Controller
-    from .sense import calibrate, describe, save_sense
-    from .textures import load_set
+    from .controller import resolve
+    from .sense import calibrate_run, describe
 
-    ctrl = Controller.load(args.run)
-    ctrl.sense = None                                   # calibrated on the policy alone
-    cfg = ctrl.config
-    for name in ("sequences", "sigma", "ridge", "small", "span"):   # unset: the run's [sense]
-        if getattr(args, name) is None:
-            setattr(args, name, getattr(cfg.sense, name))
-    textures = args.textures if args.textures is not None else cfg.world.textures
-    if args.sequences < 1 or args.seed < 0:
-        raise ConfigError(f"--sequences = {args.sequences} must be >= 1 and --seed = {args.seed} >= 0")
-    for name in ("sigma", "ridge", "small", "span"):
+    if args.seed < 0:
+        raise ConfigError(f"--seed = {args.seed} >= 0 is required")
+    options = {}                                        # unset: the run's [sense]
+    for name, least, strict in (("sequences", 1, False), ("sigma", 0, False), ("ridge", 0, True),
+                                ("small", 0, False), ("span", 0, True)):
         value = getattr(args, name)
-        if not (value >= 0 if name in ("sigma", "small") else value > 0):
-            raise ConfigError(f"--{name} = {value} must be {'>= 0' if name in ('sigma', 'small') else '> 0'}")
-    print(f"calibrating the slip sense of {args.run} on {args.sequences} sequences of the {textures} "
-          f"textures...", file=sys.stderr, flush=True)
-    sense = calibrate(ctrl, args.sequences, args.sigma, args.seed, load_set(textures), args.ridge,
-                      args.small, args.span, stream=sys.stderr)
-    path = save_sense(args.run, sense)
+        if value is None:
+            continue
+        if value < least or (strict and value == least):
+            raise ConfigError(f"--{name} = {value} must be {'>' if strict else '>='} {least}")
+        options[name] = value
+    sense = calibrate_run(args.run, args.textures, sys.stderr, seed=args.seed, **options)
     print(describe(sense))
-    print(f"wrote it into {path}")
+    print(f"wrote it into {resolve(args.run)}")
     return 0
 
 

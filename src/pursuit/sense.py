@@ -11,6 +11,7 @@ makes the frames. :func:`save_sense` writes the result into the model file, wher
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -86,18 +87,23 @@ def calibrate(controller: Controller, sequences: int = 300, sigma: float = 2.0, 
     return fit_sense(jittered.rows, ridge, small=small, span=span)
 
 
-def calibrate_run(path: str | Path, textures: list[np.ndarray] | None = None, stream=None,
-                  stop=None) -> SlipSense | None:
+def calibrate_run(path: str | Path, textures: str | list[np.ndarray] | None = None, stream=None,
+                  stop=None, seed: int = 1, **options) -> SlipSense | None:
     """Calibrate the model behind ``path`` (a run directory or a model file) by its own
-    configuration's ``[sense]`` (on ``textures``, default its training textures) and write the
-    sense into the file: what ``pursuit train`` does when a training completes. None where
-    ``stop`` ended it (the file is left as it was)."""
+    configuration's ``[sense]``, with ``options`` (``sequences``, ``sigma``, ``ridge``, ``small``,
+    ``span``) in place of its values, on ``textures`` (a set's name or the images; default its
+    training textures), and write the sense into the file: what ``pursuit train`` does when a
+    training completes, and ``pursuit calibrate``. ``stream``: where it says what it does.
+    None where ``stop`` ended it (the file is left as it was)."""
     ctrl = Controller.load(path)
     ctrl.sense = None                                   # calibrated on the policy alone
-    s = ctrl.config.sense
-    sense = calibrate(ctrl, s.sequences, s.sigma, textures=textures if textures is not None
-                      else load_set(ctrl.config.world.textures), ridge=s.ridge, small=s.small, span=s.span,
-                      stream=stream, stop=stop)
+    s = dataclasses.replace(ctrl.config.sense, **options)
+    name = textures if isinstance(textures, str) else ctrl.config.world.textures
+    if stream is not None:
+        stream.write(f"calibrating the slip sense of {path} on {s.sequences} sequences of the {name} textures...\n")
+        stream.flush()
+    sense = calibrate(ctrl, s.sequences, s.sigma, seed, load_set(name) if textures is None or isinstance(
+        textures, str) else textures, s.ridge, s.small, s.span, stream, stop)
     if sense is not None:
         save_sense(path, sense)
     return sense

@@ -386,9 +386,6 @@ def _sense(result: TrainResult, cfg: Config, textures, progress: bool, stop=None
         return result
     from .sense import calibrate_run
 
-    if progress:
-        print(f"calibrating the slip sense of {result.out} on {cfg.sense.sequences} sequences of its training "
-              f"textures (--set sense.calibrate=false skips it)...", file=sys.stderr, flush=True)
     with StopOnSignal() as signals:
         sense = calibrate_run(model, textures, sys.stderr if progress else None,
                               lambda: signals.stop or (stop is not None and stop()))
