@@ -7,9 +7,9 @@ seeds 0, 1, ...), as ``pursuit sweep`` and ``pursuit reproduce`` do, three ways:
 
 - **processes**: a ``multiprocessing`` pool of spawned processes (what ``pursuit
   reproduce`` used before Dask; the reference);
-- **pursuit on Dask**: the runs submitted through :func:`pursuit.cluster.run_jobs`, as a
+- **pursuit on Dask**: the runs submitted through :func:`pursuit.experiments.cluster.run_jobs`, as a
   sweep does (each task trains its run in a child process; the polling, the stop event
-  and the run lock included), on a LocalCluster under :data:`pursuit.cluster.WORKER_CONFIG`;
+  and the run lock included), on a LocalCluster under :data:`pursuit.experiments.cluster.WORKER_CONFIG`;
 - **in the worker's thread**: each run trained by the task itself, on a LocalCluster as
   Dask makes it (why pursuit does not).
 
@@ -42,12 +42,12 @@ def train_one(out: str, seed: int, iterations: int) -> float:
 
 
 def _dask_runs(conf: dict, tag: str, root: Path, n: int, iterations: int) -> list[float]:
-    """The runs as pursuit submits them (:func:`pursuit.cluster.run_jobs`), on a LocalCluster
+    """The runs as pursuit submits them (:func:`pursuit.experiments.cluster.run_jobs`), on a LocalCluster
     made under ``conf``; seconds of each run as its training measured it."""
     import dask
     from distributed import Client, LocalCluster
 
-    from pursuit.cluster import Job, run_jobs
+    from pursuit.experiments.cluster import Job, run_jobs
     from pursuit.config import Config
 
     def jobs(k, its):
@@ -73,7 +73,7 @@ def main() -> None:
     a = p.parse_args()
     from distributed import Client, LocalCluster
 
-    from pursuit.cluster import WORKER_CONFIG
+    from pursuit.experiments.cluster import WORKER_CONFIG
 
     root = Path(tempfile.mkdtemp(prefix="bench_dask_"))
     n = a.workers

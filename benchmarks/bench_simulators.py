@@ -1,4 +1,4 @@
-"""Milliseconds per 320x240 eye frame: the project's renderer, MuJoCo (pursuit.icub) and PyBullet.
+"""Milliseconds per 320x240 eye frame: the project's renderer, MuJoCo (pursuit.worlds.icub) and PyBullet.
 
     pip install -e ".[icub]" pybullet      # PyBullet only for this comparison
     MUJOCO_GL=osmesa python benchmarks/bench_simulators.py [--frames 200]
@@ -47,7 +47,7 @@ def _world(cls, cfg, tex):
 def _pybullet(cfg, tex):
     import pybullet as pb
 
-    from pursuit.icub import HEAD
+    from pursuit.worlds.icub import HEAD
 
     client = pb.connect(pb.DIRECT)
     pb.setAdditionalSearchPath(str(HEAD.parent), physicsClientId=client)
@@ -97,7 +97,7 @@ def main() -> None:
             # PyBullet before MuJoCo: once MuJoCo holds an OSMesa context, PyBullet's renderer hung here
             ("PyBullet (TinyRenderer), iCub head", lambda: _pybullet(cfg, tex)),
             ("MuJoCo (OSMesa), iCub head", lambda: _world(ICubWorld, cfg.override(["world.simulator=icub"]), tex))]
-    from pursuit.icub import ICubWorld
+    from pursuit.worlds.icub import ICubWorld
 
     print(f"{'renderer':<38}{'median ms':>10}{'10%':>8}{'90%':>8}   per 320x240 frame, {args.frames} frames")
     for name, make in rows:

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from pursuit.config import Config
-from pursuit.evaluation import test_world
+from pursuit.protocol.evaluation import test_world
 from pursuit.figures import overview_figure, training_figure
 from pursuit.textures import load_set
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from pursuit import Controller
-from pursuit.evaluation import SEQUENCE, test_world
+from pursuit.protocol.evaluation import SEQUENCE, test_world
 from pursuit.figures import anaglyph
 from pursuit.model.retina import central
 from pursuit.model.world import gaze_angles

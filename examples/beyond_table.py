@@ -49,9 +49,9 @@ def _key(path: str, strict: bool, n: int, speed: float | None, clear: bool = Fal
 
 def _job(args) -> dict:
     path, strict, n, speed, clear = args
-    from pursuit import checkpoint
-    from pursuit.reproduce.analyses import _test_job
-    from pursuit.reproduce.beyond import _stats
+    from pursuit.store import checkpoint
+    from pursuit.experiments.reproduce.analyses import _test_job
+    from pursuit.experiments.reproduce.beyond import _stats
 
     extra = {} if speed is None else {"constant": True, "speed": float(speed), "clear_of_resets": clear}
     r = _test_job(path, {"sequences": n, "paper_strict": strict, **extra})
@@ -92,7 +92,7 @@ def _merge(label: str, parts: list[dict]) -> dict:
 
 
 def main() -> None:
-    from pursuit import checkpoint
+    from pursuit.store import checkpoint
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variant", action="append", required=True, metavar="LABEL=RUN,RUN,...")
@@ -200,9 +200,9 @@ def main() -> None:
         return done[_key(str(path), strict, n_, speed, clear)]
 
     def fig7_of(final):
-        from pursuit.controller import Controller
-        from pursuit.reproduce.analyses import stabiliser_floor
-        from pursuit.reproduce.beyond import fig7_rows
+        from pursuit.protocol.controller import Controller
+        from pursuit.experiments.reproduce.analyses import stabiliser_floor
+        from pursuit.experiments.reproduce.beyond import fig7_rows
 
         floor = stabiliser_floor(Controller.load(final).config, SPEEDS, n7)
         return fig7_rows(SPEEDS, [got(final, False, n7, s) for s in SPEEDS],
@@ -228,7 +228,7 @@ def main() -> None:
                        **{k: out["variants"][k] for k in variants}}
     Path(f"{args.out}.json").write_text(json.dumps(out, indent=1))
     from pursuit.figures import beyond_curves, fig7_variants
-    from pursuit.reproduce.beyond import HEADER as header, _row
+    from pursuit.experiments.reproduce.beyond import HEADER as header, _row
 
     rows = []
     for v in out["variants"].values():

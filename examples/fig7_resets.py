@@ -17,7 +17,7 @@ import argparse
 import numpy as np
 
 from pursuit import Controller
-from pursuit.evaluation import evaluate
+from pursuit.protocol.evaluation import evaluate
 
 
 def main() -> None:

@@ -17,7 +17,7 @@ import argparse
 import numpy as np
 
 from pursuit import Controller
-from pursuit.evaluation import SEQUENCE, test_world
+from pursuit.protocol.evaluation import SEQUENCE, test_world
 from pursuit.model.retina import central
 from pursuit.textures import load_set
 

@@ -41,7 +41,7 @@ except ImportError as exc:
 
 import pursuit.envs
 from pursuit.config import Config
-from pursuit.evaluation import evaluate
+from pursuit.protocol.evaluation import evaluate
 from pursuit.textures import load_set
 
 PAPER = (2.6, 2.2)   # deg/s, pan / tilt, the paper's model at 1M iterations

@@ -2,7 +2,7 @@
 
 For each run, the reconstruction error ``e^C + e^F (+ e^coarser)`` (the reward of
 eq. 5, negated) of frame pairs of the held-out photographs with an imposed slip on
-one axis (:func:`pursuit.slip.reward_by_slip`), and, with ``--sequences``, the
+one axis (:func:`pursuit.diagnostics.slip.reward_by_slip`), and, with ``--sequences``, the
 test protocol's mean signed error ``v_eye - v_obj`` (the bias) on the same model.
 Printed: the slip of the smallest error per axis and the bias; drawn: the mean
 error against slip, relative to its value at zero slip, a panel per axis::
@@ -17,8 +17,8 @@ import json
 import numpy as np
 
 from pursuit import Controller
-from pursuit.evaluation import evaluate
-from pursuit.slip import AXES, reward_by_slip
+from pursuit.protocol.evaluation import evaluate
+from pursuit.diagnostics.slip import AXES, reward_by_slip
 
 
 def main() -> None:

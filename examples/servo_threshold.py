@@ -1,4 +1,4 @@
-"""How the servo's jump threshold (pursuit.servo.MIN_RESPONSE) was chosen, on the training photographs.
+"""How the servo's jump threshold (pursuit.protocol.servo.MIN_RESPONSE) was chosen, on the training photographs.
 
 The servo trusts a frame pair's phase correlation only if its peak is strong. This drives
 the eye of a world on the test schedule (training photographs, not the held-out ones) with
@@ -14,9 +14,9 @@ import argparse
 import numpy as np
 
 from pursuit.config import Config
-from pursuit.evaluation import test_world
+from pursuit.protocol.evaluation import test_world
 from pursuit.model.retina import central
-from pursuit.servo import MIN_RESPONSE, VisualServo
+from pursuit.protocol.servo import MIN_RESPONSE, VisualServo
 from pursuit.textures import load_set
 
 

@@ -1,11 +1,11 @@
 """How much of the slip a model's features hold, beside how much its pursuit uses.
 
 For each run: a ridge read-out of the slip from the model's pooled features
-(:func:`pursuit.slip.fit_readout`), fitted on frame pairs of the *training* photographs
+(:func:`pursuit.diagnostics.slip.fit_readout`), fitted on frame pairs of the *training* photographs
 with imposed slips of -RANGE..RANGE deg/s as labels (the model never has them), scored on
 pairs of the held-out photographs; then the test protocol (held-out, test seed 0) of the
 model as it is and of the model with the read-out in place of its small velocity changes
-(:class:`pursuit.slip.ReadoutPursuit`): MAE, SD and median per axis. A read-out far more
+(:class:`pursuit.diagnostics.slip.ReadoutPursuit`): MAE, SD and median per axis. A read-out far more
 precise than the policy says the gap is in what the policy learned, not in what the coders
 see::
 
@@ -18,8 +18,8 @@ import json
 import numpy as np
 
 from pursuit import Controller
-from pursuit.evaluation import evaluate
-from pursuit.slip import ReadoutPursuit, fit_readout, slip_features
+from pursuit.protocol.evaluation import evaluate
+from pursuit.diagnostics.slip import ReadoutPursuit, fit_readout, slip_features
 from pursuit.textures import load_set
 
 

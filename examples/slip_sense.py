@@ -19,10 +19,10 @@ import numpy as np
 
 from pursuit import Controller
 from pursuit.engine.timing import single_threaded_libraries
-from pursuit.evaluation import evaluate
-from pursuit.model.sense import odd_features
-from pursuit.sense import calibrate
-from pursuit.slip import slipping_pairs
+from pursuit.protocol.evaluation import evaluate
+from pursuit.model.slip_sense import odd_features
+from pursuit.training.calibration import calibrate
+from pursuit.diagnostics.slip import slipping_pairs
 
 
 def _row(ctrl, sequences: int) -> dict:

@@ -5,7 +5,7 @@ import pytest
 
 from pursuit.config import Config
 
-os.environ.setdefault("MUJOCO_GL", "osmesa")   # before mujoco is first imported (pursuit.icub's default)
+os.environ.setdefault("MUJOCO_GL", "osmesa")   # before mujoco is first imported (pursuit.worlds.icub's default)
 
 
 @pytest.fixture

@@ -3,9 +3,10 @@ import pytest
 
 from pursuit.engine.actor_critic import CompiledActorCritic as NaturalActorCritic
 from pursuit.engine.actor_critic import CompiledPolicy as SoftmaxPolicy
-from pursuit.model.actor_critic import SoftmaxPolicy as PlainPolicy
-from pursuit.model.actor_critic import average_rate, softmax
-from pursuit.model.actor_critic import policy_update as policy_update_reference
+from pursuit.model.policies import SoftmaxPolicy as PlainPolicy
+from pursuit.model.actor_critic import average_rate
+from pursuit.model.policies import softmax
+from pursuit.model.policies import policy_update as policy_update_reference
 from pursuit.config import ActorCriticConfig
 
 
@@ -169,7 +170,7 @@ def test_sample_follows_the_probabilities(Policy):
 @pytest.mark.rounding
 def test_compiled_softmax_and_sampling_equal_the_numpy_versions():
     from pursuit.engine.actor_critic import _inverse_cdf, _softmax_kernel
-    from pursuit.model.actor_critic import inverse_cdf as sample_reference
+    from pursuit.model.policies import inverse_cdf as sample_reference
 
     rng = np.random.default_rng(6)
     for _ in range(50):
@@ -221,7 +222,7 @@ GAUSS = dict(policy="gaussian", gaussian_rule="natural", sigma_init=4.0, sigma_m
 @pytest.mark.rounding
 def test_gaussian_update_against_hand_computation():
     """One natural-gradient step of the Gaussian policy with 2 features, written out by hand."""
-    from pursuit.model.actor_critic import GaussianPolicy
+    from pursuit.model.policies import GaussianPolicy
 
     cfg = config(**GAUSS, actor_init=0.0, alpha_p=0.4)     # the step written out below
     pol = GaussianPolicy((-8.0, 8.0), 2, cfg, np.random.default_rng(0))
@@ -249,7 +250,7 @@ def test_gaussian_update_against_hand_computation():
 def test_cacla_update_against_hand_computation(delta):
     """CACLA: a better-than-expected action pulls the mean and sigma towards it (the action
     clipped to the increments' range first); a worse one teaches nothing."""
-    from pursuit.model.actor_critic import GaussianPolicy
+    from pursuit.model.policies import GaussianPolicy
 
     cfg = config(**{**GAUSS, "gaussian_rule": "cacla"}, cacla_rate=0.1, sigma_rate=0.01, actor_init=0.0)
     pol = GaussianPolicy((-8.0, 8.0), 2, cfg, np.random.default_rng(0))
@@ -267,7 +268,7 @@ def test_cacla_update_against_hand_computation(delta):
 
 
 def test_gaussian_samples_greedy_and_limits():
-    from pursuit.model.actor_critic import GaussianPolicy
+    from pursuit.model.policies import GaussianPolicy
 
     cfg = config(**GAUSS)
     pol = GaussianPolicy((-32.0, 0.0, 16.0), 3, cfg, np.random.default_rng(1))
@@ -348,7 +349,7 @@ def test_gaussian_policy_learns_a_contextual_bandit(rule, mean, step):
 
 def test_cacla_mixture_step_against_hand_computation():
     """The mixture mean's CACLA step: the gradient of -(a - mu)^2 / 2 through the softmax."""
-    from pursuit.model.actor_critic import GaussianPolicy
+    from pursuit.model.policies import GaussianPolicy
 
     cfg = config(policy="gaussian", gaussian_mean="mixture", cacla_rate=0.1, sigma_rate=0.0,
                  sigma_init=4.0, actor_init=0.0, temperature=2.0)
@@ -372,7 +373,7 @@ def test_cacla_mixture_normalised_step_moves_the_mean_as_a_linear_mean():
     so that to first order the mean at ``x`` moves by ``cacla_rate (a - mu) |x|^2``, whether
     the softmax is spread evenly or polarised onto the extreme increments (where the plain
     gradient's step is ~4x larger here)."""
-    from pursuit.model.actor_critic import GaussianPolicy
+    from pursuit.model.policies import GaussianPolicy
 
     acts = np.array([-32.0, -4.0, 0.0, 4.0, 32.0])
     x = np.array([0.6, -0.3])
@@ -448,7 +449,7 @@ def test_compiled_residual_policy_equals_the_model():
     the model's NumPy over 200 transitions from the same state and draws: the same weights,
     averages and scale to 1e-12 (sums in other orders), half the transitions with delta > 0."""
     from pursuit.engine.actor_critic import CompiledSoftmaxGaussianPolicy
-    from pursuit.model.actor_critic import SoftmaxGaussianPolicy
+    from pursuit.model.policies import SoftmaxGaussianPolicy
 
     cfg = config(policy="softmax_gaussian", sigma_init=12.0, sigma_rate=0.05, actor_init=0.3)
     acts = cfg.pan_actions

@@ -1,14 +1,14 @@
-"""The table beyond the paper (pursuit.reproduce.beyond): its runs, its rules, its pipeline."""
+"""The table beyond the paper (pursuit.experiments.reproduce.beyond): its runs, its rules, its pipeline."""
 
 import numpy as np
 import pytest
 
 from pursuit.config import Config
-from pursuit.evaluation import TestResult as Measured
-from pursuit.reproduce import PRESETS, plan, reproduce
-from pursuit.reproduce.beyond import FAST, TAIL, _row, _stats, beyond_claims, default_variant, mean_curve
-from pursuit.reproduce.claims import onset
-from pursuit.reproduce.plan import VARIANTS
+from pursuit.protocol.evaluation import TestResult as Measured
+from pursuit.experiments.reproduce import PRESETS, plan, reproduce
+from pursuit.experiments.reproduce.beyond import FAST, TAIL, _row, _stats, beyond_claims, default_variant, mean_curve
+from pursuit.experiments.reproduce.claims import onset
+from pursuit.experiments.reproduce.plan import VARIANTS
 
 
 def test_every_variant_trains_every_trial_from_scratch_with_its_curve():
@@ -23,7 +23,7 @@ def test_every_variant_trains_every_trial_from_scratch_with_its_curve():
 
 
 def test_the_variants_are_changes_to_the_papers_setup():
-    from pursuit.reproduce.plan import BASE
+    from pursuit.experiments.reproduce.plan import BASE
 
     cfg = {n: Config.from_toml(BASE).override(list(sets)) for n, (_, sets) in VARIANTS.items()}
     assert cfg["discrete"] == Config.from_toml("paper")

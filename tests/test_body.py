@@ -7,10 +7,10 @@ import pytest
 
 from pursuit.config import BodyConfig, Config, ConfigError
 from pursuit.engine.world import CompiledWorld, render
-from pursuit.evaluation import body_of, evaluate
+from pursuit.protocol.evaluation import body_of, evaluate
 from pursuit.model.world import World, render as render_reference, undistort
-from pursuit.servo import VisualServo
-from pursuit.reproduce.plan import BODY_CHANGES
+from pursuit.protocol.servo import VisualServo
+from pursuit.experiments.reproduce.plan import BODY_CHANGES
 from tests.test_world import _blob_texture, _centroid
 
 
@@ -156,8 +156,8 @@ def _curve(levels, preset):
 
 
 def test_recovery_follows_its_rule():
-    from pursuit.reproduce.body import recovery
-    from pursuit.reproduce.plan import PRESETS
+    from pursuit.experiments.reproduce.body import recovery
+    from pursuit.experiments.reproduce.plan import PRESETS
 
     p = PRESETS["body"]
     full = recovery(*_curve((2.0, 10.0, 2.5), p), p)
@@ -172,8 +172,8 @@ def test_recovery_follows_its_rule():
 
 
 def test_body_claims_follow_their_rules():
-    from pursuit.reproduce.body import body_claims
-    from pursuit.reproduce.plan import PRESETS
+    from pursuit.experiments.reproduce.body import body_claims
+    from pursuit.experiments.reproduce.plan import PRESETS
 
     t = {"mae_pan": 3.0, "mae_tilt": 2.0}
     change = {"label": "pan motor gain x2", "recovery": {"before": 2.0, "peak": 9.0, "end": 2.2, "undone": 0.97,
@@ -191,7 +191,7 @@ def test_body_claims_follow_their_rules():
 
 @pytest.mark.slow
 def test_body_smoke_preset_end_to_end(tmp_path):
-    from pursuit.reproduce import reproduce
+    from pursuit.experiments.reproduce import reproduce
 
     report = reproduce("body-smoke", tmp_path / "body", workers=2, log=lambda *a: None)
     md = report.read_text()

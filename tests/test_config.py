@@ -50,7 +50,7 @@ def test_toml_round_trip(tmp_path):
     ({"world": {"textures": "/no/such/folder"}}, "world.textures"),
     ({"actor_critic": {"pan_actions": [1.0]}}, "actor_critic.pan_actions"),
     ({"eye": {"max_pan_velocity": float("nan")}}, "eye.max_pan_velocity"),
-    ({"actor_critic": {"policy": "beta"}}, "actor_critic.policy"),
+    ({"actor_critic": {"policy": "be ta"}}, "actor_critic.policy"),
     ({"actor_critic": {"sigma_init": 20.0}}, "actor_critic.sigma_init"),
     ({"actor_critic": {"policy": "gaussian", "gaussian_mean": "mixture", "gaussian_rule": "natural"}},
      "actor_critic.gaussian_mean"),
@@ -58,6 +58,17 @@ def test_toml_round_trip(tmp_path):
 def test_bad_values_name_the_key(data, match):
     with pytest.raises(ConfigError, match=match):
         Config.from_dict(data)
+
+
+@pytest.mark.parametrize("key, value", [("actor_critic.policy", "beta"), ("actor_critic.reward", "speed"),
+                                        ("coding.basis_rule", "hebbian")])
+def test_a_name_no_registry_holds_is_refused_when_the_model_is_built(key, value):
+    """The config checks a plug-in's form; its registry, in the model, its name (pursuit.build.check)."""
+    from pursuit.build import check
+
+    cfg = Config().override([f"{key}={value}"])
+    with pytest.raises(ConfigError, match=f"{key} = '{value}' is neither"):
+        check(cfg)
 
 
 def test_bad_toml_and_missing_file(tmp_path):
@@ -83,7 +94,7 @@ def test_every_parameter_is_documented():
 
 
 def test_the_papers_setup_is_bundled_and_spelled_out(tmp_path, monkeypatch):
-    from pursuit.reproduce.plan import VARIANTS
+    from pursuit.experiments.reproduce.plan import VARIANTS
 
     paper = Config.from_toml("paper")
     # every model parameter is in the file (only [training] is left to the defaults) ...
@@ -108,3 +119,19 @@ def test_the_coarser_scale_is_checked_only_when_it_takes_part():
         Config().override([*small, 'coding.scales="coarser+coarse+fine"'])
     cfg = Config().override(['coding.scales="coarser+coarse+fine"'])
     assert cfg.coding.active == ("coarser", "coarse", "fine") and cfg.max_window == 192
+
+
+def test_the_departures_from_the_paper_are_listed_once_from_the_fields():
+    from pursuit.cli import _parser
+    from pursuit.config import departures
+
+    keys = [k for k, _, _, _ in departures()]
+    assert keys == ["coding.fine.stride", "coding.scales", "actor_critic.alpha_p", "actor_critic.policy",
+                    "actor_critic.pan_actions", "actor_critic.tilt_actions", "jumps.efference_copy",
+                    "sense.calibrate"]
+    paper = Config.from_toml("paper").override([f"{k}={v}" for k, v, _, _ in departures()])
+    assert paper.to_dict() | {"training": None} == Config().to_dict() | {"training": None}
+    train_help = next(a for a in _parser()._subparsers._group_actions[0].choices.items() if a[0] == "train")[1]
+    for key, value, was, _ in departures():
+        line = f"{key} = {value} (the paper: {was})"
+        assert line in Config.__doc__ and line in train_help.format_help()

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from pursuit import Controller
-from pursuit.checkpoint import CheckpointError
-from pursuit.evaluation import evaluate
+from pursuit.store.checkpoint import CheckpointError
+from pursuit.protocol.evaluation import evaluate
 from pursuit.textures import load_set
 from pursuit.training import train
 
@@ -176,7 +176,7 @@ class _StillEye:
     def reset(self):
         pass
 
-    def step(self, frame):
+    def step(self, frame, *, eye_reset=False):
         assert frame.shape == (240, 320)
         return 0.0, 0.0
 
@@ -214,11 +214,11 @@ class _Recorder(_StillEye):
         super().__init__(config)
         self.held, self.n = [], 0
 
-    def step(self, frame, hold=False):
+    def step(self, frame, *, eye_reset=False, hold=False):
         if hold:
             self.held.append(self.n)
         self.n += 1
-        return super().step(frame)
+        return super().step(frame, eye_reset=eye_reset)
 
 
 def test_hold_on_jumps_marks_the_pairs_across_a_texture_change_or_a_reset():
@@ -240,7 +240,7 @@ def test_a_perfect_stabiliser_is_fig7s_floor_and_a_start_clear_of_resets_lifts_i
     eye that holds the seen point perfectly errs on the protocol's v_eye - v_obj. Started clear
     of the resets (evaluate(..., clear_of_resets=True)) it does not, up to the eye's 30 deg/s."""
     from pursuit.config import Config
-    from pursuit.evaluation import perfect_stabiliser
+    from pursuit.protocol.evaluation import perfect_stabiliser
 
     tex = [np.random.default_rng(2).random((200, 200)).astype(np.float32)]
     cfg = Config()
@@ -261,7 +261,7 @@ def test_a_perfect_stabiliser_is_fig7s_floor_and_a_start_clear_of_resets_lifts_i
     np.testing.assert_array_equal(np.abs(still.errors[:, 0]), 10.0)
     assert set(np.abs(still.velocities[:, 0])) == {10.0} and still.lead[0] == -10.0   # a still eye lags
     assert not still.resets.any() and still.summary()["reset_share"] == 0.0
-    from pursuit.evaluation import TestResult
+    from pursuit.protocol.evaluation import TestResult
 
     off = TestResult(np.ones((2, 2)), 2, 0, slips=np.full((2, 2), np.nan)).summary()   # the plane never seen
     assert off["slip_measurements"] == 0 and off["slip_mae_pan"] is None
@@ -269,7 +269,7 @@ def test_a_perfect_stabiliser_is_fig7s_floor_and_a_start_clear_of_resets_lifts_i
 
 
 def test_where_the_error_lies_by_speed():
-    from pursuit.evaluation import TestResult
+    from pursuit.protocol.evaluation import TestResult
 
     v = np.array([[2.0, -1.0], [-12.0, 14.0], [25.0, 15.0], [24.0, 0.0]])      # 25 and 15: the limits
     err = np.array([[1.0, 0.5], [-2.0, -1.0], [3.0, 0.0], [-1.0, 2.0]])     # v_eye - v_obj
@@ -285,3 +285,24 @@ def test_where_the_error_lies_by_speed():
     assert b["no_reset"]["mae_pan"] == pytest.approx(4 / 3)
     with pytest.raises(ValueError, match="velocities"):
         TestResult(err, 2, 0).by_speed((25.0, 15.0))
+
+
+def test_every_controller_of_the_package_satisfies_the_protocol(run_dir):
+    """reset() and step(frame, *, eye_reset=False): what evaluate, track and a robot's loop call."""
+    import inspect
+
+    from pursuit.diagnostics.slip import ReadoutPursuit
+    from pursuit.envs import PolicyController
+    from pursuit.protocol.controller import ModelController
+    from pursuit.protocol.servo import VisualServo
+    from pursuit.training.calibration import _Jittered
+
+    for cls in (ModelController, VisualServo, PolicyController, ReadoutPursuit, _Jittered):
+        p = inspect.signature(cls.step).parameters
+        assert list(p)[:2] == ["self", "frame"], cls
+        assert p["eye_reset"].kind is inspect.Parameter.KEYWORD_ONLY and p["eye_reset"].default is False, cls
+        assert callable(getattr(cls, "reset", None)), cls
+    model = Controller.load(run_dir)
+    assert type(model) is ModelController and isinstance(model, Controller)
+    assert isinstance(VisualServo(), Controller) and isinstance(_StillEye(None), Controller)
+    assert not isinstance(object(), Controller)

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from agreement import TRAJECTORY, assert_agree
+from pursuit.build import check
 from pursuit.config import Config, ConfigError
+from pursuit import engine
 from pursuit.engine import sparse
 from pursuit.training import Trainer
 
@@ -27,7 +29,7 @@ def test_a_basis_rule_of_ones_own_runs_plain_for_that_stage_only(small_cfg, text
                                                                  threads):
     """A rule the engine has no kernel for: the encoding stays compiled, the rule runs as
     written, G follows it, and the run says so once (once per process: reset here)."""
-    monkeypatch.setattr(sparse, "_SAID", set())
+    monkeypatch.setattr(engine, "SAID", set())
     cfg = small_cfg.override([f"coding.basis_rule={RULES}:mod_step", f"training.threads={threads}"])
     t = Trainer(cfg, [texture])
     for _ in range(40):
@@ -98,8 +100,52 @@ def test_a_reward_of_ones_own(small_cfg, texture):
 
 def test_bad_rules_are_one_line_errors(small_cfg, texture, tmp_path):
     with pytest.raises(ConfigError, match=r"coding.basis_rule = 'hebbian' is neither 'gradient'"):
-        small_cfg.override(["coding.basis_rule=hebbian"])
+        check(small_cfg.override(["coding.basis_rule=hebbian"]))
     with pytest.raises(ConfigError, match=r"actor_critic.reward = .*cannot import it"):
         Trainer(small_cfg.override([f"actor_critic.reward={tmp_path / 'none.py'}:r"]), [texture])
     with pytest.raises(ConfigError, match=r"coding.basis_rule = .*cannot import it.*AttributeError"):
         Trainer(small_cfg.override([f"coding.basis_rule={RULES}:no_such_rule"]), [texture])
+
+
+POLICY = f"{EXAMPLES / 'policies.py'}:VanillaSoftmax"
+
+
+def test_every_policy_has_the_protocols_members():
+    from pursuit.engine.actor_critic import CompiledActorCritic
+    from pursuit.model.policies import POLICIES, Policy
+    from pursuit.model.rules import resolve
+
+    members = [m for m in vars(Policy) if not m.startswith("_")]
+    assert {"distribution", "sample", "greedy", "increment", "action_of", "update", "state_dict"} <= set(members)
+    mine = resolve(POLICY, POLICIES, "actor_critic.policy")
+    for cls in (*POLICIES.values(), *CompiledActorCritic.POLICIES.values(), mine):
+        assert all(callable(getattr(cls, m, None)) for m in members), cls
+
+
+def test_a_policy_of_ones_own_trains_resumes_and_is_tested(small_cfg, texture, tmp_path, capsys, monkeypatch):
+    """examples/extending/policies.py, named with --set: the compiled engine runs it as written
+    and says so once; a run resumes bit for bit; its model loads and is tested."""
+    from pursuit import Controller, evaluate
+    from pursuit.store import checkpoint
+    from pursuit.training import train
+
+    monkeypatch.setattr(engine, "SAID", set())
+    cfg = small_cfg.override([f"actor_critic.policy={POLICY}"])
+    t = Trainer(cfg, [texture])
+    W0 = t.agent.ac.policies[0].W.copy()
+    for _ in range(80):
+        t.step()
+    assert type(t.agent.ac.policies[0]).__name__ == "VanillaSoftmax"
+    assert np.abs(t.agent.ac.policies[0].W - W0).max() > 0                   # it learned
+    err = capsys.readouterr().err
+    assert err.count("no kernels for actor_critic.policy") == 1 and "VanillaSoftmax" in err
+    full = cfg.override(["training.iterations=200"])
+    train(full, tmp_path / "a", progress=False, textures=[texture])
+    train(cfg.override(["training.iterations=100"]), tmp_path / "b", progress=False, textures=[texture])
+    train(full, tmp_path / "b", progress=False, textures=[texture])
+    sa, sb = (checkpoint.load(tmp_path / r / "model.npz")["agent"]["ac"] for r in "ab")
+    assert set(sa) == set(sb) and {"W_pan", "W_mean_tilt"} <= set(sa)
+    for k in sa:
+        np.testing.assert_array_equal(sa[k], sb[k], err_msg=k)
+    r = evaluate(Controller.load(tmp_path / "b"), 2, 0, textures=[texture])
+    assert np.all(np.isfinite(r.errors))

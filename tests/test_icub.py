@@ -1,4 +1,4 @@
-"""The iCub's eye in MuJoCo (pursuit.icub): the same world, another renderer."""
+"""The iCub's eye in MuJoCo (pursuit.worlds.icub): the same world, another renderer."""
 
 import math
 
@@ -8,7 +8,7 @@ import pytest
 pytest.importorskip("mujoco")
 
 from pursuit.config import Config, ConfigError  # noqa: E402
-from pursuit.icub import HEAD, ICubWorld  # noqa: E402
+from pursuit.worlds.icub import HEAD, ICubWorld  # noqa: E402
 from tests.test_world import _blob_texture, _centroid  # noqa: E402
 
 

@@ -4,9 +4,12 @@
 import numpy as np
 import pytest
 
-from pursuit import Controller, checkpoint
+from pursuit import Controller
+from pursuit.protocol.controller import ModelController
+from pursuit.build import build_agent
+from pursuit.store import checkpoint
 from pursuit.config import Config
-from pursuit.evaluation import evaluate
+from pursuit.protocol.evaluation import evaluate
 from pursuit.model.jumps import JumpDetector
 from pursuit.training import train
 
@@ -72,13 +75,11 @@ def test_without_the_efference_copy_eye_reset_changes_nothing(texture):
 
 
 def test_the_controller_holds_on_eye_reset_if_the_model_heeds_it():
-    from pursuit import engine
-
     frames = [np.random.default_rng(10 + i).random((240, 320)) for i in range(5)]
     for heeds in (True, False):
         cfg = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16", 'coding.scales="coarse+fine"',
                                  f"jumps.efference_copy={str(heeds).lower()}"])
-        ctrl = Controller(engine.build_agent(cfg, 0))
+        ctrl = ModelController(build_agent(cfg, 0))
         out = [ctrl.step(f) for f in frames[:4]]
         told = ctrl.step(frames[4], eye_reset=True)
         ctrl.reset()

@@ -14,7 +14,7 @@ import pytest
 
 from pursuit import Controller
 from pursuit.config import Config
-from pursuit.evaluation import evaluate
+from pursuit.protocol.evaluation import evaluate
 from pursuit.textures import load_set
 from pursuit.training import train
 

@@ -1,6 +1,6 @@
 import json
 
-from pursuit import provenance
+from pursuit.store import provenance
 from pursuit.training import train
 
 

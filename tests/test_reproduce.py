@@ -8,8 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from pursuit.reproduce import ANGLES, PRESETS, claims, orientation_shift, plan, reproduce
-from pursuit.reproduce.plan import BODY_CHANGES
+from pursuit.experiments.reproduce import ANGLES, PRESETS, claims, orientation_shift, plan, reproduce
+from pursuit.experiments.reproduce.plan import BODY_CHANGES
 
 
 def test_plan_puts_parents_first():
@@ -104,7 +104,7 @@ def test_a_run_is_trained_by_one_process_at_a_time(tmp_path):
     import os
     import socket
 
-    from pursuit.cluster import RunLock
+    from pursuit.experiments.cluster import RunLock
     from pursuit.config import ConfigError
 
     d = tmp_path / "run"
@@ -130,7 +130,7 @@ def test_a_run_lock_can_wait_for_its_holder_to_let_go(tmp_path):
     """A retry waits for the process it replaces (an orphaned training saving its state)."""
     import threading
 
-    from pursuit.cluster import RunLock
+    from pursuit.experiments.cluster import RunLock
 
     d = tmp_path / "run"
     held = RunLock(d).__enter__()
@@ -148,8 +148,8 @@ def test_a_run_lock_can_wait_for_its_holder_to_let_go(tmp_path):
 
 
 def test_models_along_a_run_are_one_per_iteration_in_order(small_cfg, texture, tmp_path):
-    from pursuit import checkpoint
-    from pursuit.reproduce.analyses import models_along
+    from pursuit.store import checkpoint
+    from pursuit.experiments.reproduce.analyses import models_along
     from pursuit.training import train
 
     cfg = small_cfg.override(["training.iterations=100", "training.snapshot_every=50"])

@@ -1,13 +1,15 @@
 import numpy as np
 import pytest
 
-from pursuit import Controller, checkpoint, engine
-from pursuit.checkpoint import CheckpointError
-from pursuit import evaluation
+from pursuit import Controller
+from pursuit.build import build_agent
+from pursuit.store import checkpoint
+from pursuit.store.checkpoint import CheckpointError
+from pursuit.protocol import evaluation
 from pursuit.model.retina import central
-from pursuit.model.sense import SlipSense, command_changes, fit_sense, odd_features
-from pursuit.sense import calibrate, save_sense
-from pursuit.slip import slipping_pairs
+from pursuit.model.slip_sense import SlipSense, command_changes, fit_sense, odd_features
+from pursuit.training.calibration import calibrate, save_sense
+from pursuit.diagnostics.slip import slipping_pairs
 
 from test_controller import _train
 
@@ -25,7 +27,7 @@ def _windows(cfg, n, seed=0):
 def test_odd_features_vanish_on_a_still_pair_and_flip_with_its_order(small_cfg):
     """D is odd in time: a pair of two equal frames reads exactly zero, and the same two frames
     in the other order read -D."""
-    agent = engine.build_agent(small_cfg, 3)
+    agent = build_agent(small_cfg, 3)
     a, b = _windows(small_cfg, 2)
     agent.see(a)
     agent.see(a)
@@ -148,12 +150,13 @@ def test_calibrate_save_load_and_paper_strict(run_dir, tmp_path):
 
 def test_training_ends_with_its_slip_sense_calibrated_once(tmp_path, monkeypatch):
     """pursuit train's default: a completed run calibrates its sense into model.npz by its
-    [sense] (as pursuit.sense.calibrate_run would), once; opened again, the run keeps its model
+    [sense] (as pursuit.training.calibration.calibrate_run would), once; opened again, the run keeps its model
     file; a run resumes under other [sense] values; a stopped calibration leaves the model
     without a sense, and the next call calibrates it; the paper's setup calibrates none."""
     from pursuit import training
+    from pursuit.training import loop
     from pursuit.config import Config
-    from pursuit.sense import calibrate_run
+    from pursuit.training.calibration import calibrate_run
 
     out = _train(tmp_path / "run", "sense.calibrate=true", "sense.sequences=3", "sense.small=1.5")
     model = out / "model.npz"
@@ -170,7 +173,7 @@ def test_training_ends_with_its_slip_sense_calibrated_once(tmp_path, monkeypatch
 
     before = model.read_bytes()
     called = []
-    monkeypatch.setattr("pursuit.sense.calibrate", lambda *a, **k: called.append(1))
+    monkeypatch.setattr("pursuit.training.calibration.calibrate", lambda *a, **k: called.append(1))
     _train(out, "sense.calibrate=true", "sense.sequences=5")   # complete, [sense] changed: resumes
     assert model.read_bytes() == before and not called
     monkeypatch.undo()
@@ -178,7 +181,7 @@ def test_training_ends_with_its_slip_sense_calibrated_once(tmp_path, monkeypatch
     cfg = Config.from_dict(checkpoint.load(model)["config"])
     result = training.TrainResult(out, 60, 0.0, 0.0, 0.0, 60)
     checkpoint.save(model, state)                       # the sense taken out again
-    stopped = training._sense(result, cfg, None, False, stop=lambda: True)
+    stopped = loop._sense(result, cfg, None, False, stop=lambda: True)
     assert stopped.sense_stopped and stopped.sense is None and "sense" not in checkpoint.load(model)
     # a sweep or reproduction reuses a run only when it is complete: here, with its sense
     assert not training.complete(out, cfg) and training.complete(out, cfg.override(["sense.calibrate=false"]))
@@ -199,7 +202,7 @@ def test_a_self_calibrated_sense_reads_the_slip_it_never_saw_labelled(small_cfg,
     read on labelled slipping pairs it reports the slip. Measured: gain 0.83 / 0.76 (the ridge
     shrinks it), correlation 0.98 / 0.99, MAE 0.25 / 0.30 deg/s."""
     cfg = small_cfg.override(["coding.fine.eta=1.0", "coding.coarse.eta=1.0"])
-    agent = engine.build_agent(cfg, 3)
+    agent = build_agent(cfg, 3)
     for _, _, _, before, after in slipping_pairs(cfg, np.linspace(-4, 4, 9), 30, seed=5, textures=[texture]):
         agent.reset()
         agent.see(before)

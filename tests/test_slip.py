@@ -1,9 +1,10 @@
 import numpy as np
 import pytest
 
-from pursuit import engine
-from pursuit.controller import Controller
-from pursuit.slip import reward_by_slip, slipping_pairs
+from pursuit.build import build_agent
+from pursuit import Controller
+from pursuit.protocol.controller import ModelController
+from pursuit.diagnostics.slip import reward_by_slip, slipping_pairs
 
 SLIPS = np.arange(-6.0, 6.01, 1.5)
 
@@ -11,14 +12,14 @@ SLIPS = np.arange(-6.0, 6.01, 1.5)
 def _taught(cfg, texture, slip: float, rule: str = "gradient") -> Controller:
     """A model whose coders learned only from pairs slipping by ``slip`` deg/s in pan."""
     cfg = cfg.override([f"coding.basis_rule={rule}", "coding.fine.eta=1.0", "coding.coarse.eta=1.0"])
-    agent = engine.build_agent(cfg, 3)
+    agent = build_agent(cfg, 3)
     for _, axis, _, before, after in slipping_pairs(cfg, [slip], 400, seed=5, textures=[texture]):
         if axis == 0:
             agent.reset()
             agent.see(before)
             agent.see(after)
             agent.code(learn=True)
-    return Controller(agent)
+    return ModelController(agent)
 
 
 def test_bases_that_learned_a_slip_encode_it_best_and_mirrored_ones_cannot(small_cfg, texture):
@@ -53,7 +54,7 @@ def test_slipping_pairs_move_by_the_slip_and_name_bad_input(small_cfg, texture):
 
 
 def test_the_optimum_is_the_vertex_near_the_smallest_mean_and_a_spread_moves_it_downhill():
-    from pursuit.slip import SlipTuning
+    from pursuit.diagnostics.slip import SlipTuning
 
     slips = np.arange(-2.0, 2.01, 0.25)
     skew = np.where(slips > 0.3, 3.0, 1.0) * (slips - 0.3) ** 2       # steeper above the minimum
@@ -100,7 +101,7 @@ def test_fig7_resets_counts_the_resets_of_figure_7s_sequences_started_clear(smal
     import sys
     from pathlib import Path
 
-    from pursuit.evaluation import evaluate
+    from pursuit.protocol.evaluation import evaluate
     from pursuit.training import train
 
     run = tmp_path / "run"
@@ -119,9 +120,9 @@ def test_fig7_resets_counts_the_resets_of_figure_7s_sequences_started_clear(smal
 def test_a_readout_of_the_features_tells_the_slip_on_new_scenes(small_cfg, texture):
     """fit_readout on the features of slipping pairs (labels: the imposed slips) estimates the
     slip of pairs from other draws far better than their mean does."""
-    from pursuit.slip import fit_readout, slip_features
+    from pursuit.diagnostics.slip import fit_readout, slip_features
 
-    ctrl = Controller(engine.build_agent(small_cfg, 3))             # the initial, random bases
+    ctrl = ModelController(build_agent(small_cfg, 3))             # the initial, random bases
     slips = np.linspace(-3.0, 3.0, 7)
     F, S = slip_features(ctrl, slips, 30, seed=1, textures=[texture])
     assert F.shape == (30 * 2 * 7, 64) and S.shape == (30 * 2 * 7, 2)
@@ -137,8 +138,8 @@ def test_a_readout_of_the_features_tells_the_slip_on_new_scenes(small_cfg, textu
 def test_readout_pursuit_replaces_only_the_small_changes(small_cfg, texture, tmp_path):
     """With no change small enough it is the Controller, error for error; with a read-out that
     always says 'no slip', every small change becomes a hold (v(k+1) = v(k-1))."""
-    from pursuit.evaluation import evaluate
-    from pursuit.slip import ReadoutPursuit, SlipReadout
+    from pursuit.protocol.evaluation import evaluate
+    from pursuit.diagnostics.slip import ReadoutPursuit, SlipReadout
     from pursuit.training import train
 
     run = tmp_path / "run"

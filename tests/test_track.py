@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from pursuit.cli import main
-from pursuit.servo import VisualServo
-from pursuit.track import COLUMNS, VideoError, protocol_velocities, segment_errors, synthetic_video, track
+from pursuit.protocol.servo import VisualServo
+from pursuit.worlds.video import COLUMNS, VideoError, protocol_velocities, segment_errors, synthetic_video, track
 
 
 def test_the_calibrated_servo_tracks_a_video_of_known_motion(tmp_path, texture):
@@ -47,7 +47,7 @@ def test_video_errors_are_one_line(tmp_path, capsys, texture):
 
 
 def test_track_synthetic_from_the_command_line(tmp_path, capsys, monkeypatch):
-    import pursuit.track as tr
+    import pursuit.worlds.video as tr
 
     monkeypatch.setattr(tr, "protocol_velocities", lambda seed=0: [(10.0, 5.0), (-10.0, -5.0)])
     assert main(["track", "--synthetic", "--servo", "--out", str(tmp_path / "sub" / "s.mp4")]) == 0

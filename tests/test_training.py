@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from pursuit import checkpoint
+from pursuit.store import checkpoint
 from pursuit.config import ConfigError
 from pursuit.training import Trainer, parse_seeds, seeds, train, train_seeds
 
@@ -101,7 +101,7 @@ def _assert_same_trajectory(a: dict, b: dict, precision: str) -> None:
 def test_two_threads_give_the_same_run(small_cfg, texture, precision, scales):
     """1 and 2 threads: the same commands at every step and the same arrays to rounding.
 
-    Two compilations of the same kernels (``sparse._code_kernel`` alone, and inlined in the
+    Two compilations of the same kernels (``sparse.code_kernel`` alone, and inlined in the
     parallel ``agent._code_pair_kernel`` or, three scales, ``_code_three_kernel``), so not
     bit equality by construction (measured bit for bit with numba's native and Haswell code
     generation and OpenBLAS's SkylakeX and Haswell kernels)."""
@@ -395,3 +395,30 @@ def test_the_model_loop_is_the_plain_training(small_cfg, texture):
                               _agent_arrays(t.state_dict()).items()):
         np.testing.assert_array_equal(x, y, err_msg=k)
     np.testing.assert_array_equal(world.eye_velocity, t.world.eye_velocity)
+
+
+def test_the_plain_engine_trains_end_to_end(small_cfg, texture, tmp_path):
+    """``training.engine = "plain"`` (the reference every kernel is tested against): train,
+    checkpoint, resume bit for bit, calibrate the slip sense, load and test it; its metrics
+    name every active scale."""
+    from pursuit import Controller, evaluate
+
+    cfg = small_cfg.override(["training.engine=plain", "sense.calibrate=true", "sense.sequences=2",
+                              'coding.scales="coarser+coarse+fine"', "coding.coarser.n_bases=16"])
+    full = cfg.override(["training.iterations=300"])
+    train(full, tmp_path / "a", progress=False, textures=[texture])
+    train(cfg.override(["training.iterations=150"]), tmp_path / "b", progress=False, textures=[texture])
+    res = train(full, tmp_path / "b", progress=False, textures=[texture])
+    assert res.resumed_from == 150 and res.iterations == 300 and res.sense is not None
+    sa, sb = (checkpoint.load(tmp_path / r / "model.npz") for r in "ab")
+    for (k, x), (_, y) in zip(_agent_arrays(sa).items(), _agent_arrays(sb).items()):
+        np.testing.assert_array_equal(x, y, err_msg=k)
+    assert "sense" in sa and "sense" in sb
+    rows = list(csv.DictReader(open(tmp_path / "b" / "metrics.csv")))
+    assert list(rows[0]) == ["iteration", "mae_pan", "mae_tilt", "reward", "error_coarser", "error_coarse",
+                             "error_fine", "it_per_s"]
+    assert all(np.isfinite(float(rows[-1][f"error_{s}"])) for s in ("coarser", "coarse", "fine"))
+    ctrl = Controller.load(tmp_path / "b")
+    assert ctrl.sense is not None and type(ctrl.agent).__name__ == "Agent"      # the plain model's agent
+    r = evaluate(ctrl, 2, 0, textures=[texture])
+    assert np.all(np.isfinite(r.errors))

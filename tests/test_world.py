@@ -78,14 +78,14 @@ def test_fast_renderer_equals_reference(texture):
 
 @pytest.mark.rounding
 def test_move_then_steer_is_advance_and_the_window_job_renders_the_window(texture):
-    from pursuit.engine.world import _render_kernel
+    from pursuit.engine.world import render_kernel
 
     a, b = _world(Config(), texture), _world(Config(), texture)
     for command in ([5.0, -3.0], [40.0, 0.0], [-12.0, 25.0]) * 20:
         a.advance(command)
         b.move()
         out = np.full((96, 96), np.nan, np.float32)
-        _render_kernel(*b.window_job(96, out))
+        render_kernel(*b.window_job(96, out))
         b.steer(command)
         assert a.state_dict()["k"] == b.k and a.jumped == b.jumped
         np.testing.assert_array_equal(a.eye, b.eye)

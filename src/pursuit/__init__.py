@@ -6,12 +6,12 @@ frames, and a natural actor-critic turns their pooled codes into eye-velocity
 changes, rewarded only by how well the next frames are encoded.
 """
 
-__version__ = "0.1.0"     # the one place the version is written (pyproject.toml reads it)
 
 from .config import Config, ConfigError
-from .controller import Controller
-from .evaluation import evaluate
-from .sweep import sweep
+from .version import __version__
+from .protocol.controller import Controller
+from .protocol.evaluation import evaluate
+from .experiments.sweep import sweep
 from .training import train, train_seeds
 
 __all__ = ["Config", "ConfigError", "Controller", "evaluate", "sweep", "train", "train_seeds", "__version__"]

@@ -9,24 +9,19 @@ import sys
 from pathlib import Path
 
 from .model.agent import NumericalError
-from .checkpoint import CheckpointError
+from .store.checkpoint import CheckpointError
 from .config import BodyConfig, Config, ConfigError
 from .textures import TextureError
-from .track import VideoError
+from .worlds.video import VideoError
 
 TRAIN_HELP = """\
 Train the model online on the bundled training textures (or your own folder).
 
 The defaults are the paper's setup (1,000,000 iterations of 100 ms, the object
 velocity redrawn every 20 iterations and reversed every 10, a new texture every
-200) with seven additions measured to learn faster and track closer (docs/beyond.md,
-docs/continuous.md): finer velocity changes (+-1, +-2 deg/s beside the paper's
-nine), the eye's resets told to the agent (jumps.efference_copy), a third, coarser
-scale (coding.scales), half the paper's actor step (actor_critic.alpha_p = 0.2), a
-learned Gaussian residual between the softmax's increments (actor_critic.policy =
-softmax_gaussian), overlapping fine patches (coding.fine.stride = 4: 289 where
-the paper has 81) and a slip sense (below); --config paper trains the paper's
-own setup. The run directory
+200) with the additions this project measured to learn faster and track closer
+(docs/results.md; listed below, after the parameters); --config paper trains the
+paper's own setup. The run directory
 receives config.toml, environment.json (the CPU, BLAS and package versions),
 metrics.csv (MAE over the last 1000 measurements, reward, reconstruction errors),
 initial.npz, checkpoint.npz (every training.checkpoint_every iterations) and
@@ -138,12 +133,13 @@ examples:
 
 def _parameters() -> str:
     """Every configuration key with its default and help (for --set and TOML files)."""
-    from .config import describe
+    from .config import departures_text, describe
 
     rows = describe()
     width = max(len(k) for k, _, _ in rows)
     lines = ["parameters (TOML sections = the dotted prefix; --set KEY=VALUE overrides one):"]
     lines += [f"  {k:<{width}}  {d:<12} {h}" for k, d, h in rows]
+    lines += ["", "the defaults that depart from the paper's setup (--config paper):", departures_text("  ")]
     return "\n".join(lines)
 
 
@@ -264,8 +260,8 @@ def _dask_arguments(p) -> None:
 
 
 def _sweep(args) -> int:
-    from .cluster import Interrupted, RunFailed
-    from .sweep import sweep
+    from .experiments.cluster import Interrupted, RunFailed
+    from .experiments.sweep import sweep
 
     try:
         md = sweep(args.spec, args.out, args.workers, args.scheduler)
@@ -291,7 +287,7 @@ def _plot(args) -> int:
 
 
 def _reproduce(args) -> int:
-    from .reproduce import Interrupted, RunFailed, reproduce
+    from .experiments.reproduce import Interrupted, RunFailed, reproduce
 
     try:
         report = reproduce(args.preset, args.out, args.workers, scheduler=args.scheduler)
@@ -309,12 +305,12 @@ def _reproduce(args) -> int:
 
 
 def _train(args) -> int:
-    from .training import parse_seeds, train, train_seeds
+    from .training.loop import parse_seeds, train, train_seeds
 
     start_from = None
     if args.start_from is not None:
-        from . import checkpoint
-        from .controller import resolve
+        from .store import checkpoint
+        from .protocol.controller import resolve
 
         if args.seeds is not None:
             raise ConfigError("--from branches one run: use --seed, not --seeds")
@@ -337,7 +333,7 @@ def _train(args) -> int:
         print(f"{res.iterations:,} iterations in {res.seconds:.0f} s; training MAE pan {res.mae_pan:.2f} "
               f"tilt {res.mae_tilt:.2f} deg/s; run in {res.out}")
         if res.sense is not None:
-            from .sense import describe
+            from .training.calibration import describe
 
             print(describe(res.sense))
     # interrupted (saved, resumable): not a success, so that `pursuit train ... && pursuit test ...` stops
@@ -346,9 +342,9 @@ def _train(args) -> int:
 
 
 def _test(args) -> int:
-    from . import checkpoint
-    from .controller import Controller, resolve
-    from .evaluation import evaluate
+    from .store import checkpoint
+    from .protocol.controller import Controller, resolve
+    from .protocol.evaluation import evaluate
     from .textures import load_set, set_names
 
     if args.sequences < 1:
@@ -377,7 +373,7 @@ def _test(args) -> int:
                    if trained and args.by_speed else {})}
 
     if args.servo:
-        from .servo import VisualServo
+        from .protocol.servo import VisualServo
 
         servo = VisualServo(Config(), body if args.recalibrate else None)
         r = evaluate(servo, args.sequences, args.seed, textures, args.reset_each_sequence, body=body,
@@ -446,8 +442,8 @@ def _test(args) -> int:
 
 
 def _calibrate(args) -> int:
-    from .controller import resolve
-    from .sense import calibrate_run, describe
+    from .protocol.controller import resolve
+    from .training.calibration import calibrate_run, describe
 
     if args.seed < 0:
         raise ConfigError(f"--seed = {args.seed} >= 0 is required")
@@ -486,18 +482,18 @@ def _print_by_speed(b: dict) -> None:
 def _track(args) -> int:
     import numpy as np
 
-    from .track import protocol_velocities, segment_errors, synthetic_video, track
+    from .worlds.video import protocol_velocities, segment_errors, synthetic_video, track
 
     if (args.video is None) != args.synthetic:
         raise ConfigError("give a VIDEO to track, or --synthetic (not both)")
     if not args.scale > 0:
         raise ConfigError(f"--scale = {args.scale} must be > 0")
     if args.servo:
-        from .servo import VisualServo
+        from .protocol.servo import VisualServo
 
         ctrl = VisualServo()
     else:
-        from .controller import Controller
+        from .protocol.controller import Controller
 
         ctrl = Controller.load(args.run)
     csv_path = args.csv or args.out.with_suffix(".csv")

@@ -1,24 +1,18 @@
 """Every parameter of the model, in one dataclass tree.
 
-Defaults are the paper's setup (Teulière et al. 2015, §2-3) completed by
-``docs/design.md``, with seven additions measured to learn faster and track
-closer (docs/beyond.md, docs/continuous.md): finer velocity changes (+-1 and +-2
-deg/s beside the paper's nine), the eye's resets told to the agent
-(``jumps.efference_copy``), a third, coarser scale (``coding.scales``), half the
-paper's actor step (``actor_critic.alpha_p`` 0.2), a learned Gaussian residual
-between the softmax's increments (``actor_critic.policy = "softmax_gaussian"``,
-a mixture of Gaussians), overlapping fine patches (``coding.fine.stride`` 4:
-289 patches of the 72 px window where the paper tiles it with 81) and a slip
-sense calibrated from the model's own commands when the training completes
-(``sense.calibrate``). The paper's
-own setup is bundled: ``Config.from_toml("paper")``, ``pursuit train --config
-paper``. A configuration is read from TOML (``Config.from_toml``), can be
-overridden with dotted ``section.key=value`` pairs, and is validated as a whole
-(``Config.validate``): an unknown key, a wrong type or an out-of-range value
-raises :class:`ConfigError` with a one-line message that names the key.
+The paper's setup (Teulière et al. 2015, §2-3, completed by ``docs/design.md``) is
+bundled: ``Config.from_toml("paper")``, ``pursuit train --config paper``. The
+defaults, ``Config()``, are that setup with the additions this project measured to
+learn faster and track closer (docs/results.md); :func:`departures` lists them, and
+:class:`Config`'s docstring and ``pursuit train --help`` print that list.
 
-Each field carries its help text and its allowed range in ``metadata``;
-``pursuit train --help`` lists every key from them (:func:`describe`).
+A configuration is read from TOML (``Config.from_toml``), can be overridden with
+dotted ``section.key=value`` pairs, and is validated as a whole
+(``Config.validate``): an unknown key, a wrong type or an out-of-range value
+raises :class:`ConfigError` with a one-line message that names the key. Each field
+carries its help text and its allowed range in ``metadata``; ``pursuit train
+--help`` lists every key from them (:func:`describe`). This module imports nothing
+of the package: every other module may import it.
 """
 
 from __future__ import annotations
@@ -33,6 +27,10 @@ from typing import Any
 
 # Setups that ship with pursuit (src/pursuit/presets/NAME.toml), for --config NAME
 BUNDLED = ("paper",)
+# The photograph sets that ship with pursuit (pursuit.textures), for world.textures
+TEXTURE_SETS = ("train", "test", "low_texture")
+# The keys that name a part of the model from a registry, or "module:name" (pursuit.model.rules)
+PLUGINS = ("coding.basis_rule", "actor_critic.policy", "actor_critic.reward")
 
 
 class ConfigError(ValueError):
@@ -83,7 +81,7 @@ class WorldConfig:
     textures: str = _f("train", "'train', 'test' (the bundled split) or a folder of images")
     rotation: float = _f(0.0, "rotation of the input images in deg (perturbation of paper §3.2.3)", -360.0, 360.0)
     simulator: str = _f("pursuit", "'pursuit': the project's exact renderer; 'icub': the iCub's right eye in "
-                        "MuJoCo (pursuit.icub; pip install 'pursuit[icub]')", choices=("pursuit", "icub"))
+                        "MuJoCo (pursuit.worlds.icub; pip install 'pursuit[icub]')", choices=("pursuit", "icub"))
 
 
 @dataclass
@@ -194,11 +192,12 @@ class ActorCriticConfig:
     alpha_n: float = _f(0.4, "natural-gradient learning rate", 0.0, 100.0)
     alpha_p: float = _f(0.2, "actor (policy) learning rate (the paper: 0.4; docs/results.md's sweep)", 0.0, 100.0)
     weight_decay: float = _f(0.01, "actor weight decay lambda", 0.0, 1.0)
-    policy: str = _f("softmax_gaussian", "'softmax': the paper's discrete policy over pan_actions / tilt_actions "
-                     "(eqs. 7-8); 'gaussian': a continuous velocity change per axis, N(W x, sigma^2), "
-                     "mean and sigma learned (docs/design.md §4); 'softmax_gaussian': the softmax picks an "
-                     "increment, a learned Gaussian residual makes it continuous (a mixture of Gaussians)",
-                     choices=("softmax", "gaussian", "softmax_gaussian"))
+    policy: str = _f("softmax_gaussian", "the policy of each axis (pursuit.model.policies): 'softmax', the paper's "
+                     "discrete policy over pan_actions / tilt_actions (eqs. 7-8); 'gaussian', a continuous "
+                     "velocity change per axis, N(W x, sigma^2), mean and sigma learned (docs/design.md §4); "
+                     "'softmax_gaussian', the softmax picks an increment, a learned Gaussian residual makes it "
+                     "continuous (a mixture of Gaussians); or 'module:Class' or 'path/file.py:Class', a "
+                     "policy of your own, run as plain NumPy (docs/extending.md)")
     temperature: float = _f(1.0, "softmax temperature T of eq. (8)", 0.0, 1e6, True)
     sigma_init: float = _f(8.0, "Gaussian policy: the exploration sigma it starts from, deg/s (softmax_gaussian: "
                            "the residual's scale c starts at sigma_init / 8, in half-gaps of the increments)",
@@ -265,7 +264,7 @@ class JumpsConfig:
 
 @dataclass
 class SenseConfig:
-    """The slip sense a trained model calibrates from its own commands (:mod:`pursuit.sense`,
+    """The slip sense a trained model calibrates from its own commands (:mod:`pursuit.training.calibration`,
     docs/continuous.md): at the end of ``pursuit train`` (or by ``pursuit calibrate``) the
     greedy model watches the training textures on the test schedule, its commands jittered,
     and fits a read-out of the retinal slip on the changes of the velocities it commanded (the
@@ -302,8 +301,9 @@ class TrainingConfig:
 
 @dataclass
 class Config:
-    """The whole model. ``Config()``: ``pursuit train``'s default (the paper's setup with finer
-    actions and the resets told); ``Config.from_toml("paper")``: the paper's setup."""
+    """The whole model. ``Config()``: ``pursuit train``'s default; ``Config.from_toml("paper")``:
+    the paper's setup. The default departs from the paper's setup in (:func:`departures`):
+    """
 
     camera: CameraConfig = field(default_factory=CameraConfig)
     eye: EyeConfig = field(default_factory=EyeConfig)
@@ -395,19 +395,16 @@ class Config:
         if not ac.sigma_min <= ac.sigma_init <= ac.sigma_max:
             raise ConfigError(f"actor_critic.sigma_init = {ac.sigma_init} is outside [sigma_min, sigma_max] = "
                               f"[{ac.sigma_min}, {ac.sigma_max}]")
-        from .model.agent import REWARDS
-        from .model.sparse import BASIS_RULES
-        from .textures import SETS
-
-        for key, value, table in (("coding.basis_rule", self.coding.basis_rule, BASIS_RULES),
-                                  ("actor_critic.reward", ac.reward, REWARDS)):
-            if value not in table and ":" not in value:
-                raise ConfigError(f"{key} = {value!r} is neither {', '.join(map(repr, table))} "
-                                  f"nor 'package.module:function'")
-
-        if self.world.textures not in SETS and not Path(self.world.textures).is_dir():
+        # a plug-in's name: its registry (in the model) checks it when the model is built
+        # (pursuit.build.check); here only its form
+        for key in PLUGINS:
+            section, name = key.split(".")
+            value = getattr(getattr(self, section), name)
+            if not (value.isidentifier() or ":" in value):
+                raise ConfigError(f"{key} = {value!r} is neither a name nor 'module:name'")
+        if self.world.textures not in TEXTURE_SETS and not Path(self.world.textures).is_dir():
             raise ConfigError(f"world.textures = {self.world.textures!r} is neither "
-                              f"{', '.join(repr(k) for k in SETS)} nor a folder")
+                              f"{', '.join(repr(k) for k in TEXTURE_SETS)} nor a folder")
 
     @property
     def max_window(self) -> int:
@@ -482,7 +479,7 @@ def _to_toml(data: dict, prefix: str = "") -> str:
         if isinstance(value, dict):
             tables.append((key, value))
         else:
-            lines.append(f"{key} = {_toml_value(value)}")
+            lines.append(f"{key} = {toml_value(value)}")
     out = []
     if lines:
         if prefix:
@@ -494,19 +491,19 @@ def _to_toml(data: dict, prefix: str = "") -> str:
     return "\n".join(out)
 
 
-def _toml_value(v: Any) -> str:
+def toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     return repr(v)
 
 
-def describe() -> list[tuple[str, str, str]]:
-    """(key, default, help) for every leaf parameter, for docs and --help."""
-    rows = []
+def _leaves(cfg: Config) -> dict[str, tuple[str, str]]:
+    """Every leaf parameter of ``cfg``: key -> (value as TOML, help)."""
+    rows = {}
 
     def walk(obj, prefix):
         for f in dataclasses.fields(obj):
@@ -514,7 +511,28 @@ def describe() -> list[tuple[str, str, str]]:
             if dataclasses.is_dataclass(value):
                 walk(value, prefix + f.name + ".")
             else:
-                rows.append((prefix + f.name, _toml_value(value), f.metadata.get("doc", "")))
+                rows[prefix + f.name] = (toml_value(value), f.metadata.get("doc", ""))
 
-    walk(Config(), "")
+    walk(cfg, "")
     return rows
+
+
+def describe() -> list[tuple[str, str, str]]:
+    """(key, default, help) for every leaf parameter, for docs and --help."""
+    return [(key, value, doc) for key, (value, doc) in _leaves(Config()).items()]
+
+
+def departures() -> list[tuple[str, str, str, str]]:
+    """(key, default, the paper's value, help) of every model parameter whose default is not
+    the paper's setup's (the bundled preset ``paper``); ``[training]`` is left out."""
+    ours, paper = _leaves(Config()), _leaves(Config.from_toml("paper"))
+    return [(key, value, paper[key][0], doc) for key, (value, doc) in ours.items()
+            if not key.startswith("training.") and paper[key][0] != value]
+
+
+def departures_text(indent: str = "") -> str:
+    """:func:`departures` as lines of text: ``key = default (the paper: value)``."""
+    return "\n".join(f"{indent}{key} = {value} (the paper: {paper})" for key, value, paper, _ in departures())
+
+
+Config.__doc__ += "\n" + departures_text("    - ") + "\n"

@@ -13,13 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-PAPER = {"mae_pan": 2.6, "sd_pan": 2.4, "mae_tilt": 2.2, "sd_tilt": 1.7}   # paper §3.2.1, 1M iterations
+from .protocol.evaluation import PAPER
 
 
 def _read(path: Path) -> dict[str, np.ndarray]:
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]} if rows else {}
+    return {k: np.array([float(r[k]) if r[k] else np.nan for r in rows]) for k in rows[0]} if rows else {}
 
 
 def _smooth(y: np.ndarray, n: int = 20) -> np.ndarray:
@@ -29,6 +29,13 @@ def _smooth(y: np.ndarray, n: int = 20) -> np.ndarray:
     c = np.cumsum(np.insert(y, 0, 0.0))
     head = c[1:n] / np.arange(1, n)
     return np.concatenate([head, (c[n:] - c[:-n]) / n])
+
+
+def mean_curve(curves: list[list[dict]], key: str) -> tuple[list[int], list[float], list[float]]:
+    """The iterations every trial has, and the mean and SD over trials of ``key`` there."""
+    common = sorted(set.intersection(*({q["iteration"] for q in c} for c in curves)))
+    v = np.array([[next(q[key] for q in c if q["iteration"] == k) for k in common] for c in curves])
+    return common, v.mean(0).tolist(), v.std(0).tolist()
 
 
 def anaglyph(previous: np.ndarray, current: np.ndarray) -> np.ndarray:
@@ -59,8 +66,9 @@ def training_figure(run: str | Path, out: str | Path | None = None) -> Path:
     ax.set(xlabel="iteration", ylabel="|v_eye - v_obj| (deg/s)", title="training MAE (exploring)")
     ax.legend()
     ax = axes[1]
-    ax.plot(m["iteration"], _smooth(m["error_coarse"]), label="e coarse")
-    ax.plot(m["iteration"], _smooth(m["error_fine"]), label="e fine")
+    for key in (k for k in m if k.startswith("error_")):          # every active scale
+        ok = np.isfinite(m[key])                                   # rows written before it was logged: empty
+        ax.plot(m["iteration"][ok], _smooth(m[key][ok]), label=f"e {key.removeprefix('error_')}")
     ax.plot(m["iteration"], _smooth(-m["reward"]), label="-reward", color="k", lw=0.8)
     ax.set(xlabel="iteration", ylabel="normalised error", title="reconstruction error (running mean)")
     ax.legend()
@@ -383,8 +391,6 @@ def _variants_then_others(r: dict, others: str) -> list[tuple[dict, str]]:
 def beyond_curves(r: dict, out: Path) -> Path:
     """Test MAE along training of every variant of the table beyond the paper, pan and tilt,
     mean and SD over trials, and the runs of ``r["curves_others"]`` dashed; the paper's 1M level."""
-    from .reproduce.beyond import mean_curve
-
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
     curves = _variants_then_others(r, "curves_others")

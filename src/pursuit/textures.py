@@ -35,13 +35,15 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import TEXTURE_SETS
+
 TRAIN: tuple[str, ...] = (
     "astronaut", "brick", "camera", "cell", "coins", "grass", "gravel", "hubble_deep_field",
     "immunohistochemistry", "moon", "page", "retina", "text",
 )
 TEST: tuple[str, ...] = ("chelsea", "coffee", "grace_hopper", "motorcycle_left")
 LOW_TEXTURE: tuple[str, ...] = ("rocket",)
-SETS = {"train": TRAIN, "test": TEST, "low_texture": LOW_TEXTURE}
+SETS = dict(zip(TEXTURE_SETS, (TRAIN, TEST, LOW_TEXTURE)))
 MIN_TEST_CONTRAST = 0.01
 
 MIN_SIDE = 96  # a texture must at least cover the coarse window at 1:1

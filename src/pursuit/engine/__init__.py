@@ -33,31 +33,13 @@ import os
 # numba first starts its OpenMP pool, so set here, before any kernel runs; a value of yours stays.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-import numpy as np  # noqa: E402
+import sys  # noqa: E402
 
-from ..config import Config
-from ..model.agent import Agent
-from ..model.world import World
+SAID: set[str] = set()      # the notes said in this process
 
 
-def build_agent(cfg: Config, seed: np.random.SeedSequence | int, threads: int = 1) -> Agent:
-    """The agent of ``cfg.training.engine``: compiled (``threads`` 1 or 2) or plain."""
-    if cfg.training.engine == "plain":
-        return Agent(cfg, seed)
-    from .agent import CompiledAgent
-
-    return CompiledAgent(cfg, seed, threads)
-
-
-def build_world(cfg: Config, textures: list[np.ndarray], rng: np.random.Generator) -> World:
-    """The world of ``cfg.training.engine``: with the compiled renderer, or the plain one; or
-    the iCub's eye in MuJoCo (``world.simulator = "icub"``)."""
-    if cfg.world.simulator == "icub":
-        from ..icub import ICubWorld
-
-        return ICubWorld(cfg, textures, rng)
-    if cfg.training.engine == "plain":
-        return World(cfg, textures, rng)
-    from .world import CompiledWorld
-
-    return CompiledWorld(cfg, textures, rng)
+def say_once(message: str) -> None:
+    """A note on stderr, once per process: a stage the engine runs on the plain path, say."""
+    if message not in SAID:
+        SAID.add(message)
+        print(f"note: {message}", file=sys.stderr)

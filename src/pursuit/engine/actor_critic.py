@@ -17,7 +17,9 @@ import math
 import numba
 import numpy as np
 
-from ..model.actor_critic import GaussianPolicy, NaturalActorCritic, SoftmaxGaussianPolicy, SoftmaxPolicy
+from ..model.actor_critic import NaturalActorCritic
+from ..model.policies import GaussianPolicy, Policy, SoftmaxGaussianPolicy, SoftmaxPolicy
+from . import say_once
 
 
 @numba.njit(cache=True, nogil=True)
@@ -222,6 +224,15 @@ class CompiledActorCritic(NaturalActorCritic):
 
     POLICIES = {"softmax": CompiledPolicy, "gaussian": CompiledGaussianPolicy,
                 "softmax_gaussian": CompiledSoftmaxGaussianPolicy}
+
+    @classmethod
+    def policy_class(cls, spec: str) -> type[Policy]:
+        """The compiled twin of a built-in policy; a policy of yours as you wrote it (the run says so once)."""
+        Policy = super().policy_class(spec)
+        if spec not in cls.POLICIES:
+            say_once(f"the compiled engine has no kernels for actor_critic.policy = {spec!r}: "
+                     "it runs as written, in plain NumPy")
+        return Policy
 
     def critic(self, x: np.ndarray, x_next: np.ndarray, r: float) -> float:
         c = self.cfg

@@ -18,13 +18,13 @@ from ..model.agent import Agent, StepInfo
 from . import retina
 from .actor_critic import CompiledActorCritic
 from .features import CompiledNormaliser
-from .sparse import CompiledSparseCoder, _code_kernel
-from .world import _render_kernel
+from .sparse import CompiledSparseCoder, code_kernel
+from .world import render_kernel
 
 
 @numba.njit(cache=True, nogil=True)
 def _put(out, s, r):
-    """Scale ``s``'s ``(energy, error energy, learned)`` from :func:`sparse._code_kernel` into ``out[s]``."""
+    """Scale ``s``'s ``(energy, error energy, learned)`` from :func:`sparse.code_kernel` into ``out[s]``."""
     out[s, 0] = r[0]
     out[s, 1] = r[1]
     out[s, 2] = 1.0 if r[2] else 0.0
@@ -32,19 +32,19 @@ def _put(out, s, r):
 
 @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
 def _code_pair_kernel(args0, args1, out, render, tex, p, row0, col0, img):
-    """:func:`sparse._code_kernel` of two scales at once, one per thread; ``out[s]`` gets
+    """:func:`sparse.code_kernel` of two scales at once, one per thread; ``out[s]`` gets
     scale ``s``'s ``(energy, error energy, learned)``. Numba's thread pool (OpenMP where
     available) wakes its worker faster than a Python thread would. If ``render``, the
-    first thread then renders the next frame (``world._render_kernel`` into ``img``): its
+    first thread then renders the next frame (``world.render_kernel`` into ``img``): its
     scale, the coarse one, has the shorter step alone (fewer of its atoms move per basis
     step), so the frame fills time the thread would otherwise wait for the fine one."""
     for s in numba.prange(2):
         if s == 0:
-            _put(out, 0, _code_kernel(*args0))
+            _put(out, 0, code_kernel(*args0))
             if render:
-                _render_kernel(tex, p, row0, col0, img)
+                render_kernel(tex, p, row0, col0, img)
         else:
-            _put(out, 1, _code_kernel(*args1))
+            _put(out, 1, code_kernel(*args1))
 
 
 @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
@@ -56,12 +56,12 @@ def _code_three_kernel(args0, args1, args2, out, render, render_on, tex, p, row0
     patches (``coding.fine.stride = 4``: 289 against 81 + 81) on the first."""
     for s in numba.prange(2):
         if s == 0:
-            _put(out, 0, _code_kernel(*args0))
-            _put(out, 1, _code_kernel(*args1))
+            _put(out, 0, code_kernel(*args0))
+            _put(out, 1, code_kernel(*args1))
         else:
-            _put(out, 2, _code_kernel(*args2))
+            _put(out, 2, code_kernel(*args2))
         if render and s == render_on:
-            _render_kernel(tex, p, row0, col0, img)
+            render_kernel(tex, p, row0, col0, img)
 
 
 # the render arguments' types when there is no frame to render (not read)
@@ -125,7 +125,7 @@ class CompiledAgent(Agent):
             if timer:
                 timer.lap("actor-critic")
             if self._job is not None:               # not rendered beside the coding
-                _render_kernel(*self._job)
+                render_kernel(*self._job)
                 if timer:
                     timer.lap("render")
         finally:

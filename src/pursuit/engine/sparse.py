@@ -24,8 +24,6 @@ recomputed after it.
 
 from __future__ import annotations
 
-import sys
-
 import numba
 import numpy as np
 from numba import types
@@ -35,6 +33,7 @@ import scipy.linalg.cython_blas  # noqa: F401  numba's np.dot calls this BLAS: l
 
 from ..config import ScaleConfig
 from ..model.sparse import Code, SparseCoder, gradient_step, normalised_error, random_dictionary
+from . import say_once
 
 
 def argmax_keys(dtype, N: int) -> tuple[int, int, int]:
@@ -293,7 +292,7 @@ def _encode_kernel(X, D, G, n_coef, corr, bits, keys, coef, index, value, residu
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _code_kernel(X, D, G, n_coef, energy_pooling, learn, rate, corr, bits, keys, coef, index, value,
+def code_kernel(X, D, G, n_coef, energy_pooling, learn, rate, corr, bits, keys, coef, index, value,
                  residual, features, atom_coef, M, U, T, inv, slot, atoms):
     """One scale's whole iteration in one call, so that two scales in two threads never wait
     for the GIL: correlations, :func:`_encode_kernel`, then, if ``learn`` and everything is
@@ -409,9 +408,9 @@ class CompiledSparseCoder(SparseCoder):
     def step(self, X: np.ndarray, learn: bool) -> tuple[np.ndarray, float]:
         """:meth:`encode`, :meth:`summarise` and (if ``learn``) :meth:`learn` in one go:
         ``(f, e)``; ``f`` is a buffer reused by the next call. One kernel call
-        (:func:`_code_kernel`), the same arithmetic as the three methods; the bases learn
+        (:func:`code_kernel`), the same arithmetic as the three methods; the bases learn
         only from finite features and error (the caller checks and stops)."""
-        energy, err, learned = _code_kernel(*self._kernel_args(X, learn and self.compiled_rule))
+        energy, err, learned = code_kernel(*self._kernel_args(X, learn and self.compiled_rule))
         return self._finish(energy, err, learned, learn)
 
     def _kernel_args(self, X: np.ndarray, learn: bool) -> tuple:
@@ -441,7 +440,7 @@ class CompiledSparseCoder(SparseCoder):
 
     def _learn_by_rule(self, code: Code) -> None:
         """The model's rule as written (plain NumPy, float64), then ``G`` recomputed."""
-        _say_once(f"coding.basis_rule {getattr(self.rule, '__name__', self.rule)!r} has no compiled kernel: "
+        say_once(f"coding.basis_rule {getattr(self.rule, '__name__', self.rule)!r} has no compiled kernel: "
                   f"the basis step runs as plain NumPy (pursuit.model), the encoding stays compiled")
         plain = Code(np.asarray(code.coef, np.float64), code.index.copy(), np.asarray(code.value, np.float64),
                      np.asarray(code.residual, np.float64))
@@ -478,13 +477,3 @@ class CompiledSparseCoder(SparseCoder):
         # a model stored in another precision: the Gram matrix of the rounded bases
         self.G = np.array(s["G"], self.dtype) if stored.dtype == self.dtype else self._gram()
         self.steps = int(s["steps"])
-
-
-_SAID: set[str] = set()
-
-
-def _say_once(message: str) -> None:
-    """A note on stderr, once per process (a fallback to the plain path, say)."""
-    if message not in _SAID:
-        _SAID.add(message)
-        print(f"note: {message}", file=sys.stderr)

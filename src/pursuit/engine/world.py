@@ -49,7 +49,7 @@ def _bilinear(tex, tu, tv):
 
 
 @numba.njit(cache=True, fastmath=True, nogil=True)
-def _render_kernel(tex, p, row0, col0, out):
+def render_kernel(tex, p, row0, col0, out):
     """:func:`model.world.render` of the pixels from ``(row0, col0)`` into ``out``, with the
     view packed by :func:`_params`; each row's rays are linear in the column."""
     th, tw = tex.shape
@@ -93,7 +93,7 @@ def _render_kernel(tex, p, row0, col0, out):
 
 @numba.njit(cache=True, fastmath=True, nogil=True)
 def _render_distorted(tex, p, row0, col0, out):
-    """:func:`_render_kernel` through a lens of radial distortion ``p[20]``."""
+    """:func:`render_kernel` through a lens of radial distortion ``p[20]``."""
     th, tw = tex.shape
     x0, y0, pw, ph, dist, f, cx, cy, rc, rs, bg = p[9], p[10], p[11], p[12], p[13], p[14], p[15], p[16], p[17], p[18], p[19]
     k1 = p[20]
@@ -131,7 +131,7 @@ def render(texture: np.ndarray, view: View, row0: int, col0: int, rows: int, col
     Returns a ``(rows, cols)`` float32 array; texture sampled bilinearly.
     """
     out = np.empty((rows, cols), np.float32)
-    _render_kernel(texture, _params(view), row0, col0, out)
+    render_kernel(texture, _params(view), row0, col0, out)
     return out
 
 

@@ -1,6 +1,6 @@
 """A policy trained on the environment's ``"motion"`` observation, driven through the Controller API.
 
-The test protocol (:func:`pursuit.evaluation.evaluate`), ``pursuit track`` and a robot
+The test protocol (:func:`pursuit.protocol.evaluation.evaluate`), ``pursuit track`` and a robot
 drive a model through ``reset()`` / ``step(frame)`` (docs/design.md §6).
 :class:`PolicyController` gives any policy of the environment that interface: it keeps
 the previous frame and its own last two commands, builds the observation the
@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from ..config import Config
-from ..controller import check_frame
+from ..protocol.controller import check_frame
 from .smooth_pursuit import ACTIONS, action_map, command_of, motion_observation
 
 
@@ -59,7 +59,7 @@ class PolicyController:
         self.previous = None
         self.history = np.zeros((2, 2))
 
-    def step(self, frame) -> tuple[float, float]:
+    def step(self, frame, *, eye_reset: bool = False) -> tuple[float, float]:
         """The command ``(v_pan, v_tilt)`` in deg/s for the frame after this one."""
         img = check_frame(frame, self.shape)
         previous = img if self.previous is None else self.previous   # the first frame: as the env's reset

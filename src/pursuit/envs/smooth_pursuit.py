@@ -32,12 +32,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .. import engine
+from ..build import build_agent, build_world
 from ..config import Config
 from ..figures import anaglyph
 from ..model.retina import central
 from ..textures import load_set
-from ..training import seeds
+from ..training.loop import seeds
 
 ACTIONS = ("discrete", "continuous")
 REWARDS = ("coding", "extrinsic")
@@ -153,8 +153,8 @@ class SmoothPursuitEnv(gym.Env):
         if seed is not None or self.world is None:
             run_seed = seed if seed is not None else int(self.np_random.integers(2**63 - 1))
             world_rng, agent_seq = seeds(run_seed)
-            self.world = engine.build_world(self.cfg, self.textures, world_rng)
-            self.coder = engine.build_agent(self.cfg, agent_seq, 1) if self.reward_type == "coding" else None
+            self.world = build_world(self.cfg, self.textures, world_rng)
+            self.coder = build_agent(self.cfg, agent_seq, 1) if self.reward_type == "coding" else None
         if self.coder is not None:
             self.coder.reset()
         self.history = np.zeros((2, 2))               # v(k-1), v(k) as commanded

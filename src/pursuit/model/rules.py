@@ -1,13 +1,15 @@
-"""The model's replaceable rules, named in the configuration.
+"""The model's replaceable parts, named in the configuration.
 
-A rule is a plain function (the basis step of the sparse coders, the reward of the
-actor-critic). ``coding.basis_rule`` and ``actor_critic.reward`` name one: a key of
-the model's table (:data:`model.sparse.BASIS_RULES`, :data:`model.agent.REWARDS`),
-``"package.module:function"`` (importable where the run runs) or
-``"path/to/file.py:function"`` (a file, relative to the working directory).
-A rule must be deterministic given its inputs for runs to resume bit for bit.
-The compiled engine has kernels for the built-in rules only; with another, that stage
-runs as the model writes it and the run says so once (docs/extending.md).
+Three keys name a part (:data:`pursuit.config.PLUGINS`): ``coding.basis_rule`` (a
+function, the basis step of the sparse coders), ``actor_critic.reward`` (a function of
+the scales' errors) and ``actor_critic.policy`` (a class, :class:`model.policies.Policy`).
+Each has one registry, beside what it registers (:data:`model.sparse.BASIS_RULES`,
+:data:`model.agent.REWARDS`, :data:`model.policies.POLICIES`); a value is a key of it,
+``"package.module:name"`` (importable where the run runs) or
+``"path/to/file.py:name"`` (a file, relative to the working directory).
+A part must be deterministic given its inputs and generators for runs to resume bit
+for bit. The compiled engine has kernels for the built-in parts only; with another,
+that stage runs as written and the run says so once (docs/extending.md).
 """
 
 from __future__ import annotations
@@ -29,13 +31,13 @@ def resolve(spec: str, table: dict[str, Callable], key: str) -> Callable:
         return table[spec]
     module, sep, name = spec.rpartition(":")
     if not sep:
-        raise ConfigError(f"{key} = {spec!r} is neither {', '.join(map(repr, table))} nor 'module:function'")
+        raise ConfigError(f"{key} = {spec!r} is neither {', '.join(map(repr, table))} nor 'module:name'")
     try:
         fn = getattr(_module(module), name)
     except (ImportError, AttributeError, OSError, SyntaxError) as exc:
         raise ConfigError(f"{key} = {spec!r}: cannot import it ({type(exc).__name__}: {exc})") from None
     if not callable(fn):
-        raise ConfigError(f"{key} = {spec!r} is not a function")
+        raise ConfigError(f"{key} = {spec!r} is neither a function nor a class")
     return fn
 
 

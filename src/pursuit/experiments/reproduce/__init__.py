@@ -23,7 +23,7 @@ resets told or not) and report them in one table, paper-strict beside each.
 
 Interrupted (Ctrl-C, SIGTERM, a crash), the same command continues: runs resume
 from their checkpoints and finished analyses (``DIR/results/``) are reused.
-The runs and the tests are Dask tasks (:mod:`pursuit.cluster`): on a
+The runs and the tests are Dask tasks (:mod:`pursuit.experiments.cluster`): on a
 LocalCluster of ``--workers`` processes on this machine, or on an existing
 scheduler's workers (``--scheduler``), which must share ``DIR``. Each run's
 result does not depend on where it trained, to rounding (one local worker
@@ -42,11 +42,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import checkpoint
+from ...store import checkpoint
 from ..cluster import client
-from ..config import ConfigError
-from .analyses import (Lab, fig5_accuracy, fig6_examples, fig7_speed, fig8_scales, fig9_weights,
-                       fig10_perturbation, fig11_orientations, orientation_shift)
+from ...config import ConfigError
+from .analyses import Lab, fig5_accuracy, fig6_examples, fig7_speed, fig8_scales, fig9_weights, fig10_perturbation, fig11_orientations, orientation_shift
 from .beyond import beyond_table
 from .body import body_changes
 from .claims import Claim, claims
@@ -61,7 +60,7 @@ __all__ = ["ANGLES", "PRESETS", "Claim", "Interrupted", "Preset", "RunFailed", "
 def reproduce(preset_name: str = "quick", out: str | Path | None = None, workers: int | None = None,
               log=print, scheduler: str | None = None) -> Path:
     """Train what is missing, analyse, draw and report; returns the path of ``report.md``."""
-    from .. import figures
+    from ... import figures
 
     if preset_name not in PRESETS:
         raise ConfigError(f"--preset {preset_name!r} is not one of {', '.join(PRESETS)}")

@@ -37,9 +37,10 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import checkpoint
+from ..store import checkpoint
 from .cluster import Job, client, run_jobs, threads_per_run
-from .config import Config, ConfigError, _toml_value
+from ..build import check
+from ..config import Config, ConfigError, toml_value
 
 RESULT_FIELDS = ("mae_pan", "sd_pan", "mae_tilt", "sd_tilt")
 
@@ -73,7 +74,7 @@ def _safe(name: str) -> str:
 
 def load(path: str | Path) -> Sweep:
     """Read and check a sweep file; ConfigError naming the file and the entry at fault."""
-    from .training import parse_seeds
+    from ..training.loop import parse_seeds
 
     path = Path(path)
     try:
@@ -111,7 +112,7 @@ def load(path: str | Path) -> Sweep:
                 raise ConfigError(f"sweep {path}: [grid] {key} must be a non-empty list of values")
         params = tuple(grid)
         points = tuple(Point(",".join(_label(k, v) for k, v in zip(params, combo)),
-                             tuple(f"{k}={_toml_value(v)}" for k, v in zip(params, combo)), combo)
+                             tuple(f"{k}={toml_value(v)}" for k, v in zip(params, combo)), combo)
                        for combo in itertools.product(*grid.values()))
     else:
         params = ()
@@ -126,7 +127,7 @@ def load(path: str | Path) -> Sweep:
         raise ConfigError(f"sweep {path}: two points share the name {max(names, key=names.count)!r}")
     for p in points:
         try:
-            base.override(list(p.overrides))
+            check(base.override(list(p.overrides)))
         except ConfigError as exc:
             raise ConfigError(f"sweep {path}: point {p.name!r}: {exc}") from None
     return Sweep(base, base.training.iterations, seeds, sequences, points, params)
@@ -151,10 +152,10 @@ class _Test:
         self.sequences = sequences
 
     def __call__(self, run: Path) -> dict:
-        from .controller import Controller
-        from .engine.timing import single_threaded_libraries
-        from .evaluation import evaluate
-        from .textures import load_set
+        from ..protocol.controller import Controller
+        from ..engine.timing import single_threaded_libraries
+        from ..protocol.evaluation import evaluate
+        from ..textures import load_set
 
         state = checkpoint.load(run / "model.npz")
         key = {"iteration": int(state["iteration"]), "sequences": self.sequences, "sense": "sense" in state}
@@ -230,7 +231,7 @@ def write_results(spec: Sweep, rows: list[dict], out: Path) -> Path:
                                                   for k in RESULT_FIELDS) + " |")
     md = out / "results.md"
     md.write_text("\n".join(lines) + "\n")
-    from .figures import sweep_figure
+    from ..figures import sweep_figure
 
     sweep_figure(spec, rows, out / "sweep.png")
     return md

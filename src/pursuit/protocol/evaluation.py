@@ -18,33 +18,37 @@ object velocity ``(+-s, 0)`` deg/s (the sign drawn), the pan axis of Fig. 7.
 The body (``cfg.body``: the lens and the motors) is the one the model trained in
 at its checkpoint (a body that changes at ``body.change_at`` holds in the test of a
 model trained past it), or the one given as ``body``: a model tested in a body it
-never saw, or the calibrated servo of :mod:`pursuit.servo` in a changed body.
+never saw, or the calibrated servo of :mod:`pursuit.protocol.servo` in a changed body.
 
-The protocol tells a controller when the eye was re-centred between two frames
-(``step(frame, eye_reset=True)``, the robot's efference copy, docs/design.md §6), if its
-``step`` takes that argument; what a model does with it is its own (``[jumps]``).
+Any :class:`~pursuit.protocol.controller.Controller` can be tested: the protocol calls
+only ``reset()`` and ``step(frame, eye_reset=...)``. It tells the controller when the
+eye was re-centred between two frames (``eye_reset=True``, the robot's efference copy,
+docs/design.md §6); what a controller does with it is its own (a model's: ``[jumps]``).
+The world (camera, eye limits, schedule, body) is the controller's ``config`` where it
+has one, else the one given, else the defaults.
 
 A diagnostic that is not the paper's protocol: ``hold_on_jumps`` tells the
-controller (``Controller.step(frame, hold=True)``) when the frame pair spans a
-jump of the image, an eye reset or the texture change that starts a sequence,
-and it takes no action there. The difference to the protocol's result is what
-those pairs cost.
+controller (``step(frame, hold=True)``, the trained model's controller only) when the
+frame pair spans a jump of the image, an eye reset or the texture change that starts
+a sequence, and it takes no action there. The difference to the protocol's result is
+what those pairs cost.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import inspect
 from dataclasses import dataclass
 
 import numpy as np
 
-from .config import BodyConfig, Config
+from ..config import BodyConfig, Config
 from .controller import Controller
-from .textures import load_set
-from . import engine
-from .model.world import IDEAL_BODY, World, gaze_angles
+from ..textures import load_set
+from ..build import build_agent, build_world
+from ..model.world import IDEAL_BODY, World, gaze_angles
 
+# the paper's trained model after 1M iterations (§3.2.1), deg/s
+PAPER = {"mae_pan": 2.6, "sd_pan": 2.4, "mae_tilt": 2.2, "sd_tilt": 1.7}
 SEQUENCE = 20  # iterations per test sequence
 
 
@@ -153,13 +157,19 @@ def test_world(cfg: Config, textures: list[np.ndarray], seed: int, constant: boo
                             reversal_interval=SEQUENCE if constant else SEQUENCE // 2,
                             simulator=simulator or cfg.world.simulator)
     b = dataclasses.replace(cfg.body if body is None else body, change_at=0)
-    return engine.build_world(dataclasses.replace(cfg, world=w, body=b), textures, np.random.default_rng(seed))
+    return build_world(dataclasses.replace(cfg, world=w, body=b), textures, np.random.default_rng(seed))
 
 
-def body_of(controller) -> BodyConfig:
+def config_of(controller: Controller, config: Config | None = None) -> Config:
+    """The configuration of the world a controller is tested in: ``config``, else the
+    controller's own (``controller.config``), else the defaults."""
+    return config if config is not None else getattr(controller, "config", None) or Config()
+
+
+def body_of(controller: Controller, config: Config | None = None) -> BodyConfig:
     """The body a controller's model was in at its checkpoint (a controller that does not
     say its iteration: its config's body)."""
-    body = controller.config.body
+    body = config_of(controller, config).body
     k = getattr(controller, "iteration", None)
     return body if k is None or k >= body.change_at else IDEAL_BODY
 
@@ -168,20 +178,20 @@ def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
              textures: list[np.ndarray] | None = None, reset_each_sequence: bool = False,
              constant: bool = False, speed: float | None = None, hold_on_jumps: bool = False,
              body: BodyConfig | None = None, simulator: str | None = None,
-             clear_of_resets: bool = False) -> TestResult:
+             clear_of_resets: bool = False, config: Config | None = None) -> TestResult:
     """Run the test protocol with the held-out textures (or the given ones).
 
     ``constant`` and ``speed`` select the variants of Figs. 7-8 (``clear_of_resets``: each
     sequence of a fixed speed starts where its pursuit reaches no eye reset, :func:`_begin`),
     ``hold_on_jumps`` the diagnostic, ``body`` the eye's optics and motors (module docstring),
-    ``simulator`` the world's renderer (``"icub"``: the iCub's eye in MuJoCo, :mod:`pursuit.icub`).
+    ``simulator`` the world's renderer (``"icub"``: the iCub's eye in MuJoCo, :mod:`pursuit.worlds.icub`),
+    ``config`` the world's configuration for a controller that has none (:func:`config_of`).
     """
-    cfg = controller.config
+    cfg = config_of(controller, config)
     world = test_world(cfg, textures if textures is not None else load_set("test"), seed, constant,
-                       body_of(controller) if body is None else body, simulator)
+                       body_of(controller, cfg) if body is None else body, simulator)
     signs = np.random.default_rng([seed, 7])          # the sign of a fixed speed, apart from the world's draws
     controller.reset()
-    efference = "eye_reset" in inspect.signature(controller.step).parameters
     record = _Record()
     for i in range(sequences * SEQUENCE):
         if i % SEQUENCE == 0:
@@ -189,11 +199,10 @@ def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
                 _begin(world, speed, signs, clear_of_resets)
             if reset_each_sequence and i > 0:
                 controller.reset()
-        told = {"eye_reset": True} if efference and world.recentred else {}
         if hold_on_jumps and world.jumped:
-            v = controller.step(world.frame(), hold=True, **told)
+            v = controller.step(world.frame(), eye_reset=world.recentred, hold=True)
         else:                            # the API of docs/design.md §6
-            v = controller.step(world.frame(), **told)
+            v = controller.step(world.frame(), eye_reset=world.recentred)
         record(world, placed=i % SEQUENCE == 0 and speed is not None and clear_of_resets)
         world.advance(v)
     return record.result(sequences, seed, reset_each_sequence, hold_on_jumps)

@@ -35,14 +35,21 @@ from typing import Callable
 
 import numpy as np
 
-from . import checkpoint, engine, provenance
-from .config import Config, ConfigError
-from .engine.timing import single_threaded_libraries
-from .model.agent import NumericalError
+from ..store import checkpoint, provenance
+from ..build import build_agent, build_world, check
+from ..config import Config, ConfigError
+from ..engine.timing import single_threaded_libraries
+from ..model.agent import NumericalError
 from .progress import Progress, StopOnSignal
-from .textures import load_set
+from ..textures import load_set
 
-METRICS = ("iteration", "mae_pan", "mae_tilt", "reward", "error_coarse", "error_fine", "it_per_s")
+METRICS = ("iteration", "mae_pan", "mae_tilt", "reward", "it_per_s")   # and error_<scale> per active scale
+
+
+def metrics_columns(cfg: Config) -> tuple[str, ...]:
+    """The columns of ``metrics.csv``: :data:`METRICS` with the mean normalised error of each
+    active scale (``coding.active``) before ``it_per_s``."""
+    return METRICS[:-1] + tuple(f"error_{s}" for s in cfg.coding.active) + METRICS[-1:]
 
 
 def seeds(seed: int) -> tuple[np.random.Generator, np.random.SeedSequence]:
@@ -72,8 +79,8 @@ class Trainer:
         self.cfg = cfg
         world_rng, agent_seed = seeds(cfg.training.seed)
         textures = textures if textures is not None else load_set(cfg.world.textures)
-        self.world = engine.build_world(cfg, textures, world_rng)
-        self.agent = engine.build_agent(cfg, agent_seed, cfg.training.threads)
+        self.world = build_world(cfg, textures, world_rng)
+        self.agent = build_agent(cfg, agent_seed, cfg.training.threads)
         w = cfg.training.mae_window
         self.errors = (deque(maxlen=w), deque(maxlen=w))   # |v_eye - v_obj| per axis
         self._reset_interval()
@@ -85,7 +92,7 @@ class Trainer:
         self._window = None                                # frame k, when rendered ahead
 
     def _reset_interval(self) -> None:
-        self.acc = {"reward": 0.0, "coarse": 0.0, "fine": 0.0, "n": 0}
+        self.acc = {"reward": 0.0, **{s: 0.0 for s in self.cfg.coding.active}, "n": 0}
 
     @property
     def iteration(self) -> int:
@@ -118,8 +125,8 @@ class Trainer:
         if info.reward is not None:
             a = self.acc
             a["reward"] += info.reward
-            a["coarse"] += info.errors.get("coarse", 0.0)
-            a["fine"] += info.errors.get("fine", 0.0)
+            for s, e in info.errors.items():
+                a[s] += e
             a["n"] += 1
         if timer:
             timer.lap("bookkeeping")
@@ -151,9 +158,8 @@ class Trainer:
     def metrics_row(self, rate: float) -> dict:
         a, n = self.acc, max(self.acc["n"], 1)
         mae = self.mae()
-        row = {"iteration": self.iteration, "mae_pan": mae[0], "mae_tilt": mae[1],
-               "reward": a["reward"] / n, "error_coarse": a["coarse"] / n,
-               "error_fine": a["fine"] / n, "it_per_s": rate}
+        row = {"iteration": self.iteration, "mae_pan": mae[0], "mae_tilt": mae[1], "reward": a["reward"] / n,
+               **{f"error_{s}": a[s] / n for s in self.cfg.coding.active}, "it_per_s": rate}
         self._reset_interval()
         return row
 
@@ -169,7 +175,8 @@ class Trainer:
         self._window = None                            # rendered from the loaded world when due
         w = self.cfg.training.mae_window
         self.errors = tuple(deque((float(x) for x in e), maxlen=w) for e in s["errors"])
-        self.acc = dict(s["acc"])
+        self._reset_interval()
+        self.acc.update(s["acc"])          # a checkpoint from before every scale was summed: 0 for the others
 
 
 def _read_metrics(path: Path, upto: int) -> list[dict]:
@@ -179,10 +186,12 @@ def _read_metrics(path: Path, upto: int) -> list[dict]:
         return [r for r in csv.DictReader(f) if int(r["iteration"]) <= upto]
 
 
-def _write_metrics(path: Path, rows: list[dict]) -> None:
+def _write_metrics(path: Path, rows: list[dict], columns: tuple[str, ...]) -> None:
+    """``rows`` into ``path`` at once (a reader never sees half a file); a column a row lacks
+    (read from a file of fewer columns) is left empty."""
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=METRICS)
+        w = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
     tmp.replace(path)
@@ -216,6 +225,7 @@ def train(cfg: Config, out: str | Path, progress: bool = True,
 
     BLAS and OpenCV run single-threaded (:func:`timing.single_threaded_libraries`).
     """
+    check(cfg)                                     # before anything is written
     with single_threaded_libraries():
         return _train(cfg, out, progress, textures, start_from, stop)
 
@@ -249,7 +259,8 @@ def check_finite(trainer: Trainer) -> None:
     k = trainer.iteration
     agent = trainer.agent
     for name, coder in agent.coders.items():
-        for label, a in (("bases", coder.D), ("Gram matrix", coder.G)):
+        kept = (("bases", coder.D),) + ((("Gram matrix", coder.G),) if hasattr(coder, "G") else ())
+        for label, a in kept:                      # the plain coder keeps no Gram matrix
             if not np.all(np.isfinite(a)):
                 raise NumericalError(f"non-finite {label} of the {name} scale at iteration {k:,}")
     if not np.all(np.isfinite(agent.ac.v)) or not np.isfinite(agent.ac.J):
@@ -309,7 +320,7 @@ class Run:
             checkpoint.save(out / "initial.npz", branch)
             parent_dir = start_from.parent.parent if start_from.parent.name == "snapshots" else start_from.parent
             self.rows = _read_metrics(parent_dir / "metrics.csv", self.resumed_from)
-            _write_metrics(self.metrics_path, self.rows)
+            _write_metrics(self.metrics_path, self.rows, metrics_columns(self.cfg))
         else:
             checkpoint.save(out / "initial.npz", trainer.state_dict())
             self.rows = []
@@ -347,7 +358,7 @@ class Run:
             now = time.perf_counter()
             self.rows.append(trainer.metrics_row((k - self.k_row) / max(now - self.t_row, 1e-9)))
             self.t_row, self.k_row = now, k
-            _write_metrics(self.metrics_path, self.rows)
+            _write_metrics(self.metrics_path, self.rows, metrics_columns(self.cfg))
         snapshots = []
         if tr.snapshot_every and k % tr.snapshot_every == 0:
             (out / "snapshots").mkdir(exist_ok=True)
@@ -377,14 +388,14 @@ def complete(out: str | Path, cfg: Config) -> bool:
 
 
 def _sense(result: TrainResult, cfg: Config, textures, progress: bool, stop=None) -> TrainResult:
-    """A completed run's slip sense (``[sense]``, :func:`pursuit.sense.calibrate_run`): calibrated
+    """A completed run's slip sense (``[sense]``, :func:`pursuit.training.calibration.calibrate_run`): calibrated
     once into ``model.npz``, unless that file holds one already. SIGINT/SIGTERM stop it; the
     model is then kept without it, and the same command calibrates it."""
     model = result.out / "model.npz"
     if not (cfg.sense.calibrate and result.iterations >= cfg.training.iterations and model.exists()) \
             or "sense" in checkpoint.load(model):
         return result
-    from .sense import calibrate_run
+    from .calibration import calibrate_run
 
     with StopOnSignal() as signals:
         sense = calibrate_run(model, textures, sys.stderr if progress else None,
@@ -450,6 +461,7 @@ def train_seeds(cfg: Config, seeds: list[int], out: str | Path, workers: int | N
     """
     if not seeds:
         raise ConfigError("--seeds: no seed given")
+    check(cfg)
     if workers is not None and workers < 1:
         raise ConfigError(f"workers = {workers} must be >= 1")
     workers = min(len(seeds), workers or os.cpu_count() or 1)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import Config
+from ...config import Config
 
 ANGLES = (30, 90)               # the perturbations of §3.2.3, deg
 

@@ -1,4 +1,4 @@
-"""The Controller API: how a robot, a video or another simulator drives a trained model (docs/design.md §6).
+"""The Controller API: how a robot, a video or another simulator drives a model (docs/design.md §6).
 
 ::
 
@@ -7,33 +7,43 @@
     ctrl.reset()                       # forget the previous frame and velocities
     v_pan, v_tilt = ctrl.step(frame)   # frame: full 240x320 greyscale camera image
 
-``step`` returns the velocity command (deg/s, within the eye's limits) that the
-eye should hold between the next frame and the one after (eq. 9, Fig. 4). It is
-greedy and deterministic and learns nothing: the bases and the weights are
-frozen (the greedy policy reads the running average of the actor's weights,
-``actor_critic.policy_average_rate``); only the feature normaliser keeps
-adapting to what it sees (``actor_critic.adapt_at_test``), from the state that
-``reset`` restores: the long-memory average over the training textures (its
-slow moments), so that a new scene starts from the same state whichever
-texture training ended on.
-After ``reset`` the controller assumes the eye is at rest.
+:class:`Controller` is a protocol: anything with ``reset()`` and ``step(frame, *,
+eye_reset=False) -> (v_pan, v_tilt)`` is one, and a driver written against it (the
+test protocol, :func:`pursuit.evaluate`; ``pursuit track``; a robot's loop) runs any of
+them: the trained model (:class:`ModelController`, what ``Controller.load`` gives), the
+calibrated servo (:class:`pursuit.protocol.servo.VisualServo`), a Gymnasium policy
+(:class:`pursuit.envs.PolicyController`), the slip read-outs
+(:class:`pursuit.diagnostics.slip.ReadoutPursuit`), or a class of yours.
 
-A model file that holds a slip sense (``pursuit calibrate``, :mod:`pursuit.model.sense`)
-gives a controller whose small velocity changes come from it; ``paper_strict`` leaves it out.
+``step`` returns the velocity command (deg/s, within the eye's limits) that the eye
+should hold between the next frame and the one after (eq. 9, Fig. 4).
+``eye_reset=True`` says that the eye was re-centred between the previous frame and this
+one (the driver's efference copy); a controller may ignore it.
+
+The trained model's controller is greedy and deterministic and learns nothing: the
+bases and the weights are frozen (the greedy policy reads the running average of the
+actor's weights, ``actor_critic.policy_average_rate``); only the feature normaliser
+keeps adapting to what it sees (``actor_critic.adapt_at_test``), from the state that
+``reset`` restores: the long-memory average over the training textures (its slow
+moments), so that a new scene starts from the same state whichever texture training
+ended on. After ``reset`` the controller assumes the eye is at rest. A model file that
+holds a slip sense (:mod:`pursuit.model.slip_sense`) gives a controller whose small
+velocity changes come from it; ``paper_strict`` leaves it out.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from . import checkpoint
-from . import engine
-from .config import Config
-from .model.agent import Agent
-from .model.retina import central
-from .model.sense import SlipSense
+from ..store import checkpoint
+from ..build import build_agent, build_world
+from ..config import Config
+from ..model.agent import Agent
+from ..model.retina import central
+from ..model.slip_sense import SlipSense
 
 MODEL_FILES = ("model.npz", "checkpoint.npz")
 
@@ -50,8 +60,30 @@ def resolve(path: str | Path) -> Path:
     return path
 
 
-class Controller:
-    """A frozen, greedy model that maps camera frames to eye velocity commands."""
+class _Loads(type(Protocol)):
+    """``Controller.load(path)``: the protocol's class gives the trained model's controller,
+    as the API of docs/design.md §6 writes it, without making ``load`` a member that every
+    controller must have."""
+
+    def load(cls, path: str | Path, paper_strict: bool = False) -> "ModelController":
+        """:meth:`ModelController.load`."""
+        return ModelController.load(path, paper_strict)
+
+
+@runtime_checkable
+class Controller(Protocol, metaclass=_Loads):
+    """What a driver needs of a controller: frames in, eye velocity commands out."""
+
+    def reset(self) -> None:
+        """Forget the previous frame and velocities: a new scene, the eye at rest."""
+
+    def step(self, frame: np.ndarray, *, eye_reset: bool = False) -> tuple[float, float]:
+        """The command ``(v_pan, v_tilt)`` in deg/s for the frame after ``frame``, a full
+        camera image (a one-line ``ValueError`` for a frame of the wrong shape or type)."""
+
+
+class ModelController:
+    """A trained model, frozen and greedy, as a :class:`Controller`."""
 
     def __init__(self, agent: Agent, iteration: int | None = None, sense: SlipSense | None = None):
         self.agent = agent
@@ -64,7 +96,7 @@ class Controller:
         self.reset()
 
     @classmethod
-    def load(cls, path: str | Path, paper_strict: bool = False) -> "Controller":
+    def load(cls, path: str | Path, paper_strict: bool = False) -> "ModelController":
         """The model in a run directory or checkpoint file. ``paper_strict``: as the paper's
         protocol measures a model, without this project's test-time additions: the
         greedy policy reads the current actor weights (not their running average), the
@@ -80,7 +112,7 @@ class Controller:
         if paper_strict:                   # the paper's protocol tells a model nothing of its resets
             cfg = cfg.override(["jumps.efference_copy=false"]
                                + (["actor_critic.adapt_at_test=false"] if trained_normaliser else []))
-        agent = engine.build_agent(cfg, 0)
+        agent = build_agent(cfg, 0)
         agent.load_state_dict(state["agent"])
         if paper_strict:
             for policy in agent.ac.policies:
@@ -110,7 +142,7 @@ class Controller:
         if self._detector is not None:
             self.agent.detector.load_state_dict(self._detector)
 
-    def step(self, frame, hold: bool = False, eye_reset: bool = False) -> tuple[float, float]:
+    def step(self, frame, *, eye_reset: bool = False, hold: bool = False) -> tuple[float, float]:
         """The command ``(v_pan, v_tilt)`` in deg/s for the frame after this one.
 
         ``eye_reset=True``: the eye was re-centred between the previous frame and this one

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import checkpoint
-from ..config import Config
+from ...store import checkpoint
+from ...config import Config
 
 from .plan import ANGLES, Preset, run_dir
 
@@ -41,7 +41,7 @@ class Lab:
         return run_dir(self.out, run) / file
 
     def controller(self, path: Path):
-        from ..controller import Controller
+        from ...protocol.controller import Controller
 
         return Controller.load(path)
 
@@ -58,7 +58,7 @@ class Lab:
                         [{"sequences": self.preset.sequences, **kw} for _, kw in jobs])
 
     def key(self, *paths: Path, **extra) -> dict:
-        from ..textures import SETS
+        from ...textures import SETS
 
         return {"models": [[str(p.relative_to(self.out)), checkpoint.iteration(p)] for p in paths],
                 "sequences": self.preset.sequences, "sets": SETS, **extra}
@@ -67,10 +67,10 @@ class Lab:
 _TEXTURES: dict = {}
 
 
-def _texture_set(which: str) -> list[np.ndarray]:
+def texture_set(which: str) -> list[np.ndarray]:
     """A bundled texture set, loaded once per process."""
     if which not in _TEXTURES:
-        from ..textures import load_set
+        from ...textures import load_set
 
         _TEXTURES[which] = load_set(which)
     return _TEXTURES[which]
@@ -78,35 +78,35 @@ def _texture_set(which: str) -> list[np.ndarray]:
 
 def _test_job(path: str, kw: dict):
     """One test protocol on one model, on the held-out textures (``kw["set"]``, default 'test'),
-    paper-strict if ``kw["paper_strict"]`` (:meth:`pursuit.controller.Controller.load`)."""
-    from ..controller import Controller
-    from ..evaluation import evaluate
-    from ..engine.timing import single_threaded_libraries
+    paper-strict if ``kw["paper_strict"]`` (:meth:`pursuit.protocol.controller.Controller.load`)."""
+    from ...protocol.controller import Controller
+    from ...protocol.evaluation import evaluate
+    from ...engine.timing import single_threaded_libraries
 
     kw = dict(kw)
-    textures = _texture_set(kw.pop("set", "test"))
+    textures = texture_set(kw.pop("set", "test"))
     strict = kw.pop("paper_strict", False)
     with single_threaded_libraries():
         return evaluate(Controller.load(path, paper_strict=strict), textures=textures, seed=0, **kw)
 
 
-def _sensed_test_job(path: str, kw: dict):
+def sensed_test_job(path: str, kw: dict):
     """The test protocol of a model with a slip sense calibrated here (``kw["calibrate"]``
-    sequences of the training photographs, :func:`pursuit.sense.calibrate`); the model file
+    sequences of the training photographs, :func:`pursuit.training.calibration.calibrate`); the model file
     is left as it is."""
-    from ..controller import Controller
-    from ..evaluation import evaluate
-    from ..engine.timing import single_threaded_libraries
-    from ..sense import calibrate
+    from ...protocol.controller import Controller
+    from ...protocol.evaluation import evaluate
+    from ...engine.timing import single_threaded_libraries
+    from ...training.calibration import calibrate
 
     kw = dict(kw)
     n = kw.pop("calibrate")
     with single_threaded_libraries():
         ctrl = Controller.load(path)
         s = ctrl.config.sense                   # [sense] as pursuit train would calibrate it
-        ctrl.sense = calibrate(ctrl, n, s.sigma, textures=_texture_set("train"), ridge=s.ridge, small=s.small,
+        ctrl.sense = calibrate(ctrl, n, s.sigma, textures=texture_set("train"), ridge=s.ridge, small=s.small,
                                span=s.span)
-        return evaluate(ctrl, textures=_texture_set("test"), seed=0, **kw)
+        return evaluate(ctrl, textures=texture_set("test"), seed=0, **kw)
 
 
 def fig5_accuracy(lab: Lab) -> dict:
@@ -115,7 +115,7 @@ def fig5_accuracy(lab: Lab) -> dict:
     initial = lab.model("two_scale/seed0", "initial.npz")
 
     def compute():
-        from ..textures import TEST
+        from ...textures import TEST
 
         n = len(paths)
         first, *rest = lab.tests([(p, {}) for p in (initial, *paths)] + [(p, {"set": "low_texture"}) for p in paths])
@@ -130,9 +130,9 @@ def fig5_accuracy(lab: Lab) -> dict:
 
 def fig6_examples(lab: Lab) -> dict:
     """Two constant-velocity test sequences (Fig. 6): anaglyphs at the start and the end, velocities."""
-    from ..evaluation import SEQUENCE, test_world
-    from ..textures import TEST
-    from ..model.world import gaze_angles
+    from ...protocol.evaluation import SEQUENCE, test_world
+    from ...textures import TEST
+    from ...model.world import gaze_angles
 
     path = lab.model("two_scale/seed0")
     # (test texture, object velocity deg/s, starting gaze deg): the gaze starts where the 20
@@ -143,7 +143,7 @@ def fig6_examples(lab: Lab) -> dict:
         ctrl = lab.controller(path)
         value, images = [], {}
         for n, (tex, velocity, gaze) in enumerate(cases):
-            world = test_world(ctrl.config, [_texture_set("test")[tex]], 0, constant=True)
+            world = test_world(ctrl.config, [texture_set("test")[tex]], 0, constant=True)
             world.eye[:] = gaze
             world.obj[:] = gaze_angles(*world.eye)         # the object where the eye looks
             world.obj_velocity = np.array(velocity)
@@ -186,12 +186,12 @@ def fig7_speed(lab: Lab) -> dict:
 
 
 def stabiliser_floor(cfg, speeds, sequences: int) -> list[dict]:
-    """Fig. 7 of a perfect stabiliser in ``cfg``'s world (:func:`pursuit.evaluation.perfect_stabiliser`,
+    """Fig. 7 of a perfect stabiliser in ``cfg``'s world (:func:`pursuit.protocol.evaluation.perfect_stabiliser`,
     the sequences of the model's test): per speed its pan MAE as the protocol measures it
     (``floor``) and started clear of the eye's resets (``floor_clear``)."""
-    from ..evaluation import perfect_stabiliser
+    from ...protocol.evaluation import perfect_stabiliser
 
-    tex = _texture_set("test")
+    tex = texture_set("test")
 
     def pan(clear: bool, s) -> float:
         return float(perfect_stabiliser(cfg, sequences, 0, tex, True, float(s), clear).mae[0])
@@ -265,7 +265,7 @@ def _curve(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return (np.array([int(r["iteration"]) for r in rows]), np.array([float(r["mae_pan"]) for r in rows]))
 
 
-def _window(k: np.ndarray, lo: int, hi: int, last: bool = False) -> np.ndarray:
+def rows_within(k: np.ndarray, lo: int, hi: int, last: bool = False) -> np.ndarray:
     """The rows with ``lo < k <= hi``; if there are none, the row nearest to that window
     (the last one before it with ``last``, else the first one after it)."""
     m = (k > lo) & (k <= hi)
@@ -292,9 +292,9 @@ def fig10_perturbation(lab: Lab) -> dict:
             # windows of 10 % of the nominal training before the perturbation and at the end,
             # the first 20 % after it for the peak
             span = max(p.iterations // 10, 1)
-            pre = mae[:, _window(k, p.iterations - span, p.iterations, last=True)].mean(axis=1)
-            peak = mae[:, _window(k, p.iterations, p.iterations + 2 * span)].max(axis=1)
-            final = mae[:, _window(k, p.perturbed_iterations - span, p.perturbed_iterations, last=True)].mean(axis=1)
+            pre = mae[:, rows_within(k, p.iterations - span, p.iterations, last=True)].mean(axis=1)
+            peak = mae[:, rows_within(k, p.iterations, p.iterations + 2 * span)].max(axis=1)
+            final = mae[:, rows_within(k, p.perturbed_iterations - span, p.perturbed_iterations, last=True)].mean(axis=1)
             tests = [t.summary() for t in lab.tests([(q, {}) for q in paths])]
             return {"iteration": k.tolist(), "mean": mae.mean(0).tolist(), "sd": mae.std(0).tolist(),
                     "pre": pre.tolist(), "peak": peak.tolist(), "final": final.tolist(), "tests": tests}
@@ -304,7 +304,7 @@ def fig10_perturbation(lab: Lab) -> dict:
 
 
 def _orientations(path: Path) -> dict:
-    from ..gabor import fit_bases
+    from ...diagnostics.gabor import fit_bases
 
     w = _policy_weights(path)
     orientation, explained, scale, norm = [], [], [], []
@@ -334,7 +334,7 @@ def orientation_shift(nominal: dict, perturbed: dict, weighted: bool, width: flo
     b = _histogram(perturbed["orientation"], perturbed["norm"] if weighted else None, width)
     a, b = a - a.mean(), b - b.mean()
     scores = [float(np.dot(np.roll(a, k), b)) for k in range(len(a))]
-    from ..gabor import wrap
+    from ...diagnostics.gabor import wrap
 
     return float(wrap(width * int(np.argmax(scores))))
 

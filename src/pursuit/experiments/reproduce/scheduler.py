@@ -1,4 +1,4 @@
-"""Training the runs of a plan as Dask tasks (:mod:`pursuit.cluster`): interrupted, resumable."""
+"""Training the runs of a plan as Dask tasks (:mod:`pursuit.experiments.cluster`): interrupted, resumable."""
 
 from __future__ import annotations
 

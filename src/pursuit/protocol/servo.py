@@ -21,7 +21,7 @@ e.g. across an eye reset or a new scene) is not trusted: the servo keeps its
 previous estimate of the object's velocity.
 
 It has the Controller API (``reset``, ``step(frame)``, ``config``), so the test
-protocol (:func:`pursuit.evaluation.evaluate`) measures it as it measures a model.
+protocol (:func:`pursuit.protocol.evaluation.evaluate`) measures it as it measures a model.
 """
 
 from __future__ import annotations
@@ -31,10 +31,10 @@ import math
 import cv2
 import numpy as np
 
-from .config import BodyConfig, Config, ConfigError
+from ..config import BodyConfig, Config, ConfigError
 from .controller import check_frame
-from .model.retina import central
-from .model.world import motor_command, motor_velocity
+from ..model.retina import central
+from ..model.world import motor_command, motor_velocity
 
 MIN_RESPONSE = 0.25  # chosen on the training textures (docs/body.md): jump pairs fall below it, slips do not
 
@@ -76,7 +76,7 @@ class VisualServo:
         dt = self.cfg.world.dt
         return np.array([dx, -dy]) / (self.px_per_deg * dt), float(response)
 
-    def step(self, frame) -> tuple[float, float]:
+    def step(self, frame, *, eye_reset: bool = False) -> tuple[float, float]:
         """The command ``(v_pan, v_tilt)`` in deg/s for the frame after this one."""
         img = central(check_frame(frame, self.shape), self.window).astype(np.float64)
         if self._previous is not None:

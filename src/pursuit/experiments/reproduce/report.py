@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..figures import PAPER
+from ...protocol.evaluation import PAPER
 from .beyond import beyond_claims, write_beyond_report
 from .body import body_claims, write_body_report
 from .claims import claims
@@ -78,7 +78,8 @@ def _f2(x: float) -> str:
 
 
 def write_report(out: Path, preset: Preset, r: dict, figs: dict, state: dict) -> Path:
-    from .. import __version__, provenance
+    from ...version import __version__
+    from ...store import provenance
 
     rep = Report()
     body = preset.kind == "body"

@@ -23,11 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .controller import Controller
-from .evaluation import test_world
-from .model.retina import central
-from .model.world import gaze_angles
-from .textures import load_set
+from ..protocol.controller import ModelController
+from ..protocol.evaluation import test_world
+from ..model.retina import central
+from ..model.world import gaze_angles
+from ..textures import load_set
 
 AXES = ("pan", "tilt")
 
@@ -125,7 +125,7 @@ def _pairs(world, rng: np.random.Generator, slips: np.ndarray, draws: int, side:
         i += 1
 
 
-def reward_by_slip(controller: Controller, slips, draws: int = 100, seed: int = 0,
+def reward_by_slip(controller: ModelController, slips, draws: int = 100, seed: int = 0,
                    textures: list[np.ndarray] | None = None) -> SlipTuning:
     """The coders' errors (bases frozen) on the :func:`slipping_pairs` of ``draws`` scenes at
     each imposed ``slip`` (deg/s) on each axis."""
@@ -137,7 +137,7 @@ def reward_by_slip(controller: Controller, slips, draws: int = 100, seed: int = 
     return SlipTuning(slips, errors)
 
 
-def _coded(controller: Controller, slips: np.ndarray, draws: int, seed: int, textures):
+def _coded(controller: ModelController, slips: np.ndarray, draws: int, seed: int, textures):
     """``(draw, axis, j, {scale: (f, e)})``: each :func:`slipping_pairs` pair coded by the model's
     frozen coders (the features are the coders' own buffers: copy what is kept); the
     controller is reset when done."""
@@ -150,7 +150,7 @@ def _coded(controller: Controller, slips: np.ndarray, draws: int, seed: int, tex
     controller.reset()
 
 
-def slip_features(controller: Controller, slips, draws: int = 100, seed: int = 0,
+def slip_features(controller: ModelController, slips, draws: int = 100, seed: int = 0,
                   textures: list[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The pooled features (eq. 4, before the normaliser) of the :func:`slipping_pairs` of
     ``draws`` scenes and the slip imposed on each: ``(F, S)``, ``(pairs, n_features)`` and
@@ -194,7 +194,7 @@ def fit_readout(F: np.ndarray, S: np.ndarray, ridge: float = 1.0) -> SlipReadout
     return SlipReadout(mean, scale, W, S.mean(0), float(np.abs(S).max()))
 
 
-class ReadoutPursuit(Controller):
+class ReadoutPursuit(ModelController):
     """A model whose small velocity changes come from a :class:`SlipReadout` of its own features.
 
     Each step runs the model as a :class:`Controller` does; where its greedy change on an
@@ -203,11 +203,11 @@ class ReadoutPursuit(Controller):
     changes (a reversal, a new object) stay the policy's. Not a model: a measure of what the
     features allow near pursuit, the read-out trained on labels the model never has."""
 
-    def __init__(self, controller: Controller, readout: SlipReadout, small: float = 2.5):
+    def __init__(self, controller: ModelController, readout: SlipReadout, small: float = 2.5):
         self.readout, self.small = readout, float(small)
         super().__init__(controller.agent, controller.iteration)
 
-    def step(self, frame, hold: bool = False, eye_reset: bool = False) -> tuple[float, float]:
+    def step(self, frame, *, eye_reset: bool = False, hold: bool = False) -> tuple[float, float]:
         agent = self.agent
         earlier = agent.history[0].copy()                             # v(k-1)
         v, info = agent.step(central(self._check(frame), agent.window), learn=False, hold=hold,

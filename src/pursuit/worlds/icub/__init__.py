@@ -30,9 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import ConfigError
-from ..model.retina import central
-from ..model.world import World
+from ...config import ConfigError
+from ...model.retina import central
+from ...model.world import World
 
 HEAD = Path(__file__).parent / "head" / "icub_head.urdf"
 EYE = "r_eye"

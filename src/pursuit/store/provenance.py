@@ -76,7 +76,7 @@ def _packages() -> dict:
     import numpy
     import scipy
 
-    from . import __version__
+    from ..version import __version__
 
     return {"python": platform.python_version(), "pursuit": __version__, "numpy": numpy.__version__,
             "scipy": scipy.__version__, "numba": numba.__version__, "llvmlite": llvmlite.__version__,

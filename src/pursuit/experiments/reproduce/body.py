@@ -9,7 +9,7 @@ training goes on. For each change this measures
 - the test protocol on each trial: the nominal model in the old body (before),
   the same model in the new body (just after), the continued model in the new
   body (recovered);
-- the calibrated visual servo (:mod:`pursuit.servo`), in the old body, in the new
+- the calibrated visual servo (:mod:`pursuit.protocol.servo`), in the old body, in the new
   body with its old calibration, and recalibrated for the new body.
 
 The training error of a change is the mean of the pan and the tilt MAE (a
@@ -23,8 +23,8 @@ import dataclasses
 
 import numpy as np
 
-from ..config import BodyConfig, Config
-from .analyses import Lab, _texture_set, _window
+from ...config import BodyConfig, Config
+from .analyses import Lab, texture_set, rows_within
 from .claims import Claim
 from .plan import BODY_CHANGES, Preset, run_dir
 
@@ -40,22 +40,22 @@ def _body(sets: tuple) -> dict:
 
 def _model_test(path: str, body: dict | None, sequences: int) -> dict:
     """The test protocol of one model, in its own body (``None``) or in ``body``."""
-    from ..controller import Controller
-    from ..engine.timing import single_threaded_libraries
-    from ..evaluation import evaluate
+    from ...protocol.controller import Controller
+    from ...engine.timing import single_threaded_libraries
+    from ...protocol.evaluation import evaluate
 
     with single_threaded_libraries():
-        r = evaluate(Controller.load(path), sequences, 0, _texture_set("test"),
+        r = evaluate(Controller.load(path), sequences, 0, texture_set("test"),
                      body=None if body is None else BodyConfig(**body))
     return r.summary()
 
 
 def _servo_test(calibration: dict, body: dict, sequences: int) -> dict:
     """The test protocol of the servo calibrated for ``calibration``, run in ``body``."""
-    from ..evaluation import evaluate
-    from ..servo import VisualServo
+    from ...protocol.evaluation import evaluate
+    from ...protocol.servo import VisualServo
 
-    r = evaluate(VisualServo(Config(), BodyConfig(**calibration)), sequences, 0, _texture_set("test"),
+    r = evaluate(VisualServo(Config(), BodyConfig(**calibration)), sequences, 0, texture_set("test"),
                  body=BodyConfig(**body))
     return r.summary()
 
@@ -84,10 +84,10 @@ def recovery(k: np.ndarray, e: np.ndarray, preset: Preset) -> dict:
     nothing to recover from."""
     p = preset
     span = p.perturbed_iterations - p.iterations
-    before = float(e[_window(k, p.iterations - max(p.iterations // 10, 1), p.iterations, last=True)].mean())
-    after = _window(k, p.iterations, p.iterations + max(span // 2, 1))
+    before = float(e[rows_within(k, p.iterations - max(p.iterations // 10, 1), p.iterations, last=True)].mean())
+    after = rows_within(k, p.iterations, p.iterations + max(span // 2, 1))
     peak = float(e[after].max())
-    end = float(e[_window(k, p.perturbed_iterations - max(span // 5, 1), p.perturbed_iterations, last=True)].mean())
+    end = float(e[rows_within(k, p.perturbed_iterations - max(span // 5, 1), p.perturbed_iterations, last=True)].mean())
     rise = peak - before
     level = before + (1 - RECOVERED) * rise
     i_peak = int(np.flatnonzero(after)[np.argmax(e[after])])
@@ -140,14 +140,14 @@ def _share(undone: float | None) -> str:
     return "no rise" if undone is None else f"{undone:.0%}"
 
 
-def _mean(tests: list[dict], key: str) -> float:
+def mean_of(tests: list[dict], key: str) -> float:
     return float(np.mean([t[key] for t in tests]))
 
 
 def _pt(tests) -> str:
     """'pan / tilt' MAE of one test summary or the mean of several."""
     tests = tests if isinstance(tests, list) else [tests]
-    return f"{_mean(tests, 'mae_pan'):.2f} / {_mean(tests, 'mae_tilt'):.2f}"
+    return f"{mean_of(tests, 'mae_pan'):.2f} / {mean_of(tests, 'mae_tilt'):.2f}"
 
 
 def body_claims(r: dict, preset: Preset) -> list[Claim]:
@@ -170,7 +170,7 @@ def body_claims(r: dict, preset: Preset) -> list[Claim]:
                          f"before {rec['before']:.2f}, peak {rec['peak']:.2f}, end {rec['end']:.2f} deg/s "
                          f"({what}); undone per trial: " + ", ".join(_share(t["undone"]) for t in c["trials"]),
                          rec["recovered"]))
-        aec = (_mean(c["recovered"], "mae_pan") + _mean(c["recovered"], "mae_tilt")) / 2
+        aec = (mean_of(c["recovered"], "mae_pan") + mean_of(c["recovered"], "mae_tilt")) / 2
         servo = (c["servo_old"]["mae_pan"] + c["servo_old"]["mae_tilt"]) / 2
         out.append(Claim(f"With that change ({c['label']}), the model after its recovery tracks better than a "
                          "servo that keeps its calibration.",

@@ -13,10 +13,10 @@ each this measures
 - the learning curve: every snapshot of every trial, tested with ``curve_sequences``;
 - Fig. 7 (pan MAE against a constant object speed) of trial 0, all variants in one figure;
 
-once the default variant with its slip sense (:mod:`pursuit.model.sense`: each trial's
+once the default variant with its slip sense (:mod:`pursuit.model.slip_sense`: each trial's
 model calibrated from its own commands on the training photographs, as ``pursuit
 calibrate`` does, then tested as above); and once the calibrated visual servo
-(:mod:`pursuit.servo`), the engineered baseline.
+(:mod:`pursuit.protocol.servo`), the engineered baseline.
 The targets of each addition are checked as claims by stated rules (:func:`beyond_claims`).
 """
 
@@ -24,11 +24,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import checkpoint
-from ..config import Config
-from ..figures import PAPER
-from .analyses import Lab, _sensed_test_job, _texture_set, models_along, stabiliser_floor
-from .body import _mean
+from ...store import checkpoint
+from ...config import Config
+from ...figures import mean_curve
+from ...protocol.evaluation import PAPER
+from .analyses import Lab, sensed_test_job, texture_set, models_along, stabiliser_floor
+from .body import mean_of
 from .claims import Claim, onset
 from .plan import BASE, VARIANTS, Preset, run_dir
 
@@ -60,11 +61,11 @@ def _stats(r) -> dict:
 
 
 def _servo(sequences: int) -> dict:
-    from ..config import BodyConfig
-    from ..evaluation import evaluate
-    from ..servo import VisualServo
+    from ...config import BodyConfig
+    from ...protocol.evaluation import evaluate
+    from ...protocol.servo import VisualServo
 
-    return _stats(evaluate(VisualServo(Config(), BodyConfig()), sequences, 0, _texture_set("test")))
+    return _stats(evaluate(VisualServo(Config(), BodyConfig()), sequences, 0, texture_set("test")))
 
 
 def beyond_table(lab: Lab) -> dict:
@@ -104,7 +105,7 @@ def beyond_table(lab: Lab) -> dict:
         n_cal = min(SENSE_SEQUENCES, p.sequences)
 
         def sensed(paths=paths, n_cal=n_cal):
-            res = lab.map(_sensed_test_job, [str(q) for q in paths],
+            res = lab.map(sensed_test_job, [str(q) for q in paths],
                           [{"sequences": p.sequences, "calibrate": n_cal}] * len(paths))
             return [_stats(r) for r in res]
 
@@ -129,13 +130,6 @@ def fig7_rows(speeds, protocol: list, clear: list, floor: list[dict]) -> list[di
     return rows
 
 
-def mean_curve(curves: list[list[dict]], key: str) -> tuple[list[int], list[float], list[float]]:
-    """The iterations every trial has, and the mean and SD over trials of ``key`` there."""
-    common = sorted(set.intersection(*({q["iteration"] for q in c} for c in curves)))
-    v = np.array([[next(q[key] for q in c if q["iteration"] == k) for k in common] for c in curves])
-    return common, v.mean(0).tolist(), v.std(0).tolist()
-
-
 def _reached(v: dict, k_max: int) -> int | None:
     """The first iteration (<= k_max) whose mean test MAE over trials is at the paper's on both axes."""
     k, pan, _ = mean_curve(v["curves"], "mae_pan")
@@ -151,24 +145,24 @@ def beyond_claims(r: dict, preset: Preset) -> list[Claim]:
     candidates = {v[n]["label"]: v[n]["tests"] for n in v if n.startswith("continuous")}
     if r.get("sense") and r.get("default"):
         candidates[sensed_label(v[r["default"]]["label"])] = r["sense"]
-    best = min(candidates, key=lambda n: _mean(candidates[n], "mae_pan") + _mean(candidates[n], "mae_tilt"))
-    pan, tilt = _mean(candidates[best], "mae_pan"), _mean(candidates[best], "mae_tilt")
+    best = min(candidates, key=lambda n: mean_of(candidates[n], "mae_pan") + mean_of(candidates[n], "mae_tilt"))
+    pan, tilt = mean_of(candidates[best], "mae_pan"), mean_of(candidates[best], "mae_tilt")
     out.append(Claim("A continuous policy tracks below the discrete actions' floor.",
                      f"mean test MAE over the trials of the better continuous variant (or the default with "
                      f"its slip sense) <= {TARGET_CONTINUOUS[0]:g} pan and <= {TARGET_CONTINUOUS[1]:g} tilt",
                      f"{best}: {pan:.2f} / {tilt:.2f} deg/s",
                      pan <= TARGET_CONTINUOUS[0] and tilt <= TARGET_CONTINUOUS[1]))
     told = min((n for n in v if n.endswith("_jumps") and not n.startswith("continuous")),
-               key=lambda n: _mean(v[n]["tests"], "mae_pan") + _mean(v[n]["tests"], "mae_tilt"))
+               key=lambda n: mean_of(v[n]["tests"], "mae_pan") + mean_of(v[n]["tests"], "mae_tilt"))
     j = v[told]["tests"]
-    m = [_mean(j, k) for k in ("mae_pan", "mae_tilt", "sd_pan", "sd_tilt")]
+    m = [mean_of(j, k) for k in ("mae_pan", "mae_tilt", "sd_pan", "sd_tilt")]
     out.append(Claim("Told of its own resets, the discrete model has no failure episodes: its error is "
                      "small and its spread the paper's.",
                      f"the better discrete variant told of its resets, mean over trials: MAE <= "
                      f"{TARGET_JUMPS['mae'][0]:g} / {TARGET_JUMPS['mae'][1]:g} and SD <= "
                      f"{TARGET_JUMPS['sd'][0]:g} / {TARGET_JUMPS['sd'][1]:g} deg/s (pan / tilt)",
                      f"{v[told]['label']}: MAE {m[0]:.2f} / {m[1]:.2f}, SD {m[2]:.2f} / {m[3]:.2f} deg/s; errors > {TAIL:g} deg/s: "
-                     f"{_mean(j, 'tail_pan'):.1%} / {_mean(j, 'tail_tilt'):.1%}",
+                     f"{mean_of(j, 'tail_pan'):.1%} / {mean_of(j, 'tail_tilt'):.1%}",
                      m[0] <= TARGET_JUMPS["mae"][0] and m[1] <= TARGET_JUMPS["mae"][1]
                      and m[2] <= TARGET_JUMPS["sd"][0] and m[3] <= TARGET_JUMPS["sd"][1]))
     name = r["default"] or "discrete"
@@ -205,7 +199,7 @@ HEADER = ["model", "MAE", "SD", "median", f"tail > {TAIL:g}", "abs. bias", "MAE 
 
 
 def _pt(tests: list[dict], a: str, b: str, digits: int = 2) -> str:
-    return f"{_mean(tests, a):.{digits}f} / {_mean(tests, b):.{digits}f}"
+    return f"{mean_of(tests, a):.{digits}f} / {mean_of(tests, b):.{digits}f}"
 
 
 def _row(label: str, tests: list[dict]) -> list[str]:
@@ -215,7 +209,7 @@ def _row(label: str, tests: list[dict]) -> list[str]:
             if all("bias_pan" in t for t in tests) else "")
     return [label, _pt(tests, "mae_pan", "mae_tilt"), _pt(tests, "sd_pan", "sd_tilt"),
             _pt(tests, "median_pan", "median_tilt"),
-            f"{_mean(tests, 'tail_pan'):.1%} / {_mean(tests, 'tail_tilt'):.1%}", bias,
+            f"{mean_of(tests, 'tail_pan'):.1%} / {mean_of(tests, 'tail_tilt'):.1%}", bias,
             ", ".join(f"{t['mae_pan']:.2f}/{t['mae_tilt']:.2f}" for t in tests)]
 
 

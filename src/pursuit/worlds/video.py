@@ -63,7 +63,7 @@ def track(video: str | Path, controller, out: str | Path | None = None, csv_path
     ``scale`` resizes the video's frames first (the eye's window is the model's camera,
     320x240 by default: a video smaller than that must be scaled up). Writes the annotated
     ``out`` (MP4) and the gaze ``csv_path`` if given."""
-    from .controller import check_frame
+    from ..protocol.controller import check_frame
 
     cfg = controller.config
     cam = cfg.camera

@@ -1,4 +1,4 @@
-"""Calibrating a trained model's slip sense (:mod:`pursuit.model.sense`) from its own commands.
+"""Calibrating a trained model's slip sense (:mod:`pursuit.model.slip_sense`) from its own commands.
 
 The model watches moving textures (by default the training photographs, on the test
 schedule) with its greedy policy, its commands jittered by ``N(0, sigma)`` deg/s (2 by default), as an eye
@@ -17,23 +17,23 @@ from pathlib import Path
 
 import numpy as np
 
-from . import checkpoint
-from .controller import Controller, resolve
-from .evaluation import SEQUENCE, evaluate
-from .model.retina import central
-from .model.sense import SlipSense, fit_sense, odd_features
+from ..store import checkpoint
+from ..protocol.controller import ModelController, resolve
+from ..protocol.evaluation import SEQUENCE, evaluate
+from ..model.retina import central
+from ..model.slip_sense import SlipSense, fit_sense, odd_features
 from .progress import eta
-from .textures import load_set
+from ..textures import load_set
 
 
 class _Stopped(Exception):
     """The calibration was asked to stop (a signal)."""
 
 
-class _Jittered(Controller):
+class _Jittered(ModelController):
     """The greedy model (no slip sense), each command jittered; keeps the rows :func:`fit_sense` reads."""
 
-    def __init__(self, controller: Controller, sigma: float, seed: int, total: int, stream=None, stop=None):
+    def __init__(self, controller: ModelController, sigma: float, seed: int, total: int, stream=None, stop=None):
         self.rows, self.sigma, self.rng = [], float(sigma), np.random.default_rng([seed, 13])
         self.total, self.stream, self.stop, self.t0 = total, stream, stop, time.perf_counter()
         self.last = self.t0
@@ -43,7 +43,7 @@ class _Jittered(Controller):
         super().reset()
         self.rows.append(None)
 
-    def step(self, frame, hold: bool = False, eye_reset: bool = False) -> tuple[float, float]:
+    def step(self, frame, *, eye_reset: bool = False, hold: bool = False) -> tuple[float, float]:
         if self.stop is not None and self.stop():
             raise _Stopped
         agent = self.agent
@@ -68,7 +68,7 @@ class _Jittered(Controller):
         self.stream.flush()
 
 
-def calibrate(controller: Controller, sequences: int = 300, sigma: float = 2.0, seed: int = 1,
+def calibrate(controller: ModelController, sequences: int = 300, sigma: float = 2.0, seed: int = 1,
               textures: list[np.ndarray] | None = None, ridge: float = 1.0, small: float = 2.5,
               span: float = 3.0, stream=None, stop=None) -> SlipSense | None:
     """The slip sense of ``controller``'s model, fitted on ``sequences`` test-schedule sequences
@@ -95,7 +95,7 @@ def calibrate_run(path: str | Path, textures: str | list[np.ndarray] | None = No
     training textures), and write the sense into the file: what ``pursuit train`` does when a
     training completes, and ``pursuit calibrate``. ``stream``: where it says what it does.
     None where ``stop`` ended it (the file is left as it was)."""
-    ctrl = Controller.load(path)
+    ctrl = ModelController.load(path)
     ctrl.sense = None                                   # calibrated on the policy alone
     s = dataclasses.replace(ctrl.config.sense, **options)
     name = textures if isinstance(textures, str) else ctrl.config.world.textures

@@ -39,8 +39,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from .config import Config, ConfigError
-from .progress import StopOnSignal, eta
+from ..config import Config, ConfigError
+from ..training.progress import StopOnSignal, eta
 
 STOP_POLL_S = 1.0               # how often a task asks whether the submitter was interrupted
 
@@ -138,7 +138,7 @@ class Job:
     def finished(self) -> bool:
         """Its run holds its final model, with its slip sense where [sense] asks for one (a run
         reused, not trained again; one whose calibration was stopped is opened again for it)."""
-        from .training import complete
+        from ..training.loop import complete
 
         return complete(self.out, self.cfg)
 
@@ -181,7 +181,7 @@ def _train_task(job: Job, stop_event: str, _parent=None) -> dict:
                 "after": job.after(job.out) if job.after else None}
     event = Event(stop_event)
     read, write = os.pipe()
-    proc = subprocess.Popen([sys.executable, "-c", f"from pursuit.cluster import _child; _child({write})"],
+    proc = subprocess.Popen([sys.executable, "-c", f"from pursuit.experiments.cluster import _child; _child({write})"],
                             stdin=subprocess.PIPE, pass_fds=(write,))
     os.close(write)
     with os.fdopen(read, "rb") as answer:
@@ -210,7 +210,7 @@ def _child(fd: int) -> None:
     """The training process of one task: the job from stdin, the result (or the error) to
     ``fd``. It holds the run's lock, and stops (saved) if its worker dies, so that a retry
     never trains the run beside it."""
-    from .training import train
+    from ..training.loop import train
 
     job = pickle.loads(sys.stdin.buffer.read())
     parent, last = os.getppid(), [0.0]

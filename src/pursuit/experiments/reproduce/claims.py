@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..figures import PAPER
+from ...protocol.evaluation import PAPER
 from .plan import Preset
 
 
@@ -103,7 +103,7 @@ def claims(r: dict, preset: Preset) -> list[Claim]:
                      "of vertical exceeds that of all bases",
                      f"{strong:.0%} of the strongest bases against {everyone:.0%} of all",
                      strong > everyone))
-    from ..gabor import wrap
+    from ...diagnostics.gabor import wrap
 
     for angle, s in r["fig11"]["shifts"].items():
         off = abs(float(wrap(abs(s["weights"]) - float(angle))))
