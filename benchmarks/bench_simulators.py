@@ -6,7 +6,7 @@
 Each renders the same scene in one run: a held-out photograph on a 2 m plane at
 1 m, the eye turning a little every frame (so that nothing is cached). MuJoCo
 through OSMesa (CPU), PyBullet through its TinyRenderer (CPU), both with the
-iCub's head loaded (pursuit/icub/head) and the camera at the right eye's pupil;
+iCub's head loaded (pursuit/worlds/icub/head) and the camera at the right eye's pupil;
 the project's own renderer for reference (the compiled one, and the plain NumPy
 model's). Prints the median and the 10 %-90 % range per frame.
 """

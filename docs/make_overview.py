@@ -1,4 +1,4 @@
-"""Regenerate docs/overview.png: what the eye sees, and a trained run's learning curves.
+"""Regenerate docs/data/overview.png: what the eye sees, and a trained run's learning curves.
 
     python docs/make_overview.py RUN_DIR
 """
@@ -17,7 +17,7 @@ from pursuit.textures import load_set
 
 
 def main(run: str) -> None:
-    here = Path(__file__).parent
+    here = Path(__file__).parent / "data"
     cfg = Config()
     world = test_world(cfg, load_set("test")[:1], seed=3)
     world.obj_velocity[:] = [15.0, 5.0]       # the object moves; the eye holds still

@@ -1,4 +1,4 @@
-"""Regenerate docs/pursuit.gif: a trained eye pursuing a held-out photograph.
+"""Regenerate docs/data/pursuit.gif: a trained eye pursuing a held-out photograph.
 
     python docs/make_pursuit_gif.py RUN_DIR
 
@@ -25,7 +25,7 @@ from pursuit.textures import TEST, load_set
 CASES = ((0, (15.0, 6.0), (-14.0, -5.0)), (1, (-20.0, -8.0), (18.0, 7.0)))   # texture, velocity, start gaze
 
 
-def main(run: str, out: Path = Path(__file__).parent / "pursuit.gif") -> None:
+def main(run: str, out: Path = Path(__file__).parent / "data" / "pursuit.gif") -> None:
     import matplotlib
 
     matplotlib.use("Agg")

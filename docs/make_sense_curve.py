@@ -1,4 +1,4 @@
-"""Regenerate docs/slip-sense-curve.png: the default's test error along its training, with
+"""Regenerate docs/data/slip-sense-curve.png: the default's test error along its training, with
 and without the slip sense it calibrates from its own commands.
 
     python docs/make_sense_curve.py [JSON ...]
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).parent
+HERE = Path(__file__).parent / "data"
 DEFAULT = ("slip-sense-curve.json", "slip-sense-1m.json", "slip-sense-1m-seeds23.json")
 TESTS = (("with_sense", "with its slip sense", "C0"), ("without", "without it", "C3"))
 

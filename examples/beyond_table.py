@@ -20,7 +20,7 @@ table, 200 for the curve); ``--curve LABEL=RUN`` and ``--fig7 LABEL=MODEL``
 draw the learning curve of another run and Fig. 7 of another model beside the variants'
 (the model before a change, or a snapshot: ``runs/paper/snapshots/model_000600000.npz``).
 ``--measured LABEL=FILE.json#ENTRY`` puts a variant measured before (its entry ENTRY, by
-default LABEL, in an earlier OUT.json, e.g. ``docs/continuous-residual-1m.json``) beside
+default LABEL, in an earlier OUT.json, e.g. ``docs/data/continuous-residual-1m.json``) beside
 the new ones under LABEL: its rows, its learning curve and its Fig. 7 as they were
 measured then, not measured again (its runs need not exist any more). One LABEL named
 more than once (by ``--measured``, or by ``--measured`` and ``--variant``) is one variant of all

@@ -1,13 +1,13 @@
 import numpy as np
 import pytest
 
+from pursuit.config import ActorCriticConfig
 from pursuit.engine.actor_critic import CompiledActorCritic as NaturalActorCritic
 from pursuit.engine.actor_critic import CompiledPolicy as SoftmaxPolicy
-from pursuit.model.policies import SoftmaxPolicy as PlainPolicy
 from pursuit.model.actor_critic import average_rate
-from pursuit.model.policies import softmax
+from pursuit.model.policies import SoftmaxPolicy as PlainPolicy
 from pursuit.model.policies import policy_update as policy_update_reference
-from pursuit.config import ActorCriticConfig
+from pursuit.model.policies import softmax
 
 
 def config(**kw) -> ActorCriticConfig:

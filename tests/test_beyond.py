@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 
 from pursuit.config import Config
-from pursuit.protocol.evaluation import TestResult as Measured
 from pursuit.experiments.reproduce import PRESETS, plan, reproduce
-from pursuit.experiments.reproduce.beyond import FAST, TAIL, _row, _stats, beyond_claims, default_variant, mean_curve
+from pursuit.experiments.reproduce.beyond import FAST, TAIL, _row, _stats, beyond_claims, default_variant
 from pursuit.experiments.reproduce.claims import onset
 from pursuit.experiments.reproduce.plan import VARIANTS
+from pursuit.figures import mean_curve
+from pursuit.protocol.evaluation import TestResult as Measured
 
 
 def test_every_variant_trains_every_trial_from_scratch_with_its_curve():

@@ -7,10 +7,12 @@ import pytest
 
 from pursuit.config import BodyConfig, Config, ConfigError
 from pursuit.engine.world import CompiledWorld, render
-from pursuit.protocol.evaluation import body_of, evaluate
-from pursuit.model.world import World, render as render_reference, undistort
-from pursuit.protocol.servo import VisualServo
 from pursuit.experiments.reproduce.plan import BODY_CHANGES
+from pursuit.model.world import World
+from pursuit.model.world import render as render_reference
+from pursuit.model.world import undistort
+from pursuit.protocol.evaluation import body_of, evaluate
+from pursuit.protocol.servo import VisualServo
 from tests.test_world import _blob_texture, _centroid
 
 

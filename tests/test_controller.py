@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from pursuit import Controller
-from pursuit.store.checkpoint import CheckpointError
 from pursuit.protocol.evaluation import evaluate
+from pursuit.store.checkpoint import CheckpointError
 from pursuit.textures import load_set
 from pursuit.training import train
 

@@ -5,11 +5,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from agreement import TRAJECTORY, assert_agree
+
+from pursuit import engine
 from pursuit.build import check
 from pursuit.config import Config, ConfigError
-from pursuit import engine
 from pursuit.engine import sparse
 from pursuit.training import Trainer
 

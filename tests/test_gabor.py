@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from pursuit.diagnostics.gabor import fit_basis, fit_bases, gabor, wrap
+from pursuit.diagnostics.gabor import fit_bases, fit_basis, gabor, wrap
 
 
 def test_wrap_folds_orientations():

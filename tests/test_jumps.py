@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 
 from pursuit import Controller
-from pursuit.protocol.controller import ModelController
 from pursuit.build import build_agent
-from pursuit.store import checkpoint
 from pursuit.config import Config
-from pursuit.protocol.evaluation import evaluate
 from pursuit.model.jumps import JumpDetector
+from pursuit.protocol.controller import ModelController
+from pursuit.protocol.evaluation import evaluate
+from pursuit.store import checkpoint
 from pursuit.training import train
 
 JUMPS = ["jumps.efference_copy=true", "jumps.detector=learned", "jumps.memory=30", "jumps.every=3"]

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pursuit.store import checkpoint
 from pursuit.model.agent import NumericalError
+from pursuit.store import checkpoint
 from pursuit.store.checkpoint import CheckpointError
 from pursuit.textures import TextureError, load_set, read_image
 from pursuit.training import train

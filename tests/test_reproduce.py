@@ -104,8 +104,8 @@ def test_a_run_is_trained_by_one_process_at_a_time(tmp_path):
     import os
     import socket
 
-    from pursuit.experiments.cluster import RunLock
     from pursuit.config import ConfigError
+    from pursuit.experiments.cluster import RunLock
 
     d = tmp_path / "run"
     me = f"{socket.gethostname()} {os.getpid()}"
@@ -148,8 +148,8 @@ def test_a_run_lock_can_wait_for_its_holder_to_let_go(tmp_path):
 
 
 def test_models_along_a_run_are_one_per_iteration_in_order(small_cfg, texture, tmp_path):
-    from pursuit.store import checkpoint
     from pursuit.experiments.reproduce.analyses import models_along
+    from pursuit.store import checkpoint
     from pursuit.training import train
 
     cfg = small_cfg.override(["training.iterations=100", "training.snapshot_every=50"])

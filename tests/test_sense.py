@@ -1,17 +1,16 @@
 import numpy as np
 import pytest
+from test_controller import _train
 
 from pursuit import Controller
 from pursuit.build import build_agent
-from pursuit.store import checkpoint
-from pursuit.store.checkpoint import CheckpointError
-from pursuit.protocol import evaluation
+from pursuit.diagnostics.slip import slipping_pairs
 from pursuit.model.retina import central
 from pursuit.model.slip_sense import SlipSense, command_changes, fit_sense, odd_features
+from pursuit.protocol import evaluation
+from pursuit.store import checkpoint
+from pursuit.store.checkpoint import CheckpointError
 from pursuit.training.calibration import calibrate, save_sense
-from pursuit.diagnostics.slip import slipping_pairs
-
-from test_controller import _train
 
 
 @pytest.fixture(scope="module")
@@ -154,8 +153,8 @@ def test_training_ends_with_its_slip_sense_calibrated_once(tmp_path, monkeypatch
     file; a run resumes under other [sense] values; a stopped calibration leaves the model
     without a sense, and the next call calibrates it; the paper's setup calibrates none."""
     from pursuit import training
-    from pursuit.training import loop
     from pursuit.config import Config
+    from pursuit.training import loop
     from pursuit.training.calibration import calibrate_run
 
     out = _train(tmp_path / "run", "sense.calibrate=true", "sense.sequences=3", "sense.small=1.5")

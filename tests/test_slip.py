@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from pursuit.build import build_agent
 from pursuit import Controller
-from pursuit.protocol.controller import ModelController
+from pursuit.build import build_agent
 from pursuit.diagnostics.slip import reward_by_slip, slipping_pairs
+from pursuit.protocol.controller import ModelController
 
 SLIPS = np.arange(-6.0, 6.01, 1.5)
 
@@ -138,8 +138,8 @@ def test_a_readout_of_the_features_tells_the_slip_on_new_scenes(small_cfg, textu
 def test_readout_pursuit_replaces_only_the_small_changes(small_cfg, texture, tmp_path):
     """With no change small enough it is the Controller, error for error; with a read-out that
     always says 'no slip', every small change becomes a hold (v(k+1) = v(k-1))."""
-    from pursuit.protocol.evaluation import evaluate
     from pursuit.diagnostics.slip import ReadoutPursuit, SlipReadout
+    from pursuit.protocol.evaluation import evaluate
     from pursuit.training import train
 
     run = tmp_path / "run"

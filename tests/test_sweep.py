@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from pursuit.store import checkpoint
 from pursuit.config import ConfigError
 from pursuit.experiments.sweep import load, sweep
+from pursuit.store import checkpoint
 
 # the machinery, not the model: small coders, and the paper's 81 fine patches (half the cost of 289)
 SMALL = ["coding.coarse.n_bases=24", "coding.fine.n_bases=24", "coding.fine.stride=8",

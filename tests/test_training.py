@@ -4,12 +4,11 @@ import os
 
 import numpy as np
 import pytest
-
-from pursuit.store import checkpoint
-from pursuit.config import ConfigError
-from pursuit.training import Trainer, parse_seeds, seeds, train, train_seeds
-
 from agreement import TRAJECTORY, assert_agree
+
+from pursuit.config import ConfigError
+from pursuit.store import checkpoint
+from pursuit.training import Trainer, parse_seeds, seeds, train, train_seeds
 
 
 def _agent_arrays(state):

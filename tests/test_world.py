@@ -6,8 +6,9 @@ import pytest
 from pursuit.config import Config
 from pursuit.engine.world import CompiledWorld as World
 from pursuit.engine.world import render
-from pursuit.model.world import gaze_angles, rotation
+from pursuit.model.world import gaze_angles
 from pursuit.model.world import render as render_reference
+from pursuit.model.world import rotation
 
 
 def _world(cfg, texture, seed=0):

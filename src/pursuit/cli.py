@@ -8,9 +8,9 @@ import json
 import sys
 from pathlib import Path
 
+from .config import BodyConfig, Config, ConfigError
 from .model.agent import NumericalError
 from .store.checkpoint import CheckpointError
-from .config import BodyConfig, Config, ConfigError
 from .textures import TextureError
 from .worlds.video import VideoError
 
@@ -309,8 +309,8 @@ def _train(args) -> int:
 
     start_from = None
     if args.start_from is not None:
-        from .store import checkpoint
         from .protocol.controller import resolve
+        from .store import checkpoint
 
         if args.seeds is not None:
             raise ConfigError("--from branches one run: use --seed, not --seeds")
@@ -342,9 +342,9 @@ def _train(args) -> int:
 
 
 def _test(args) -> int:
-    from .store import checkpoint
     from .protocol.controller import Controller, resolve
     from .protocol.evaluation import evaluate
+    from .store import checkpoint
     from .textures import load_set, set_names
 
     if args.sequences < 1:

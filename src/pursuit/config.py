@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-
 # Setups that ship with pursuit (src/pursuit/presets/NAME.toml), for --config NAME
 BUNDLED = ("paper",)
 # The photograph sets that ship with pursuit (pursuit.textures), for world.textures
@@ -172,7 +171,8 @@ class CodingConfig:
     precision: str = _f("float32", "arithmetic of the compiled sparse coders (float32: faster; "
                         "float64: as the plain model)", choices=("float32", "float64"))
     basis_rule: str = _f("gradient", "the basis step: 'gradient' (eq. 3, a compiled kernel), 'mirrored' "
-                         "(the same on bases closed under time reversal, plain NumPy: docs/continuous.md), or "
+                         "(the same on bases closed under time reversal, plain NumPy; measured no better: its error has "
+                         "two minima off zero, docs/continuous.md), or "
                          "'module:function' or 'path/file.py:function', a rule of your own, rule(D, code, eta) "
                          "-> D, run as plain NumPy (docs/extending.md)")
     coarser: ScaleConfig = field(default_factory=_coarser)
@@ -208,7 +208,8 @@ class ActorCriticConfig:
                             "better than expected (van Hasselt & Wiering 2007); 'natural', the natural gradient "
                             "of Algorithm 3 (measured to diverge: docs/continuous.md)", choices=("cacla", "natural"))
     gaussian_mean: str = _f("linear", "Gaussian policy: its mean, 'linear' (W x) or 'mixture' (the expected "
-                            "increment of a softmax over pan_actions / tilt_actions; CACLA only)",
+                            "increment of a softmax over pan_actions / tilt_actions; CACLA only; measured to "
+                            "polarise onto the extreme increments and diverge: docs/continuous.md)",
                             choices=("linear", "mixture"))
     mixture_step: str = _f("gradient", "Gaussian policy, mixture mean: CACLA's step on the softmax, 'gradient' "
                            "(d mu / d W, scaled by the increments' range) or 'normalised' (divided by "
@@ -250,7 +251,8 @@ class JumpsConfig:
     efference_copy: bool = _f(True, "the agent is told when the eye was re-centred between two frames "
                               "(in training by the world, at test by Controller.step(frame, eye_reset=True))")
     detector: str = _f("off", "'learned': a read-out of the features that learns to tell a new scene from "
-                       "pairs the agent makes of frames far apart (docs/jumps.md); 'off'", choices=("off", "learned"))
+                       "pairs the agent makes of frames far apart (measured to take large slips for new scenes too: "
+                       "docs/jumps.md); 'off'", choices=("off", "learned"))
     threshold: float = _f(0.5, "P(jump) above which the learned detector reports a jump", 0.0, 1.0)
     rate: float = _f(0.05, "learning rate of the detector's read-out", 0.0, 10.0, True)
     every: int = _f(10, "iterations between the made-up jump pairs the detector learns from (each costs a "

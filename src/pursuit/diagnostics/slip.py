@@ -23,10 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..protocol.controller import ModelController
-from ..protocol.evaluation import test_world
 from ..model.retina import central
 from ..model.world import gaze_angles
+from ..protocol.controller import ModelController
+from ..protocol.evaluation import test_world
 from ..textures import load_set
 
 AXES = ("pan", "tilt")

@@ -1,12 +1,12 @@
 """The compiled actor-critic (the model: :mod:`pursuit.model.actor_critic`).
 
-:func:`_softmax_kernel` equals :meth:`model.actor_critic.SoftmaxPolicy.probabilities`
-(eq. 8), :func:`_inverse_cdf` :func:`model.actor_critic.inverse_cdf`,
+:func:`_softmax_kernel` equals :meth:`model.policies.SoftmaxPolicy.probabilities`
+(eq. 8), :func:`_inverse_cdf` :func:`model.policies.inverse_cdf`,
 :func:`_critic_update` :meth:`model.actor_critic.NaturalActorCritic.critic`,
-:func:`_policy_update` :func:`model.actor_critic.policy_update` (without forming
-``psi``), :func:`_gaussian_update` :func:`model.actor_critic.gaussian_update` and
-:func:`_cacla_update` :func:`model.actor_critic.cacla_update`, :func:`_scores` (``U x``) and
-:func:`_residual_update` the residual of :class:`model.actor_critic.SoftmaxGaussianPolicy`;
+:func:`_policy_update` :func:`model.policies.policy_update` (without forming
+``psi``), :func:`_gaussian_update` :func:`model.policies.gaussian_update` and
+:func:`_cacla_update` :func:`model.policies.cacla_update`, :func:`_scores` (``U x``) and
+:func:`_residual_update` the residual of :class:`model.policies.SoftmaxGaussianPolicy`;
 the tests compare each pair.
 """
 
@@ -39,7 +39,7 @@ def _scores(W, x):
 @numba.njit(cache=True, nogil=True)
 def _softmax_kernel(W, x, T):
     """Eq. (8): ``softmax(W x / T)``, a new array. Equals
-    :meth:`model.actor_critic.SoftmaxPolicy.probabilities`."""
+    :meth:`model.policies.SoftmaxPolicy.probabilities`."""
     A = W.shape[0]
     z = _scores(W, x)
     for b in range(A):
@@ -57,7 +57,7 @@ def _softmax_kernel(W, x, T):
 @numba.njit(cache=True, nogil=True)
 def _inverse_cdf(pi, u):
     """The first index whose cumulative probability exceeds ``u * sum(pi)``. Equals
-    :func:`model.actor_critic.inverse_cdf`."""
+    :func:`model.policies.inverse_cdf`."""
     target = u * pi.sum()
     acc = 0.0
     for b in range(pi.shape[0]):
@@ -86,7 +86,7 @@ def _critic_update(v, x, x_next, r, J, xi_J, gamma, alpha_v):
 def _policy_update(W, w, W_mean, x, a, pi, delta, T, alpha_n, alpha_p, decay, mean_rate):
     """The natural-gradient and actor steps of one axis, in place, without forming ``psi``;
     then ``W_mean`` moves towards ``W`` at ``mean_rate``. Equals
-    :func:`model.actor_critic.policy_update`.
+    :func:`model.policies.policy_update`.
 
     ``psi = g outer x`` with ``g = (onehot(a) - pi) / T``, so ``psi.w = g.(w x)`` and
     ``w += alpha_n psi (delta - psi.w)``.
@@ -112,7 +112,7 @@ def _policy_update(W, w, W_mean, x, a, pi, delta, T, alpha_n, alpha_p, decay, me
 def _gaussian_update(W, w, W_mean, x, a, mu, sigma, log_sigma, delta, alpha_n, alpha_p, decay, mean_rate,
                      lo, hi):
     """The natural-gradient and actor steps of one Gaussian axis, in place; returns the new
-    ``log sigma``, kept in ``[lo, hi]``. Equals :func:`model.actor_critic.gaussian_update`."""
+    ``log sigma``, kept in ``[lo, hi]``. Equals :func:`model.policies.gaussian_update`."""
     n = x.shape[0]
     eps = (a - mu) / sigma
     g = (eps * eps - 1.0) / math.sqrt(2.0)
@@ -133,7 +133,7 @@ def _gaussian_update(W, w, W_mean, x, a, mu, sigma, log_sigma, delta, alpha_n, a
 @numba.njit(cache=True, nogil=True)
 def _cacla_update(W, W_mean, x, a, mu, sigma, log_sigma, delta, rate, sigma_rate, decay, mean_rate, lo, hi):
     """CACLA's actor step of one Gaussian axis, in place; returns the new ``log sigma``. Equals
-    :func:`model.actor_critic.cacla_update`."""
+    :func:`model.policies.cacla_update`."""
     if delta > 0.0:
         keep = 1.0 - rate * decay
         c = rate * (a - mu)
@@ -147,7 +147,7 @@ def _cacla_update(W, W_mean, x, a, mu, sigma, log_sigma, delta, rate, sigma_rate
 
 
 class CompiledGaussianPolicy(GaussianPolicy):
-    """:class:`model.actor_critic.GaussianPolicy` on kernels."""
+    """:class:`model.policies.GaussianPolicy` on kernels."""
 
     def update(self, x, a, dist, delta, cfg, mean_rate: float = 1.0) -> None:
         if self.mixture:                      # a softmax and an outer product: NumPy's speed
@@ -164,7 +164,7 @@ class CompiledGaussianPolicy(GaussianPolicy):
 
 
 class CompiledPolicy(SoftmaxPolicy):
-    """:class:`model.actor_critic.SoftmaxPolicy` on the kernels."""
+    """:class:`model.policies.SoftmaxPolicy` on the kernels."""
 
     def probabilities(self, x: np.ndarray) -> np.ndarray:
         return _softmax_kernel(self.W, x, self.T)
@@ -182,7 +182,7 @@ def _residual_update(U, U_mean, x, actions, below, above, means, b, r, delta, ra
     """The residual means' CACLA step (every component towards the good increment ``a_b + r``,
     as far as its span reaches) and their running average, in place; returns the chosen
     component's error. Equals the residual part of
-    :meth:`model.actor_critic.SoftmaxGaussianPolicy.update`."""
+    :meth:`model.policies.SoftmaxGaussianPolicy.update`."""
     A, n = U.shape
     err_b = 0.0
     if delta > 0.0:
@@ -200,7 +200,7 @@ def _residual_update(U, U_mean, x, actions, below, above, means, b, r, delta, ra
 
 
 class CompiledSoftmaxGaussianPolicy(SoftmaxGaussianPolicy):
-    """:class:`model.actor_critic.SoftmaxGaussianPolicy` on the kernels (the softmax's, and the
+    """:class:`model.policies.SoftmaxGaussianPolicy` on the kernels (the softmax's, and the
     residual's :func:`_scores`, :func:`_residual_update`: no GIL held, so that runs
     stepped side by side in threads, ``pursuit train --seeds``, overlap)."""
 

@@ -169,7 +169,7 @@ def _train_task(job: Job, stop_event: str, _parent=None) -> dict:
 
     The run trains in a process of its own (:func:`_child`), not in the worker's thread: the
     worker's event loop (heartbeats, monitors, the profiler) would take the GIL from the
-    training loop between its kernels (measured 1-18 % slower, docs/sweeps.md), and a
+    training loop between its kernels (docs/sweeps.md), and a
     crash of compiled code ends the child, not the worker."""
     from distributed import Event
 

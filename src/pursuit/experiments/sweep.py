@@ -37,10 +37,10 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..store import checkpoint
-from .cluster import Job, client, run_jobs, threads_per_run
 from ..build import check
 from ..config import Config, ConfigError, toml_value
+from ..store import checkpoint
+from .cluster import Job, client, run_jobs, threads_per_run
 
 RESULT_FIELDS = ("mae_pan", "sd_pan", "mae_tilt", "sd_tilt")
 
@@ -152,8 +152,8 @@ class _Test:
         self.sequences = sequences
 
     def __call__(self, run: Path) -> dict:
-        from ..protocol.controller import Controller
         from ..engine.timing import single_threaded_libraries
+        from ..protocol.controller import Controller
         from ..protocol.evaluation import evaluate
         from ..textures import load_set
 

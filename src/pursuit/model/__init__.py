@@ -8,11 +8,14 @@ threads, timers, workspaces or render jobs in it (those are the engine's,
     retina.py         foveal windows, pyramid, patches; eq. (1)
     sparse.py         matching pursuit, error, basis rule, pooled features; eqs. (2)-(4)
     features.py       the running z-score of the features (this project's addition)
-    actor_critic.py   natural actor-critic, softmax (eqs. 5-8) or Gaussian policies
+    policies.py       the policy of one axis: the Policy protocol, the paper's softmax
+                      (eqs. 7-8), Gaussian ones; the registry actor_critic.policy names
+    actor_critic.py   natural actor-critic: critic, TD error, Algorithm 3 (eqs. 5-6)
     agent.py          one iteration: the two scales, the reward, the two-step credit
                       assignment and the command; eqs. (5), (9)
     jumps.py          the learned detector of frame pairs across a new scene
-    rules.py          the rules a configuration may replace (basis step, reward)
+    slip_sense.py     the slip read out of the model's own commands (the efference copy)
+    rules.py          the parts a configuration names (basis step, reward, policy)
 
 Data flows one way, world -> retina -> sparse coders -> agent -> world:
 :func:`loop` is the whole training.

@@ -10,16 +10,12 @@ actor-critic sees ``x = (f - mean) / (sd * sqrt(2N))`` with a running mean and
 variance (rate ``feature_norm_rate``): unit-norm input, so the rates mean
 what they say. ``"none"`` feeds ``f`` as in the paper.
 
-The rate 0.01 (a memory of about 100 iterations, half a texture period) was
-measured to learn faster than 1e-3 and 1e-4 (training MAE at 124k iterations,
-seed 0, an earlier texture split: 7.8 / 5.8 deg/s against 10.5 / 10.3 for
-1e-3; 1e-4 was slower still):
-the normaliser then adapts to the current texture, like a gain control, so
-what is left in ``x`` is mostly the motion. Being part of the sensory front
-end, the normaliser keeps adapting in test mode (``adapt_at_test``, default);
-the bases and the weights stay frozen. Measured at 200k iterations (seed 0,
-test protocol): 3.8 / 5.1 deg/s adapting against 6.3 / 7.1 frozen. z-scoring
-the reward as well was measured to slow learning down and is not offered.
+At the rate 0.01 (a memory of about 100 iterations, half a texture period) the
+normaliser adapts to the current texture, like a gain control, so what is left in
+``x`` is mostly the motion. Being part of the sensory front end, it keeps adapting
+in test mode (``adapt_at_test``, default); the bases and the weights stay frozen.
+The reward is not z-scored. docs/decisions.md has what chose the rate, the
+adaptation at test and the raw reward.
 """
 
 from __future__ import annotations

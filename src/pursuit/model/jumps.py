@@ -2,8 +2,8 @@
 
 A pair ``(k-1, k)`` across a jump shows two unrelated images. Its reward ``r(k)``
 measures no consequence of any action, and its features describe no motion: the
-paper's agent learns from the one and acts on the other (measured: those pairs cost
-the protocol ~0.5 / 0.4 deg/s). Two sources tell the agent of a jump
+paper's agent learns from the one and acts on the other (docs/jumps.md: what those
+pairs cost the protocol). Two sources tell the agent of a jump
 (``[jumps]``, docs/jumps.md):
 
 - the **efference copy** of its own re-centring saccade: the eye is the robot's,
@@ -18,9 +18,8 @@ the protocol ~0.5 / 0.4 deg/s). Two sources tell the agent of a jump
   actor-critic sees, the normalised features ``x``, and the two scales'
   reconstruction errors.
 
-What was tried first and measured (docs/jumps.md): a threshold on the z-score of
-the total reconstruction error alone does not separate them (median 0.25 across a
-jump against 0.20 within one scene).
+A threshold on the total reconstruction error alone does not separate the two kinds
+of pair (docs/jumps.md); a read-out of the features does.
 """
 
 from __future__ import annotations

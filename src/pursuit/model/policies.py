@@ -3,14 +3,14 @@
 A policy maps the normalised features ``x`` to a velocity change of its axis and learns
 from the actor-critic's TD error ``delta``. :class:`Policy` is the contract; three ship:
 
-==================  =========================================================================
-``softmax``         :class:`SoftmaxPolicy`, the paper's: a softmax over a discrete set of
-                    velocity changes (eqs. 7-8), natural gradient (Algorithm 3)
-``gaussian``        :class:`GaussianPolicy`, continuous, ``N(W x, sigma^2)`` (the paper's
-                    future work, §3.2), CACLA or the natural gradient
-``softmax_gaussian`` :class:`SoftmaxGaussianPolicy`, the softmax's increment plus a learned
-                    Gaussian residual (a mixture of Gaussians)
-==================  =========================================================================
+====================  =======================================================================
+``softmax``           :class:`SoftmaxPolicy`, the paper's: a softmax over a discrete set of
+                      velocity changes (eqs. 7-8), natural gradient (Algorithm 3)
+``gaussian``          :class:`GaussianPolicy`, continuous, ``N(W x, sigma^2)`` (the paper's
+                      future work, §3.2), CACLA or the natural gradient
+``softmax_gaussian``  :class:`SoftmaxGaussianPolicy`, the softmax's increment plus a learned
+                      Gaussian residual (a mixture of Gaussians)
+====================  =======================================================================
 
 ``actor_critic.policy`` names one: a key of :data:`POLICIES`, or ``"module:Class"`` /
 ``"path/to/file.py:Class"``, a class of your own that satisfies :class:`Policy`
@@ -189,8 +189,8 @@ def cacla_mixture_update(policy, x, a, mu, sigma, delta, cfg: ActorCriticConfig,
     increments' range). The mean then moves by ``cacla_rate (a - mu) |x|^2 |j|^2 / L``, and
     ``|j|^2`` grows as the softmax puts its mass on the farthest increments, which raising
     their scores is the easiest way to move ``mu``: the step grows as the policy polarises
-    (measured: seed 0 tested 3.97 / 3.21 deg/s at 50k, 10.33 / 5.73 at 100k, the rows of
-    ``+-L`` with twice the others' norm). ``"normalised"``: ``W_b += cacla_rate (a - mu) j_b /
+    (docs/continuous.md: the rows of ``+-L`` grow to twice the others' norm, and the error
+    with them). ``"normalised"``: ``W_b += cacla_rate (a - mu) j_b /
     max(|j|^2, 1) x``, the step of the linear mean in ``mu``'s units (``mu`` moves by
     ``cacla_rate (a - mu) |x|^2`` while ``|j|^2 >= 1`` (deg/s)^2), however the softmax
     spreads its mass."""

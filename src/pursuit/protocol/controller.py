@@ -38,12 +38,12 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..store import checkpoint
-from ..build import build_agent, build_world
+from ..build import build_agent
 from ..config import Config
 from ..model.agent import Agent
 from ..model.retina import central
 from ..model.slip_sense import SlipSense
+from ..store import checkpoint
 
 MODEL_FILES = ("model.npz", "checkpoint.npz")
 

@@ -41,11 +41,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..build import build_world
 from ..config import BodyConfig, Config
-from .controller import Controller
-from ..textures import load_set
-from ..build import build_agent, build_world
 from ..model.world import IDEAL_BODY, World, gaze_angles
+from ..textures import load_set
+from .controller import Controller
 
 # the paper's trained model after 1M iterations (§3.2.1), deg/s
 PAPER = {"mae_pan": 2.6, "sd_pan": 2.4, "mae_tilt": 2.2, "sd_tilt": 1.7}

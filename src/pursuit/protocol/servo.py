@@ -32,9 +32,9 @@ import cv2
 import numpy as np
 
 from ..config import BodyConfig, Config, ConfigError
-from .controller import check_frame
 from ..model.retina import central
 from ..model.world import motor_command, motor_velocity
+from .controller import check_frame
 
 MIN_RESPONSE = 0.25  # chosen on the training textures (docs/body.md): jump pairs fall below it, slips do not
 

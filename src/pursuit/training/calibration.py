@@ -17,13 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..store import checkpoint
-from ..protocol.controller import ModelController, resolve
-from ..protocol.evaluation import SEQUENCE, evaluate
 from ..model.retina import central
 from ..model.slip_sense import SlipSense, fit_sense, odd_features
-from .progress import eta
+from ..protocol.controller import ModelController, resolve
+from ..protocol.evaluation import SEQUENCE, evaluate
+from ..store import checkpoint
 from ..textures import load_set
+from .progress import eta
 
 
 class _Stopped(Exception):

@@ -35,13 +35,13 @@ from typing import Callable
 
 import numpy as np
 
-from ..store import checkpoint, provenance
 from ..build import build_agent, build_world, check
 from ..config import Config, ConfigError
 from ..engine.timing import single_threaded_libraries
 from ..model.agent import NumericalError
-from .progress import Progress, StopOnSignal
+from ..store import checkpoint, provenance
 from ..textures import load_set
+from .progress import Progress, StopOnSignal
 
 METRICS = ("iteration", "mae_pan", "mae_tilt", "reward", "it_per_s")   # and error_<scale> per active scale
 
@@ -454,8 +454,8 @@ def train_seeds(cfg: Config, seeds: list[int], out: str | Path, workers: int | N
     ``workers`` threads (default: one per core, at most one per seed) each step their share
     of the runs in turn, one iteration at a time, with one thread per run inside
     (``training.threads = 1``): the compiled kernels release the GIL, so the threads run
-    on the cores at once, and the Python between the kernels takes turns (measured on 2
-    cores: about the rate of one run in two threads, below two processes). Progress
+    on the cores at once, and the Python between the kernels takes turns
+    (docs/performance.md compares it with one run in two threads). Progress
     reports agent-iterations per second over all runs. SIGINT/SIGTERM stop every run after
     its current iteration, saved and resumable.
     """

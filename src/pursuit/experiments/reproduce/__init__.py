@@ -42,10 +42,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ...config import ConfigError
 from ...store import checkpoint
 from ..cluster import client
-from ...config import ConfigError
-from .analyses import Lab, fig5_accuracy, fig6_examples, fig7_speed, fig8_scales, fig9_weights, fig10_perturbation, fig11_orientations, orientation_shift
+from .analyses import (Lab, fig5_accuracy, fig6_examples, fig7_speed, fig8_scales, fig9_weights, fig10_perturbation,
+                       fig11_orientations, orientation_shift)
 from .beyond import beyond_table
 from .body import body_changes
 from .claims import Claim, claims

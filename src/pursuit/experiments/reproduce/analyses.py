@@ -7,9 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ...store import checkpoint
 from ...config import Config
-
+from ...store import checkpoint
 from .plan import ANGLES, Preset, run_dir
 
 
@@ -79,9 +78,9 @@ def texture_set(which: str) -> list[np.ndarray]:
 def _test_job(path: str, kw: dict):
     """One test protocol on one model, on the held-out textures (``kw["set"]``, default 'test'),
     paper-strict if ``kw["paper_strict"]`` (:meth:`pursuit.protocol.controller.Controller.load`)."""
+    from ...engine.timing import single_threaded_libraries
     from ...protocol.controller import Controller
     from ...protocol.evaluation import evaluate
-    from ...engine.timing import single_threaded_libraries
 
     kw = dict(kw)
     textures = texture_set(kw.pop("set", "test"))
@@ -94,9 +93,9 @@ def sensed_test_job(path: str, kw: dict):
     """The test protocol of a model with a slip sense calibrated here (``kw["calibrate"]``
     sequences of the training photographs, :func:`pursuit.training.calibration.calibrate`); the model file
     is left as it is."""
+    from ...engine.timing import single_threaded_libraries
     from ...protocol.controller import Controller
     from ...protocol.evaluation import evaluate
-    from ...engine.timing import single_threaded_libraries
     from ...training.calibration import calibrate
 
     kw = dict(kw)
@@ -130,9 +129,9 @@ def fig5_accuracy(lab: Lab) -> dict:
 
 def fig6_examples(lab: Lab) -> dict:
     """Two constant-velocity test sequences (Fig. 6): anaglyphs at the start and the end, velocities."""
+    from ...model.world import gaze_angles
     from ...protocol.evaluation import SEQUENCE, test_world
     from ...textures import TEST
-    from ...model.world import gaze_angles
 
     path = lab.model("two_scale/seed0")
     # (test texture, object velocity deg/s, starting gaze deg): the gaze starts where the 20

@@ -24,11 +24,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...store import checkpoint
 from ...config import Config
 from ...figures import mean_curve
 from ...protocol.evaluation import PAPER
-from .analyses import Lab, sensed_test_job, texture_set, models_along, stabiliser_floor
+from ...store import checkpoint
+from .analyses import Lab, models_along, sensed_test_job, stabiliser_floor, texture_set
 from .body import mean_of
 from .claims import Claim, onset
 from .plan import BASE, VARIANTS, Preset, run_dir

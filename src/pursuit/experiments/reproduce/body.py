@@ -24,7 +24,7 @@ import dataclasses
 import numpy as np
 
 from ...config import BodyConfig, Config
-from .analyses import Lab, texture_set, rows_within
+from .analyses import Lab, rows_within, texture_set
 from .claims import Claim
 from .plan import BODY_CHANGES, Preset, run_dir
 
@@ -40,8 +40,8 @@ def _body(sets: tuple) -> dict:
 
 def _model_test(path: str, body: dict | None, sequences: int) -> dict:
     """The test protocol of one model, in its own body (``None``) or in ``body``."""
-    from ...protocol.controller import Controller
     from ...engine.timing import single_threaded_libraries
+    from ...protocol.controller import Controller
     from ...protocol.evaluation import evaluate
 
     with single_threaded_libraries():

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import base64
-from dataclasses import dataclass, field
 import os
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -78,8 +78,8 @@ def _f2(x: float) -> str:
 
 
 def write_report(out: Path, preset: Preset, r: dict, figs: dict, state: dict) -> Path:
-    from ...version import __version__
     from ...store import provenance
+    from ...version import __version__
 
     rep = Report()
     body = preset.kind == "body"
