@@ -417,6 +417,21 @@ def test_the_plain_engine_trains_end_to_end(small_cfg, texture, tmp_path):
     assert list(rows[0]) == ["iteration", "mae_pan", "mae_tilt", "reward", "error_coarser", "error_coarse",
                              "error_fine", "it_per_s"]
     assert all(np.isfinite(float(rows[-1][f"error_{s}"])) for s in ("coarser", "coarse", "fine"))
+    labels = []                                       # pursuit plot draws every scale's error
+    import matplotlib.axes
+
+    real_plot = matplotlib.axes.Axes.plot
+
+    def plot(self, *args, **kwargs):
+        labels.append(kwargs.get("label"))
+        return real_plot(self, *args, **kwargs)
+
+    from pursuit.figures import training_figure
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(matplotlib.axes.Axes, "plot", plot)
+        assert training_figure(tmp_path / "b").is_file()
+    assert {"e coarser", "e coarse", "e fine"} <= set(labels)
     ctrl = Controller.load(tmp_path / "b")
     assert ctrl.sense is not None and type(ctrl.agent).__name__ == "Agent"      # the plain model's agent
     r = evaluate(ctrl, 2, 0, textures=[texture])
