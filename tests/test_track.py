@@ -55,3 +55,20 @@ def test_track_synthetic_from_the_command_line(tmp_path, capsys, monkeypatch):
     assert "tracking error before each velocity change (2)" in out
     err = [float(x) for x in out.split("MAE pan ")[1].split(" deg/s")[0].replace("tilt ", "").split(", ")]
     assert np.max(err) < 1.0
+
+
+def test_any_controller_drives_the_eye_over_a_video(tmp_path, texture):
+    """A Controller of one's own, with no config: the default camera and eye; a still eye's
+    gaze stays where it started."""
+
+    class StillEye:
+        def reset(self):
+            pass
+
+        def step(self, frame, *, eye_reset=False):
+            assert frame.shape == (240, 320)
+            return 0.0, 0.0
+
+    synthetic_video(tmp_path / "in.mp4", texture[:200, :300], [(10.0, 0.0)], seconds_each=1.0, size=(400, 300))
+    result = track(tmp_path / "in.mp4", StillEye())
+    assert len(result.rows) == 30 and all(r["gaze_x_px"] == 200 and r["v_pan"] == 0 for r in result.rows)

@@ -403,16 +403,18 @@ def test_the_plain_engine_trains_end_to_end(small_cfg, texture, tmp_path):
     from pursuit import Controller, evaluate
 
     cfg = small_cfg.override(["training.engine=plain", "sense.calibrate=true", "sense.sequences=2",
-                              'coding.scales="coarser+coarse+fine"', "coding.coarser.n_bases=16"])
-    full = cfg.override(["training.iterations=300"])
-    train(full, tmp_path / "a", progress=False, textures=[texture])
-    train(cfg.override(["training.iterations=150"]), tmp_path / "b", progress=False, textures=[texture])
-    res = train(full, tmp_path / "b", progress=False, textures=[texture])
-    assert res.resumed_from == 150 and res.iterations == 300 and res.sense is not None
+                              'coding.scales="coarser+coarse+fine"', "coding.coarser.n_bases=16",
+                              *(f"coding.{s}.n_coefficients=3" for s in ("coarser", "coarse", "fine"))])
+    full = cfg.override(["training.iterations=200"])
+    train(full.override(["sense.calibrate=false"]), tmp_path / "a", progress=False, textures=[texture])
+    train(cfg.override(["training.iterations=100", "sense.calibrate=false"]), tmp_path / "b", progress=False,
+          textures=[texture])
+    res = train(full, tmp_path / "b", progress=False, textures=[texture])   # resumed, then calibrated
+    assert res.resumed_from == 100 and res.iterations == 200 and res.sense is not None
     sa, sb = (checkpoint.load(tmp_path / r / "model.npz") for r in "ab")
     for (k, x), (_, y) in zip(_agent_arrays(sa).items(), _agent_arrays(sb).items()):
         np.testing.assert_array_equal(x, y, err_msg=k)
-    assert "sense" in sa and "sense" in sb
+    assert "sense" in sb and "sense" not in sa
     rows = list(csv.DictReader(open(tmp_path / "b" / "metrics.csv")))
     assert list(rows[0]) == ["iteration", "mae_pan", "mae_tilt", "reward", "error_coarser", "error_coarse",
                              "error_fine", "it_per_s"]

@@ -537,4 +537,5 @@ def departures_text(indent: str = "") -> str:
     return "\n".join(f"{indent}{key} = {value} (the paper: {paper})" for key, value, paper, _ in departures())
 
 
-Config.__doc__ += "\n" + departures_text("    - ") + "\n"
+if Config.__doc__ is not None:                     # None under python -OO
+    Config.__doc__ += "\n" + departures_text("    - ") + "\n"

@@ -62,10 +62,12 @@ def track(video: str | Path, controller, out: str | Path | None = None, csv_path
 
     ``scale`` resizes the video's frames first (the eye's window is the model's camera,
     320x240 by default: a video smaller than that must be scaled up). Writes the annotated
-    ``out`` (MP4) and the gaze ``csv_path`` if given."""
+    ``out`` (MP4) and the gaze ``csv_path`` if given. The camera, the eye's limits and the
+    step are the controller's ``config`` where it has one, else the defaults."""
     from ..protocol.controller import check_frame
+    from ..protocol.evaluation import config_of
 
-    cfg = controller.config
+    cfg = config_of(controller)
     cam = cfg.camera
     cap = cv2.VideoCapture(str(video))
     if not cap.isOpened():
