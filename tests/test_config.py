@@ -135,3 +135,16 @@ def test_the_departures_from_the_paper_are_listed_once_from_the_fields():
     for key, value, was, _ in departures():
         line = f"{key} = {value} (the paper: {was})"
         assert line in Config.__doc__ and line in train_help.format_help()
+
+
+def test_the_plug_in_keys_list_their_registries_names_in_the_help():
+    from pursuit.build import registered
+    from pursuit.cli import _parameters
+    from pursuit.config import PLUGINS
+    from pursuit.model.policies import POLICIES
+
+    assert set(registered()) == set(PLUGINS) and registered()["actor_critic.policy"] == tuple(POLICIES)
+    text = _parameters()
+    for key, names in registered().items():
+        line = next(l for l in text.splitlines() if l.strip().startswith(key + " "))
+        assert line.endswith(f"[registered: {', '.join(names)}]"), line

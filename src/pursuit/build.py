@@ -19,6 +19,12 @@ from .model.sparse import BASIS_RULES
 from .model.world import World
 
 
+def registered() -> dict[str, tuple[str, ...]]:
+    """The names each plug-in key (:data:`pursuit.config.PLUGINS`) takes from its registry."""
+    return {"coding.basis_rule": tuple(BASIS_RULES), "actor_critic.policy": tuple(NaturalActorCritic.POLICIES),
+            "actor_critic.reward": tuple(REWARDS)}
+
+
 def check(cfg: Config) -> None:
     """Resolve every part that ``cfg`` names from a registry or as ``module:name`` (the basis
     rule, the policy, the reward): a :class:`~pursuit.config.ConfigError` naming the key if

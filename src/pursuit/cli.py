@@ -133,12 +133,14 @@ examples:
 
 def _parameters() -> str:
     """Every configuration key with its default and help (for --set and TOML files)."""
+    from .build import registered
     from .config import departures_text, describe
 
-    rows = describe()
+    rows, names = describe(), registered()
     width = max(len(k) for k, _, _ in rows)
     lines = ["parameters (TOML sections = the dotted prefix; --set KEY=VALUE overrides one):"]
-    lines += [f"  {k:<{width}}  {d:<12} {h}" for k, d, h in rows]
+    lines += [f"  {k:<{width}}  {d:<12} {h}" + (f" [registered: {', '.join(names[k])}]" if k in names else "")
+              for k, d, h in rows]
     lines += ["", "the defaults that depart from the paper's setup (--config paper):", departures_text("  ")]
     return "\n".join(lines)
 
