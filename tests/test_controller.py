@@ -234,7 +234,6 @@ def test_hold_on_jumps_marks_the_pairs_across_a_texture_change_or_a_reset():
     assert plain.held == []
 
 
-
 def test_a_perfect_stabiliser_is_fig7s_floor_and_a_start_clear_of_resets_lifts_it():
     """Past ~12.5 deg/s, 20 iterations carry the eye past its 25 deg reset; after it, even an
     eye that holds the seen point perfectly errs on the protocol's v_eye - v_obj. Started clear

@@ -47,7 +47,6 @@ def average_rate(rate: float, updates: int) -> float:
     return min(1.0, max(rate, 10.0 / updates))
 
 
-
 class NaturalActorCritic:
     """Shared linear critic, one policy per axis (pan, tilt): the :class:`~.policies.Policy`
     that ``actor_critic.policy`` names, a key of :attr:`POLICIES` or ``module:Class``."""
