@@ -17,6 +17,8 @@ from pursuit.textures import load_set
 
 
 def main(run: str) -> None:
+    if not (Path(run) / "metrics.csv").is_file():          # before anything is written
+        sys.exit(f"make_overview: {run} is not a run directory with a metrics.csv")
     here = Path(__file__).parent / "data"
     cfg = Config()
     world = test_world(cfg, load_set("test")[:1], seed=3)
