@@ -72,3 +72,30 @@ def test_any_controller_drives_the_eye_over_a_video(tmp_path, texture):
     synthetic_video(tmp_path / "in.mp4", texture[:200, :300], [(10.0, 0.0)], seconds_each=1.0, size=(400, 300))
     result = track(tmp_path / "in.mp4", StillEye())
     assert len(result.rows) == 30 and all(r["gaze_x_px"] == 200 and r["v_pan"] == 0 for r in result.rows)
+
+
+def test_the_step_after_the_window_is_put_back_says_so(tmp_path, texture):
+    """The driver's efference copy: eye_reset=True on the first step after a reset, else False."""
+
+    class Pursues:
+        def __init__(self):
+            self.told = []
+
+        def reset(self):
+            pass
+
+        def step(self, frame, *, eye_reset=False):
+            self.told.append(eye_reset)
+            return 25.0, 0.0
+
+    synthetic_video(tmp_path / "in.mp4", texture[:200, :300], [(0.0, 0.0)], seconds_each=3.0, size=(400, 300))
+    ctrl = Pursues()
+    result = track(tmp_path / "in.mp4", ctrl)
+    steps = [r for r in result.rows if r["step"]]
+    assert len(steps) == len(ctrl.told) == 30
+    reset_frames = [r["frame"] for r in result.rows if r["reset"]]
+    assert reset_frames
+    # each reset happens between two steps; the step after it (the next frame that steps) is told
+    expected = [any(prev["frame"] <= f < s["frame"] for f in reset_frames)
+                for prev, s in zip([{"frame": -1}] + steps[:-1], steps)]
+    assert ctrl.told == expected and any(expected)

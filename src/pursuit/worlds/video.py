@@ -10,7 +10,8 @@ dt = 0.1 s); between steps the window moves on at the eye's velocity, so the
 annotated video shows every frame. As in the world (docs/design.md §2), the
 command of a step is the velocity between the next step and the one after, and
 a window that would leave the video is put back at its centre (the eye's
-reset).
+reset), which the next step tells the controller (``step(window,
+eye_reset=True)``: the driver's efference copy, docs/design.md §6).
 
 The result: an annotated MP4 (the camera window and the scales' foveal
 windows drawn, the eye velocity written) and a CSV of the gaze, one row per
@@ -83,6 +84,7 @@ def track(video: str | Path, controller, out: str | Path | None = None, csv_path
     controller.reset()
     velocity = np.zeros(2)          # v(k): the eye's velocity now
     command = np.zeros(2)           # v(k+1), from the last step
+    recentred = False               # the window was put back since the last step: told to the controller
     i = 0
     try:
         while max_frames is None or i < max_frames:
@@ -108,7 +110,8 @@ def track(video: str | Path, controller, out: str | Path | None = None, csv_path
                 window = cv2.getRectSubPix(_grey(raw), (cam.width, cam.height), (float(gaze[0] - 0.5),
                                                                                   float(gaze[1] - 0.5)))
                 window = check_frame(np.clip(window, 0.0, 1.0), (cam.height, cam.width))
-                command = np.clip(np.array(controller.step(window), float), -limits, limits)
+                command = np.clip(np.array(controller.step(window, eye_reset=recentred), float), -limits, limits)
+                recentred = False
             rows.append({"frame": i, "time_s": i / fps, "gaze_x_px": float(gaze[0]), "gaze_y_px": float(gaze[1]),
                          "v_pan": float(velocity[0]), "v_tilt": float(velocity[1]), "step": int(step), "reset": 0})
             if writer is not None:
@@ -118,6 +121,7 @@ def track(video: str | Path, controller, out: str | Path | None = None, csv_path
             if np.any(gaze - half < 0) or np.any(gaze + half > [w, h]):
                 gaze = np.array([w / 2, h / 2])                     # the eye's reset
                 rows[-1]["reset"] = 1
+                recentred = True
             i += 1
             if log and i % 300 == 0:
                 log(f"  {i} frames")
