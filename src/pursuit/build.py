@@ -12,26 +12,28 @@ from __future__ import annotations
 import numpy as np
 
 from .config import Config
-from .model.actor_critic import NaturalActorCritic
 from .model.agent import REWARDS, Agent
+from .model.policies import POLICIES
 from .model.rules import resolve
 from .model.sparse import BASIS_RULES
 from .model.world import World
 
+# Each plug-in key (pursuit.config.PLUGINS) and the registry its names come from
+REGISTRIES = {"coding.basis_rule": BASIS_RULES, "actor_critic.policy": POLICIES,
+              "actor_critic.reward": REWARDS}
+
 
 def registered() -> dict[str, tuple[str, ...]]:
-    """The names each plug-in key (:data:`pursuit.config.PLUGINS`) takes from its registry."""
-    return {"coding.basis_rule": tuple(BASIS_RULES), "actor_critic.policy": tuple(NaturalActorCritic.POLICIES),
-            "actor_critic.reward": tuple(REWARDS)}
+    """The names each plug-in key takes from its registry."""
+    return {key: tuple(table) for key, table in REGISTRIES.items()}
 
 
 def check(cfg: Config) -> None:
     """Resolve every part that ``cfg`` names from a registry or as ``module:name`` (the basis
     rule, the policy, the reward): a :class:`~pursuit.config.ConfigError` naming the key if
     one cannot be found or imported. :meth:`Config.validate` checks only their form."""
-    resolve(cfg.coding.basis_rule, BASIS_RULES, "coding.basis_rule")
-    NaturalActorCritic.policy_class(cfg.actor_critic.policy)
-    resolve(cfg.actor_critic.reward, REWARDS, "actor_critic.reward")
+    for key, table in REGISTRIES.items():
+        resolve(cfg.value(key), table, key)
 
 
 def build_agent(cfg: Config, seed: np.random.SeedSequence | int, threads: int = 1) -> Agent:

@@ -400,13 +400,19 @@ class Config:
         # a plug-in's name: its registry (in the model) checks it when the model is built
         # (pursuit.build.check); here only its form
         for key in PLUGINS:
-            section, name = key.split(".")
-            value = getattr(getattr(self, section), name)
+            value = self.value(key)
             if not (value.isidentifier() or ":" in value):
                 raise ConfigError(f"{key} = {value!r} is neither a name nor 'module:name'")
         if self.world.textures not in TEXTURE_SETS and not Path(self.world.textures).is_dir():
             raise ConfigError(f"world.textures = {self.world.textures!r} is neither "
                               f"{', '.join(repr(k) for k in TEXTURE_SETS)} nor a folder")
+
+    def value(self, key: str) -> Any:
+        """The parameter a dotted key names (``"actor_critic.policy"``)."""
+        node = self
+        for part in key.split("."):
+            node = getattr(node, part)
+        return node
 
     @property
     def max_window(self) -> int:

@@ -24,8 +24,8 @@ Any :class:`~pursuit.protocol.controller.Controller` can be tested: the protocol
 only ``reset()`` and ``step(frame, eye_reset=...)``. It tells the controller when the
 eye was re-centred between two frames (``eye_reset=True``, the robot's efference copy,
 docs/design.md §6); what a controller does with it is its own (a model's: ``[jumps]``).
-The world (camera, eye limits, schedule, body) is the controller's ``config`` where it
-has one, else the one given, else the defaults.
+The world (camera, eye limits, schedule, body) is the one given (``config``), else the
+controller's own ``config``, else the defaults.
 
 A diagnostic that is not the paper's protocol: ``hold_on_jumps`` tells the
 controller (``step(frame, hold=True)``, the trained model's controller only) when the
