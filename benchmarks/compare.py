@@ -1,11 +1,11 @@
 """Training speed of this working tree against a git revision, in one process, paired.
 
-    python benchmarks/compare.py [REV] [--threads 2] [--rounds 30] [--chunk 200] [--set KEY=VALUE ...]
+    python benchmarks/compare.py [REV] [--config NAME|FILE] [--threads 2] [--rounds 30] [--chunk 200] [--set KEY=VALUE ...]
 
 REV (default ``HEAD``: the last commit) is exported into a temporary folder and
 imported under another package name beside this tree's ``pursuit``. Both train
-the default configuration (with ``--set`` overrides, as ``pursuit train``'s, if
-given), in turns of ``--chunk`` iterations (after a few to refill the caches),
+the default configuration, or ``--config`` (a bundled preset such as ``paper``, or
+a TOML file, as ``pursuit train --config``), with ``--set`` overrides if given, in turns of ``--chunk`` iterations (after a few to refill the caches),
 the order alternating; the ratio of each pair of turns
 cancels most of a shared host's drift (``bench_training.py``'s absolute it/s
 moved by 20 % between runs here; the same code against itself, ``REV = HEAD``
@@ -44,14 +44,15 @@ def export(rev: str, into: Path, name: str) -> None:
     (into / "src" / "pursuit").rename(into / name)
 
 
-def trainer(package: str, threads: int, overrides: list[str]):
+def trainer(package: str, threads: int, overrides: list[str], preset: str | None = None):
     config = importlib.import_module(f"{package}.config")
     training = importlib.import_module(f"{package}.training")
     textures = importlib.import_module(f"{package}.textures")
     try:
-        cfg = config.Config().override([*overrides, f"training.threads={threads}"])
+        base = config.Config.from_toml(preset) if preset else config.Config()
+        cfg = base.override([*overrides, f"training.threads={threads}"])
     except config.ConfigError as e:
-        sys.exit(f"compare: --set: {e}")
+        sys.exit(f"compare: --config/--set: {e}")
     return training.Trainer(cfg, textures.load_set("train"))
 
 
@@ -66,6 +67,7 @@ def arrays(t) -> dict:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("rev", nargs="?", default="HEAD")
+    p.add_argument("--config", help="a bundled preset (paper) or a TOML file; default: the defaults")
     p.add_argument("--threads", type=int, default=2, choices=(1, 2))
     p.add_argument("--rounds", type=int, default=30)
     p.add_argument("--chunk", type=int, default=200)
@@ -80,7 +82,7 @@ def main() -> None:
         sys.path.insert(0, tmp)
         names = {"this tree": "pursuit", args.rev: "pursuit_at_rev"}
         with single_threaded_libraries():
-            trainers = {label: trainer(pkg, args.threads, args.set) for label, pkg in names.items()}
+            trainers = {label: trainer(pkg, args.threads, args.set, args.config) for label, pkg in names.items()}
             for t in trainers.values():
                 for _ in range(300):
                     t.step()
@@ -100,7 +102,8 @@ def main() -> None:
     a, b = labels
     ratios = sorted(x / y for x, y in zip(rates[a], rates[b]))
     q = [ratios[int(f * (len(ratios) - 1))] for f in (0.25, 0.5, 0.75)]
-    setup = "default configuration" + (f" with {', '.join(args.set)}" if args.set else "")
+    setup = (f"configuration {args.config}" if args.config else "default configuration") + \
+        (f" with {', '.join(args.set)}" if args.set else "")
     print(f"{setup}, {args.threads} thread(s), {args.rounds} turns of {args.chunk} iterations each")
     for label in labels:
         print(f"  {label:<14} median {statistics.median(rates[label]):7.0f} it/s")

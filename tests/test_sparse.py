@@ -242,6 +242,58 @@ def test_learning_step_equals_reference(dictionary):
 
 
 @pytest.mark.rounding
+@pytest.mark.parametrize("dtype, tol", [(np.float64, 1e-12), (np.float32, 1e-6)])
+def test_recomputed_gram_step_equals_reference(dictionary, dtype, tol):
+    """The basis step with ``G`` recomputed (``coding.gram_update = "recompute"``) is the
+    plain dense step, and leaves ``G = D D^T``."""
+    D, G = dictionary
+    X = _batch(np.random.default_rng(7), n=289)
+    code = sp.matching_pursuit(X, D, G, 10)
+    D_ref = model.gradient_step(D, code, eta=0.5)
+    D2, G2 = D.astype(dtype), G.astype(dtype)
+    code = sp.matching_pursuit(X.astype(dtype), D2, G2, 10)
+    sp.learn_step(D2, G2, code, 0.5 / X.shape[0], sp.Workspace(289, 288, 128, 10, dtype, low_rank=False),
+                  recompute=True)
+    np.testing.assert_allclose(D2, D_ref, atol=tol)
+    np.testing.assert_allclose(G2, D_ref @ D_ref.T, atol=tol)
+
+
+@pytest.mark.rounding
+def test_the_two_gram_updates_are_one_model():
+    """A coder that recomputes ``G`` and one that updates it by low rank: the same atoms, features,
+    errors and bases to float64 rounding over 30 steps of 289 patches (the default's fine scale)."""
+    from pursuit.config import ScaleConfig
+
+    cfg = ScaleConfig(stride=4)
+    assert sp.recomputes(cfg) and not sp.recomputes(ScaleConfig())
+    a = sp.CompiledSparseCoder(cfg, np.random.default_rng(13), gram_update="recompute")
+    b = sp.CompiledSparseCoder(cfg, np.random.default_rng(13), gram_update="low-rank")
+    assert a.recompute and not b.recompute
+    rng = np.random.default_rng(14)
+    for step in range(30):
+        X = _batch(rng, n=cfg.n_patches)
+        f, e = (np.copy(v) for v in a.step(X, learn=True))
+        f2, e2 = b.step(X, learn=True)
+        np.testing.assert_array_equal(a.work.index, b.work.index, err_msg=f"atoms at step {step}")
+        np.testing.assert_allclose(f, f2, rtol=1e-10, err_msg=f"features at step {step}")
+        assert e == pytest.approx(e2, rel=1e-10)
+    np.testing.assert_allclose(a.D, b.D, atol=1e-12)
+    np.testing.assert_allclose(a.G, b.G, atol=1e-12)
+    np.testing.assert_allclose(a.G, a.D @ a.D.T, atol=1e-12)
+
+
+def test_gram_update_choice():
+    """'auto' recomputes where the patches outnumber half the bases; the paper's scales update by low rank."""
+    from pursuit.config import Config
+
+    paper = Config.from_toml("paper")
+    assert not any(sp.recomputes(getattr(paper.coding, s)) for s in paper.coding.active)
+    default = Config()
+    assert [sp.recomputes(getattr(default.coding, s)) for s in default.coding.active] == [False, False, True]
+    assert not sp.recomputes(default.coding.fine, "low-rank") and sp.recomputes(default.coding.coarse, "recompute")
+
+
+@pytest.mark.rounding
 def test_incremental_gram_stays_exact_over_many_steps():
     from pursuit.config import ScaleConfig
 

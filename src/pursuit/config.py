@@ -168,6 +168,10 @@ class CodingConfig:
                      "coarser one, which sees the large slips: docs/beyond.md)",
                      choices=("coarse+fine", "coarse", "fine", "coarser+coarse+fine", "coarser+coarse", "coarser"))
     gram_refresh: int = _f(1000, "iterations between exact recomputations of the Gram matrix", 1, 10**9)
+    gram_update: str = _f("auto", "how the compiled coders keep the Gram matrix D D^T after a basis step: "
+                          "'low-rank' (an exact update, its cost grows with the patches squared), 'recompute' "
+                          "(one product), 'auto' (recompute where a scale has more patches than half its bases); "
+                          "the same model to rounding", choices=("auto", "low-rank", "recompute"))
     precision: str = _f("float32", "arithmetic of the compiled sparse coders (float32: faster; "
                         "float64: as the plain model)", choices=("float32", "float64"))
     basis_rule: str = _f("gradient", "the basis step: 'gradient' (eq. 3, a compiled kernel), 'mirrored' "

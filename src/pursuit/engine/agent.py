@@ -110,8 +110,9 @@ class CompiledAgent(Agent):
         self._job = None
 
     def coder(self, scale, rng: np.random.Generator, rule) -> CompiledSparseCoder:
-        return CompiledSparseCoder(scale, rng, self.cfg.coding.gram_refresh, np.dtype(self.cfg.coding.precision),
-                                   rule)
+        coding = self.cfg.coding
+        return CompiledSparseCoder(scale, rng, coding.gram_refresh, np.dtype(coding.precision), rule,
+                                   coding.gram_update)
 
     def step(self, window: np.ndarray, learn: bool = True, hold: bool = False, eye_reset: bool = False,
              render: tuple | None = None) -> tuple[np.ndarray, StepInfo]:

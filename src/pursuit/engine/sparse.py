@@ -11,7 +11,10 @@ each kernel names the model function it computes, and the tests compare them:
 * :func:`learn_step` (:func:`_learn_kernel`) equals :func:`model.sparse.gradient_step`:
   only the picked atoms move, and ``G`` follows by an exact low-rank update;
   :class:`CompiledSparseCoder` recomputes it every ``gram_refresh`` steps to bound
-  rounding drift.
+  rounding drift. The low-rank update costs ``n^2`` in the ``n`` patches (``E E^T``);
+  for a scale with many patches (``coding.gram_update``, :func:`recomputes`)
+  :func:`_move_kernel` moves the atoms and ``G = D D^T`` is recomputed, one product
+  of ``N^2`` whatever ``n``.
 
 The kernels run in float32 or float64 (``coding.precision``).
 :meth:`CompiledSparseCoder.step` does a scale's whole iteration (correlations,
@@ -267,6 +270,39 @@ def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, inv, slot, 
         slot[a] = -1
 
 
+@numba.njit(cache=True, fastmath={"nsz", "arcp", "ninf", "nnan"}, nogil=True, error_model="numpy")
+def _move_kernel(D, residual, index, value, rate, slot, atoms):
+    """The sparse gradient step of :func:`model.sparse.gradient_step` (eq. 3) alone: the picked
+    atoms move by ``rate * coef^T E`` (the additions in :func:`_learn_kernel`'s order) and are
+    renormalised by their norms summed in float64; the caller recomputes ``G``. Work arrays as
+    :func:`_learn_kernel`'s ``slot`` (filled with -1, left so) and ``atoms``."""
+    n, dim = residual.shape
+    n_coef = index.shape[1]
+    m = 0
+    for i in range(n):
+        e = residual[i]
+        for s in range(n_coef):
+            k = index[i, s]
+            if slot[k] < 0:
+                slot[k] = m
+                atoms[m] = k
+                m += 1
+            w = rate * value[i, s]
+            Dk = D[k]
+            for d in range(dim):
+                Dk[d] += w * e[d]
+    for r in range(m):
+        a = atoms[r]
+        Da = D[a]
+        ss = 0.0
+        for d in range(dim):
+            ss += np.float64(Da[d]) * np.float64(Da[d])
+        f = 1.0 / np.sqrt(ss)
+        for d in range(dim):
+            Da[d] *= f
+        slot[a] = -1
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _all_finite(features, energy, err):
     """Strict IEEE (no fastmath, which may assume away NaN)."""
@@ -292,25 +328,40 @@ def _encode_kernel(X, D, G, n_coef, corr, bits, keys, coef, index, value, residu
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def code_kernel(X, D, G, n_coef, energy_pooling, learn, rate, corr, bits, keys, coef, index, value,
-                 residual, features, atom_coef, M, U, T, inv, slot, atoms):
+def code_kernel(X, D, G, n_coef, energy_pooling, learn, recompute, rate, corr, bits, keys, coef, index, value,
+                residual, features, atom_coef, M, U, T, inv, slot, atoms):
     """One scale's whole iteration in one call, so that two scales in two threads never wait
     for the GIL: correlations, :func:`_encode_kernel`, then, if ``learn`` and everything is
-    finite, the basis step. Returns ``(energy, error energy, learned)``."""
+    finite, the basis step (with ``G`` recomputed if ``recompute``, else the low-rank update).
+    Returns ``(energy, error energy, learned)``."""
     np.dot(X, D.T, corr)
     energy, err, finite = _encode_kernel(X, D, G, n_coef, corr, bits, keys, coef, index, value,
                                          residual, features, energy_pooling, atom_coef)
     if not (learn and finite):
         return energy, err, False
+    if recompute:
+        _move_kernel(D, residual, index, value, rate, slot, atoms)
+        np.dot(D, D.T, G)
+        return energy, err, True
     np.dot(residual, residual.T, M)
     _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, inv, slot, atoms)
     return energy, err, True
 
 
-class Workspace:
-    """Preallocated buffers of one coder's kernels (no allocation per step), in ``dtype``."""
+def recomputes(scale: ScaleConfig, gram_update: str = "auto") -> bool:
+    """Whether a scale's basis step recomputes ``G = D D^T`` (``coding.gram_update``): 'auto'
+    where the scale has more patches than half its bases, where the low-rank update's
+    ``E E^T`` (``n^2`` entries) and its sums over the patches cost more than the product."""
+    if gram_update == "auto":
+        return 2 * scale.n_patches > scale.n_bases
+    return gram_update == "recompute"
 
-    def __init__(self, n: int, N: int, dim: int, n_coef: int, dtype=np.float64):
+
+class Workspace:
+    """Preallocated buffers of one coder's kernels (no allocation per step), in ``dtype``.
+    ``low_rank=False``: none of the low-rank update's (its ``M``, ``U``, ``T`` are then 1 x 1)."""
+
+    def __init__(self, n: int, N: int, dim: int, n_coef: int, dtype=np.float64, low_rank: bool = True):
         self.dtype = dtype = np.dtype(dtype)
         self.corr = np.empty((n, N), dtype)
         self.bits = self.corr.view(np.int64 if dtype == np.float64 else np.int32)
@@ -321,8 +372,9 @@ class Workspace:
         self.residual = np.empty((n, dim), dtype)
         self.features = np.empty(N)
         self.atom_coef = np.zeros(N, dtype)      # one patch's coefficients by atom (left zero)
-        self.M = np.empty((n, n), dtype)
-        self.learn = (np.zeros((N, N), dtype), np.empty((N, n), dtype), np.empty(N, dtype),
+        m, M = (n, N) if low_rank else (1, 1)        # the low-rank update's sizes
+        self.M = np.empty((m, m), dtype)
+        self.learn = (np.zeros((M, M), dtype), np.empty((M, m), dtype), np.empty(N, dtype),
                       np.full(N, -1, np.int64), np.empty(N, np.int64))
 
 
@@ -342,9 +394,14 @@ def matching_pursuit(X: np.ndarray, D: np.ndarray, G: np.ndarray, n_coef: int,
     return Code(work.coef, work.index, work.value, work.residual, work.corr)
 
 
-def learn_step(D: np.ndarray, G: np.ndarray, code: Code, rate: float, work: Workspace) -> None:
-    """In place: ``D += rate coef^T E``, renormalised, and ``G`` kept equal to ``D D^T``.
-    ``code.corr`` is used up (the kernel's work space)."""
+def learn_step(D: np.ndarray, G: np.ndarray, code: Code, rate: float, work: Workspace,
+               recompute: bool = False) -> None:
+    """In place: ``D += rate coef^T E``, renormalised, and ``G`` kept equal to ``D D^T`` (by the
+    low-rank update, or recomputed). ``code.corr`` is used up (the kernel's work space)."""
+    if recompute:
+        _move_kernel(D, code.residual, code.index, code.value, D.dtype.type(rate), *work.learn[3:])
+        np.matmul(D, D.T, out=G)
+        return
     np.matmul(code.residual, code.residual.T, out=work.M)
     _learn_kernel(D, G, code.corr, code.residual, work.M, code.index, code.value,
                   D.dtype.type(rate), *work.learn)
@@ -363,7 +420,8 @@ class CompiledSparseCoder(SparseCoder):
 
     The Gram matrix ``G = D D^T`` is updated exactly and incrementally after each
     learning step (:func:`_learn_kernel`) and recomputed from scratch every
-    ``gram_refresh`` steps, which bounds the drift of rounding errors.
+    ``gram_refresh`` steps, which bounds the drift of rounding errors; or, where
+    :func:`recomputes`, recomputed after every step.
 
     Parameters
     ----------
@@ -378,10 +436,12 @@ class CompiledSparseCoder(SparseCoder):
     rule : BasisRule
         The basis step: the model's gradient step runs in :func:`_learn_kernel`; any
         other runs as written (plain NumPy, float64), with ``G`` recomputed after it.
+    gram_update : str
+        ``coding.gram_update``: 'auto', 'low-rank' or 'recompute' (:func:`recomputes`).
     """
 
     def __init__(self, cfg: ScaleConfig, rng: np.random.Generator, gram_refresh: int = 1000,
-                 dtype=np.float64, rule=gradient_step):
+                 dtype=np.float64, rule=gradient_step, gram_update: str = "auto"):
         self.cfg = cfg
         self.rule = rule
         self.compiled_rule = rule is gradient_step      # else: the model's rule, in plain NumPy
@@ -390,7 +450,9 @@ class CompiledSparseCoder(SparseCoder):
         self.D = random_dictionary(cfg.n_bases, cfg.dim, rng).astype(self.dtype)  # (N, dim), rows Phi_n
         self.G = self._gram()                                                     # (N, N) Gram matrix
         self.steps = 0                                                            # learning steps taken
-        self.work = Workspace(cfg.n_patches, cfg.n_bases, cfg.dim, cfg.n_coefficients, self.dtype)
+        self.recompute = recomputes(cfg, gram_update)
+        self.work = Workspace(cfg.n_patches, cfg.n_bases, cfg.dim, cfg.n_coefficients, self.dtype,
+                              low_rank=not self.recompute)
 
     def _gram(self) -> np.ndarray:
         D = self.D.astype(np.float64, copy=False)
@@ -416,7 +478,7 @@ class CompiledSparseCoder(SparseCoder):
     def _kernel_args(self, X: np.ndarray, learn: bool) -> tuple:
         w = self.work
         return (np.ascontiguousarray(X, self.dtype), self.D, self.G, self.cfg.n_coefficients,
-                self.cfg.pooling == "energy", learn,
+                self.cfg.pooling == "energy", learn, self.recompute,
                 self.dtype.type(self.cfg.eta / self.cfg.n_patches), w.corr, w.bits, w.keys, w.coef,
                 w.index, w.value, w.residual, w.features, w.atom_coef, w.M, *w.learn)
 
@@ -454,7 +516,7 @@ class CompiledSparseCoder(SparseCoder):
         if not self.compiled_rule:
             self._learn_by_rule(code)
             return
-        learn_step(self.D, self.G, code, self.cfg.eta / code.coef.shape[0], self.work)
+        learn_step(self.D, self.G, code, self.cfg.eta / code.coef.shape[0], self.work, self.recompute)
         self._stepped()
 
     def _stepped(self) -> None:

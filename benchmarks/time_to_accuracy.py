@@ -1,0 +1,246 @@
+"""Time to accuracy: the wall time from ``pursuit train`` to a model that tracks at a given error.
+
+    python benchmarks/time_to_accuracy.py [--config LABEL=PRESET ...] [--set LABEL:KEY=VALUE ...]
+        [--seeds 0-3] [--at 30000,100000,200000,300000] [--sequences 1000] [--out runs/time-to-accuracy]
+
+Each configuration (by default ``default=``, the defaults, and ``paper=paper``, the
+paper's setup; ``--config fast=`` adds one more on the defaults, ``--set
+fast:actor_critic.alpha_p=0.3`` changes it) trains each seed as ``pursuit train`` does
+(two threads, one run at a time), stopping at each iteration of ``--at``. There its
+model is copied, given its slip sense where the configuration calibrates one (the
+calibration's time counts, as ``pursuit train`` spends it), and tested by the protocol
+of ``pursuit test`` (``--sequences`` held-out sequences, seed 0, the test photographs).
+
+It prints, per configuration and point, the error (mean over the seeds, and their
+range) against iterations and against wall time, and the training's it/s beside
+the it/s of two references measured on the same host just before each run: the
+naive NumPy port of the paper's iteration (``benchmarks/naive_port.py``) and the
+plain model (``training.engine = "plain"``). A loaded host slows all three; a slow
+change slows only its own ratio. Writes ``results.csv``, ``results.md`` and
+``time_to_accuracy.png`` (error against minutes and against iterations, one line per
+configuration) into ``--out``; the same command again reuses what is done and resumes
+the runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pursuit.config import Config
+from pursuit.engine.timing import single_threaded_libraries
+from pursuit.protocol.controller import Controller
+from pursuit.protocol.evaluation import PAPER, evaluate
+from pursuit.textures import load_set
+from pursuit.training import Trainer, parse_seeds, train
+from pursuit.training.calibration import calibrate_run
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from naive_port import NaivePort, rate  # noqa: E402
+
+FIELDS = ("label", "seed", "iteration", "train_s", "sense_s", "wall_s", "it_per_s", "naive_it_per_s",
+          "plain_it_per_s", "mae_pan", "sd_pan", "mae_tilt", "sd_tilt")
+TARGETS = {"the paper's 2.6 / 2.2": (PAPER["mae_pan"], PAPER["mae_tilt"]), "1.0 / 0.6": (1.0, 0.6)}
+
+
+def configurations(specs: list[str], sets: list[str]) -> dict[str, Config]:
+    """``LABEL=PRESET`` (empty: the defaults) with each ``LABEL:KEY=VALUE`` applied."""
+    out = {}
+    for spec in specs:
+        label, _, preset = spec.partition("=")
+        if not label or "/" in label:
+            sys.exit(f"time_to_accuracy: --config {spec!r}: give LABEL=PRESET (a label without '/')")
+        out[label] = Config.from_toml(preset) if preset else Config()
+    for s in sets:
+        label, _, kv = s.partition(":")
+        if label not in out:
+            sys.exit(f"time_to_accuracy: --set {s!r}: no --config named {label!r}")
+        out[label] = out[label].override([kv])
+    return out
+
+
+def reference_rates(cfg: Config, textures) -> tuple[float, float]:
+    """it/s of the naive port and of the plain model of ``cfg`` (one thread), measured now."""
+    with single_threaded_libraries():
+        naive = rate(NaivePort(textures), 150, warmup=10)
+        plain = Trainer(cfg.override(["training.engine=plain", "training.threads=1"]), textures)
+        for _ in range(3):
+            plain.step()
+        t0 = time.perf_counter()
+        for _ in range(10):
+            plain.step()
+    return naive, 10 / (time.perf_counter() - t0)
+
+
+def measure(label: str, cfg: Config, seed: int, at: list[int], sequences: int, out: Path,
+            done: dict, textures) -> list[dict]:
+    """Train one seed through the points of ``at``; each point's model calibrated and tested."""
+    run = out / "runs" / label / f"seed{seed}"
+    rows, train_s, k_prev = [], 0.0, 0
+    naive, plain = reference_rates(cfg, textures)
+    for k in at:
+        key = (label, seed, k)
+        if key in done:
+            rows.append(done[key])
+            train_s += done[key]["train_s"]
+            k_prev = k
+            continue
+        stage = cfg.override([f"training.seed={seed}", f"training.iterations={k}", "training.snapshot_every=0",
+                              "sense.calibrate=false"])
+        t0 = time.perf_counter()
+        result = train(stage, run, progress=False, textures=textures)
+        seconds = time.perf_counter() - t0
+        if result.iterations < k:
+            sys.exit(f"time_to_accuracy: {run} stopped at iteration {result.iterations:,}; run again to resume")
+        if result.resumed_from > k_prev:          # resumed past the last point measured: time unknown
+            seconds = float("nan")
+        train_s += seconds
+        model = run / f"at_{k:09d}.npz"
+        shutil.copyfile(run / "model.npz", model)
+        t0 = time.perf_counter()
+        if cfg.sense.calibrate:
+            calibrate_run(model, textures)
+        sense_s = time.perf_counter() - t0
+        r = evaluate(Controller.load(model), sequences, 0, load_set("test")).summary()
+        row = {"label": label, "seed": seed, "iteration": k, "train_s": seconds, "sense_s": sense_s,
+               "wall_s": train_s + sense_s, "it_per_s": (k - k_prev) / seconds, "naive_it_per_s": naive,
+               "plain_it_per_s": plain, **{f: r[f] for f in ("mae_pan", "sd_pan", "mae_tilt", "sd_tilt")}}
+        print(f"  {label} seed {seed} at {k:,}: {row['mae_pan']:.2f} / {row['mae_tilt']:.2f} deg/s after "
+              f"{row['wall_s'] / 60:.1f} min ({row['it_per_s']:.0f} it/s, {row['it_per_s'] / naive:.1f}x the naive "
+              f"port's {naive:.0f})", flush=True)
+        rows.append(row)
+        k_prev = k
+        done[key] = row
+        write_csv(out / "results.csv", done.values())
+    return rows
+
+
+def write_csv(path: Path, rows) -> None:
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    tmp.replace(path)
+
+
+def read_csv(path: Path) -> dict:
+    if not path.exists():
+        return {}
+    with open(path) as f:
+        rows = [{k: (v if k == "label" else float(v)) for k, v in r.items()} for r in csv.DictReader(f)]
+    for r in rows:
+        r["seed"], r["iteration"] = int(r["seed"]), int(r["iteration"])
+    return {(r["label"], r["seed"], r["iteration"]): r for r in rows}
+
+
+def summary(rows: list[dict]) -> list[dict]:
+    """Per configuration and point: the seeds' mean (and range) of the error, wall time and rates."""
+    out = []
+    for label in dict.fromkeys(r["label"] for r in rows):
+        for k in sorted({r["iteration"] for r in rows if r["label"] == label}):
+            g = [r for r in rows if r["label"] == label and r["iteration"] == k]
+            s = {"label": label, "iteration": k, "seeds": len(g)}
+            for f in ("wall_s", "it_per_s", "naive_it_per_s", "plain_it_per_s", "mae_pan", "mae_tilt",
+                      "sd_pan", "sd_tilt"):
+                v = np.array([r[f] for r in g])
+                s[f], s[f + "_lo"], s[f + "_hi"] = float(np.mean(v)), float(np.min(v)), float(np.max(v))
+            s["vs_naive"] = float(np.mean([r["it_per_s"] / r["naive_it_per_s"] for r in g]))
+            s["vs_plain"] = float(np.mean([r["it_per_s"] / r["plain_it_per_s"] for r in g]))
+            out.append(s)
+    return out
+
+
+def table(stats: list[dict]) -> str:
+    lines = ["| configuration | iterations | seeds | MAE pan | MAE tilt | SD pan / tilt | wall time | it/s "
+             "| x naive port | x plain model |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for s in stats:
+        lines.append(
+            f"| {s['label']} | {s['iteration']:,} | {s['seeds']} | {s['mae_pan']:.2f} ({s['mae_pan_lo']:.2f}-"
+            f"{s['mae_pan_hi']:.2f}) | {s['mae_tilt']:.2f} ({s['mae_tilt_lo']:.2f}-{s['mae_tilt_hi']:.2f}) | "
+            f"{s['sd_pan']:.2f} / {s['sd_tilt']:.2f} | {s['wall_s'] / 60:.1f} min | {s['it_per_s']:.0f} | "
+            f"{s['vs_naive']:.1f} | {s['vs_plain']:.1f} |")
+    lines.append("")
+    for name, (pan, tilt) in TARGETS.items():
+        for label in dict.fromkeys(s["label"] for s in stats):
+            hit = [s for s in stats if s["label"] == label and s["mae_pan"] <= pan and s["mae_tilt"] <= tilt]
+            lines.append(f"- {label}, {name}: " + (f"at {hit[0]['iteration']:,} iterations, "
+                                                    f"{hit[0]['wall_s'] / 60:.1f} min" if hit else "not reached"))
+    return "\n".join(lines) + "\n"
+
+
+def figure(stats: list[dict], path: Path) -> Path:
+    import matplotlib
+    import matplotlib.ticker
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharey="col")
+    for label in dict.fromkeys(s["label"] for s in stats):
+        g = [s for s in stats if s["label"] == label]
+        for col, axis in enumerate(("pan", "tilt")):
+            y = [s[f"mae_{axis}"] for s in g]
+            lo, hi = [s[f"mae_{axis}_lo"] for s in g], [s[f"mae_{axis}_hi"] for s in g]
+            for row, x in enumerate(([s["wall_s"] / 60 for s in g], [s["iteration"] for s in g])):
+                ax = axes[row, col]
+                ax.plot(x, y, "o-", label=label)
+                ax.fill_between(x, lo, hi, alpha=0.2)
+    for col, axis in enumerate(("pan", "tilt")):
+        for row, xlabel in enumerate(("wall time to the tested model (min)", "training iterations")):
+            ax = axes[row, col]
+            ax.axhline(PAPER[f"mae_{axis}"], color="grey", ls=":", label="the paper at 1M")
+            ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+            ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel(f"{axis} MAE, held-out (deg/s)")
+            ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].legend()
+    fig.suptitle("Time to accuracy: mean of the seeds, their range shaded")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", action="append", metavar="LABEL=PRESET",
+                   help="a configuration to measure (repeat; default: default= and paper=paper)")
+    p.add_argument("--set", action="append", default=[], metavar="LABEL:KEY=VALUE")
+    p.add_argument("--seeds", default="0-3")
+    p.add_argument("--at", default="30000,100000,200000,300000", help="iterations at which to test")
+    p.add_argument("--sequences", type=int, default=1000, help="held-out test sequences per point")
+    p.add_argument("--out", type=Path, default=Path("runs/time-to-accuracy"))
+    args = p.parse_args()
+
+    configs = configurations(args.config or ["default=", "paper=paper"], args.set)
+    at = sorted({int(k.replace("_", "")) for k in args.at.split(",")})
+    if not at or at[0] < 1 or args.sequences < 1:
+        sys.exit("time_to_accuracy: --at needs iterations >= 1 and --sequences >= 1")
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "configs.json").write_text(json.dumps({k: c.to_dict() for k, c in configs.items()}, indent=1))
+    done = read_csv(args.out / "results.csv")
+    textures = load_set("train")
+    rows = []
+    for label, cfg in configs.items():
+        for seed in parse_seeds(args.seeds):
+            rows += measure(label, cfg, seed, at, args.sequences, args.out, done, textures)
+    stats = summary(rows)
+    text = (f"Time to accuracy: {len(parse_seeds(args.seeds))} seed(s), {args.sequences} held-out sequences "
+            f"per point (python benchmarks/time_to_accuracy.py {' '.join(sys.argv[1:])})\n\n" + table(stats))
+    (args.out / "results.md").write_text(text)
+    print(text)
+    print(f"figure: {figure(stats, args.out / 'time_to_accuracy.png')}")
+
+
+if __name__ == "__main__":
+    main()
