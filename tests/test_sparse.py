@@ -259,6 +259,17 @@ def test_recomputed_gram_step_equals_reference(dictionary, dtype, tol):
 
 
 @pytest.mark.rounding
+@pytest.mark.parametrize("dtype, tol", [(np.float64, 1e-12), (np.float32, 1e-6)])
+def test_gram_kernel_equals_the_product(dtype, tol):
+    """The symmetric product through SciPy's BLAS by address is ``D D^T``, both triangles, exactly symmetric."""
+    D = model.random_dictionary(288, 128, np.random.default_rng(3)).astype(dtype)
+    G = np.full((288, 288), np.nan, dtype)
+    sp._gram_kernel(D, G, sp.SYRK[np.dtype(dtype)])
+    np.testing.assert_allclose(G, D.astype(np.float64) @ D.T.astype(np.float64), atol=tol)
+    np.testing.assert_array_equal(G, G.T)
+
+
+@pytest.mark.rounding
 def test_the_two_gram_updates_are_one_model():
     """A coder that recomputes ``G`` and one that updates it by low rank: the same atoms, features,
     errors and bases to float64 rounding over 30 steps of 289 patches (the default's fine scale)."""

@@ -13,8 +13,8 @@ each kernel names the model function it computes, and the tests compare them:
   :class:`CompiledSparseCoder` recomputes it every ``gram_refresh`` steps to bound
   rounding drift. The low-rank update costs ``n^2`` in the ``n`` patches (``E E^T``);
   for a scale with many patches (``coding.gram_update``, :func:`recomputes`)
-  :func:`_move_kernel` moves the atoms and ``G = D D^T`` is recomputed, one product
-  of ``N^2`` whatever ``n``.
+  :func:`_move_kernel` moves the atoms and :func:`_gram_kernel` recomputes ``G = D D^T``,
+  one symmetric product whatever ``n``.
 
 The kernels run in float32 or float64 (``coding.precision``).
 :meth:`CompiledSparseCoder.step` does a scale's whole iteration (correlations,
@@ -30,7 +30,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 from numba import types
-from numba.extending import intrinsic
+from numba.extending import get_cython_function_address, intrinsic
 import scipy.linalg.cython_blas  # noqa: F401  numba's np.dot calls this BLAS: load it now, so that
                                  # threadpool_limits (training) sees and limits it too
 
@@ -303,6 +303,52 @@ def _move_kernel(D, residual, index, value, rate, slot, atoms):
         slot[a] = -1
 
 
+# SciPy's BLAS ?syrk (C = alpha A^T A + beta C, one triangle) by address: the kernels take it as an
+# argument, so that their cached machine code holds no address of this process
+SYRK = {np.dtype(np.float32): get_cython_function_address("scipy.linalg.cython_blas", "ssyrk"),
+        np.dtype(np.float64): get_cython_function_address("scipy.linalg.cython_blas", "dsyrk")}
+
+
+@intrinsic
+def _call_blas10(typingctx, address, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9):
+    """Call the BLAS routine at ``address`` with ten pointer arguments (Fortran's by-reference ABI)."""
+    args = (a0, a1, a2, a3, a4, a5, a6, a7, a8, a9)
+    if not all(isinstance(t, types.Integer) for t in (address, *args)):
+        return None
+
+    def codegen(context, builder, sig, llargs):
+        from llvmlite import ir
+
+        ptr = ir.IntType(8).as_pointer()
+        fn = builder.inttoptr(llargs[0], ir.FunctionType(ir.VoidType(), [ptr] * 10).as_pointer())
+        builder.call(fn, [builder.inttoptr(a, ptr) for a in llargs[1:]])
+        return context.get_dummy_value()
+
+    return types.void(address, *args), codegen
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _gram_kernel(D, G, syrk):
+    """``G = D D^T`` by one symmetric rank-k product (``syrk``: :data:`SYRK` of the dtype; half a
+    general product's arithmetic), its lower triangle mirrored into the upper one by tiles."""
+    N, dim = D.shape
+    # row-major D is the column-major (dim, N) matrix A: A^T A = D D^T, its upper triangle in
+    # column-major order the lower one of row-major G
+    sizes = np.array([N, dim], np.int32)
+    scalars = np.array([1.0, 0.0], D.dtype)
+    flags = np.array([ord("U"), ord("T")], np.uint8)
+    _call_blas10(syrk, flags.ctypes.data, flags[1:].ctypes.data, sizes.ctypes.data, sizes[1:].ctypes.data,
+                 scalars.ctypes.data, D.ctypes.data, sizes[1:].ctypes.data, scalars[1:].ctypes.data,
+                 G.ctypes.data, sizes.ctypes.data)
+    B = 16
+    for a0 in range(0, N, B):
+        for b0 in range(a0, N, B):
+            for a in range(a0, min(a0 + B, N)):
+                ga = G[a]
+                for b in range(max(b0, a + 1), min(b0 + B, N)):
+                    ga[b] = G[b, a]
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _all_finite(features, energy, err):
     """Strict IEEE (no fastmath, which may assume away NaN)."""
@@ -328,20 +374,21 @@ def _encode_kernel(X, D, G, n_coef, corr, bits, keys, coef, index, value, residu
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def code_kernel(X, D, G, n_coef, energy_pooling, learn, recompute, rate, corr, bits, keys, coef, index, value,
+def code_kernel(X, D, G, n_coef, energy_pooling, learn, syrk, rate, corr, bits, keys, coef, index, value,
                 residual, features, atom_coef, M, U, T, inv, slot, atoms):
     """One scale's whole iteration in one call, so that two scales in two threads never wait
     for the GIL: correlations, :func:`_encode_kernel`, then, if ``learn`` and everything is
-    finite, the basis step (with ``G`` recomputed if ``recompute``, else the low-rank update).
+    finite, the basis step (with ``G`` recomputed by the BLAS routine at ``syrk`` if that is not 0,
+    else the low-rank update).
     Returns ``(energy, error energy, learned)``."""
     np.dot(X, D.T, corr)
     energy, err, finite = _encode_kernel(X, D, G, n_coef, corr, bits, keys, coef, index, value,
                                          residual, features, energy_pooling, atom_coef)
     if not (learn and finite):
         return energy, err, False
-    if recompute:
+    if syrk:
         _move_kernel(D, residual, index, value, rate, slot, atoms)
-        np.dot(D, D.T, G)
+        _gram_kernel(D, G, syrk)
         return energy, err, True
     np.dot(residual, residual.T, M)
     _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, inv, slot, atoms)
@@ -478,7 +525,7 @@ class CompiledSparseCoder(SparseCoder):
     def _kernel_args(self, X: np.ndarray, learn: bool) -> tuple:
         w = self.work
         return (np.ascontiguousarray(X, self.dtype), self.D, self.G, self.cfg.n_coefficients,
-                self.cfg.pooling == "energy", learn, self.recompute,
+                self.cfg.pooling == "energy", learn, SYRK[self.dtype] if self.recompute else 0,
                 self.dtype.type(self.cfg.eta / self.cfg.n_patches), w.corr, w.bits, w.keys, w.coef,
                 w.index, w.value, w.residual, w.features, w.atom_coef, w.M, *w.learn)
 
