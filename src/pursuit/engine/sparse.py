@@ -186,6 +186,21 @@ def _summary_kernel(X, index, value, residual, f, energy_pooling, c):
     return energy, err
 
 
+@numba.njit(cache=True, nogil=True)
+def _picked(index, slot, atoms):
+    """The set ``S`` of the atoms matching pursuit picked: each once, in the order of its first
+    pick, into ``atoms``, with its place in ``slot`` (-1 elsewhere on entry); returns ``m = |S|``."""
+    m = 0
+    for i in range(index.shape[0]):
+        for s in range(index.shape[1]):
+            k = index[i, s]
+            if slot[k] < 0:
+                slot[k] = m
+                atoms[m] = k
+                m += 1
+    return m
+
+
 # fast-math without reassociation or FMA contraction: LLVM may then transform the loops differently
 # where the kernel is inlined (the one-call step, the two-thread pair) and where it is called alone,
 # and the paths must agree bit for bit; measured as fast as full fast-math here
@@ -210,14 +225,7 @@ def _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, inv, slot, 
     n, dim = residual.shape
     N = D.shape[0]
     n_coef = index.shape[1]
-    m = 0
-    for i in range(n):
-        for s in range(n_coef):
-            k = index[i, s]
-            if slot[k] < 0:
-                slot[k] = m
-                atoms[m] = k
-                m += 1
+    m = _picked(index, slot, atoms)
     for r in range(m):
         T[atoms[r], :] = 0.0
     for i in range(n):                   # Delta and T = rate coef^T M, on the rows of S
@@ -278,15 +286,11 @@ def _move_kernel(D, residual, index, value, rate, slot, atoms):
     :func:`_learn_kernel`'s ``slot`` (filled with -1, left so) and ``atoms``."""
     n, dim = residual.shape
     n_coef = index.shape[1]
-    m = 0
+    m = _picked(index, slot, atoms)
     for i in range(n):
         e = residual[i]
         for s in range(n_coef):
             k = index[i, s]
-            if slot[k] < 0:
-                slot[k] = m
-                atoms[m] = k
-                m += 1
             w = rate * value[i, s]
             Dk = D[k]
             for d in range(dim):
