@@ -1,11 +1,13 @@
 """Training speed of this working tree against a git revision, in one process, paired.
 
-    python benchmarks/compare.py [REV] [--config NAME|FILE] [--threads 2] [--rounds 30] [--chunk 200] [--set KEY=VALUE ...]
+    python benchmarks/compare.py [REV] [--config NAME|FILE] [--rev-config NAME|FILE|default] [--threads 2] [--rounds 30] [--chunk 200] [--set KEY=VALUE ...]
 
 REV (default ``HEAD``: the last commit) is exported into a temporary folder and
 imported under another package name beside this tree's ``pursuit``. Both train
 the default configuration, or ``--config`` (a bundled preset such as ``paper``, or
-a TOML file, as ``pursuit train --config``), with ``--set`` overrides if given, in turns of ``--chunk`` iterations (after a few to refill the caches),
+a TOML file, as ``pursuit train --config``; ``--rev-config`` gives REV another one, e.g.
+``default`` for a revision from before the preset, whose defaults were the paper's),
+with ``--set`` overrides if given, in turns of ``--chunk`` iterations (after a few to refill the caches),
 the order alternating; the ratio of each pair of turns
 cancels most of a shared host's drift (``bench_training.py``'s absolute it/s
 moved by 20 % between runs here; the same code against itself, ``REV = HEAD``
@@ -68,6 +70,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("rev", nargs="?", default="HEAD")
     p.add_argument("--config", help="a bundled preset (paper) or a TOML file; default: the defaults")
+    p.add_argument("--rev-config", help="REV's configuration if not --config's ('default': REV's defaults)")
     p.add_argument("--threads", type=int, default=2, choices=(1, 2))
     p.add_argument("--rounds", type=int, default=30)
     p.add_argument("--chunk", type=int, default=200)
@@ -82,7 +85,10 @@ def main() -> None:
         sys.path.insert(0, tmp)
         names = {"this tree": "pursuit", args.rev: "pursuit_at_rev"}
         with single_threaded_libraries():
-            trainers = {label: trainer(pkg, args.threads, args.set, args.config) for label, pkg in names.items()}
+            rev_config = args.config if args.rev_config is None else \
+                (None if args.rev_config == "default" else args.rev_config)
+            configs = {"this tree": args.config, args.rev: rev_config}
+            trainers = {label: trainer(pkg, args.threads, args.set, configs[label]) for label, pkg in names.items()}
             for t in trainers.values():
                 for _ in range(300):
                     t.step()
@@ -103,6 +109,7 @@ def main() -> None:
     ratios = sorted(x / y for x, y in zip(rates[a], rates[b]))
     q = [ratios[int(f * (len(ratios) - 1))] for f in (0.25, 0.5, 0.75)]
     setup = (f"configuration {args.config}" if args.config else "default configuration") + \
+        (f" ({args.rev}: {args.rev_config})" if args.rev_config else "") + \
         (f" with {', '.join(args.set)}" if args.set else "")
     print(f"{setup}, {args.threads} thread(s), {args.rounds} turns of {args.chunk} iterations each")
     for label in labels:

@@ -86,6 +86,10 @@ def test_resume_with_another_model_config_is_refused(small_cfg, texture, tmp_pat
     with pytest.raises(ConfigError, match="another configuration"):
         train(small_cfg.override(["training.iterations=100", "actor_critic.gamma=0.5"]), tmp_path,
               progress=False, textures=[texture])
+    # the engine's ways are not the model: another thread count or Gram update resumes
+    res = train(small_cfg.override(["training.iterations=100", 'coding.gram_update="recompute"',
+                                    "training.threads=1"]), tmp_path, progress=False, textures=[texture])
+    assert res.resumed_from == 50 and res.iterations == 100
 
 
 def _assert_same_trajectory(a: dict, b: dict, precision: str) -> None:

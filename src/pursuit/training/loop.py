@@ -198,10 +198,12 @@ def _write_metrics(path: Path, rows: list[dict], columns: tuple[str, ...]) -> No
 
 
 def _same_model(saved: dict, cfg: Config) -> bool:
-    """A checkpoint may be resumed under a config that differs only in run length, logging or
-    the slip sense calibrated after the training (``[sense]``)."""
+    """A checkpoint may be resumed under a config that differs only in run length, logging, the
+    engine's ways (threads, how the Gram matrix is kept: the same model to rounding) or the slip
+    sense calibrated after the training (``[sense]``)."""
     a, b = Config.from_dict(saved).to_dict(), cfg.to_dict()
     a.pop("sense"), b.pop("sense")
+    a["coding"].pop("gram_update", None), b["coding"].pop("gram_update", None)
     a_tr, b_tr = dict(a.pop("training")), dict(b.pop("training"))
     a_tr.pop("iterations"), b_tr.pop("iterations")
     for key in ("checkpoint_every", "snapshot_every", "threads", "engine"):

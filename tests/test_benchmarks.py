@@ -1,0 +1,78 @@
+"""The speed benchmarks' own parts: the naive port they measure against, and the time-to-accuracy tables."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
+sys.path.insert(0, str(BENCHMARKS))
+
+import naive_port  # noqa: E402
+import time_to_accuracy as tta  # noqa: E402
+
+
+def test_the_naive_port_runs_the_paper_iteration():
+    """Its bases stay unit norm and learn, its features and weights stay finite, its eye moves."""
+    from pursuit.textures import load_set
+
+    port = naive_port.NaivePort(load_set("train")[:2], seed=3)
+    D0 = [D.copy() for D in port.D]
+    speeds = set()
+    for _ in range(40):
+        port.step()
+        speeds.add(tuple(port.eye_v))
+    for D, D_start in zip(port.D, D0):
+        np.testing.assert_allclose(np.linalg.norm(D, axis=1), 1.0, atol=1e-12)
+        assert not np.allclose(D, D_start)
+    assert all(np.all(np.isfinite(W)) for W in port.W) and np.all(np.isfinite(port.v))
+    assert len(speeds) > 5
+    assert port.render().shape == (naive_port.SIDE, naive_port.SIDE)
+
+
+def _row(label, seed, k, mae, wall):
+    return {"label": label, "seed": seed, "iteration": k, "train_s": wall, "sense_s": 0.0, "wall_s": wall,
+            "it_per_s": 100.0, "naive_it_per_s": 50.0, "plain_it_per_s": 10.0, "mae_pan": mae[0],
+            "sd_pan": 1.0, "mae_tilt": mae[1], "sd_tilt": 1.0}
+
+
+def test_time_to_accuracy_tables_mean_the_seeds_and_find_the_targets():
+    rows = [_row("a", 0, 10, (3.0, 2.0), 60), _row("a", 1, 10, (2.0, 2.2), 120),
+            _row("a", 0, 20, (1.0, 0.5), 180), _row("a", 1, 20, (0.8, 0.6), 240),
+            _row("b", 0, 10, (9.0, 9.0), 30)]
+    stats = tta.summary(rows)
+    first = stats[0]
+    assert (first["label"], first["iteration"], first["seeds"]) == ("a", 10, 2)
+    assert first["mae_pan"] == pytest.approx(2.5) and (first["mae_pan_lo"], first["mae_pan_hi"]) == (2.0, 3.0)
+    assert first["wall_s"] == pytest.approx(90) and first["vs_naive"] == pytest.approx(2.0)
+    text = tta.table(stats)
+    assert "- a, the paper's 2.6 / 2.2: at 10 iterations, 1.5 min" in text
+    assert "- a, 1.0 / 0.6: at 20 iterations, 3.5 min" in text
+    assert "- b, 1.0 / 0.6: not reached" in text
+
+
+def test_time_to_accuracy_configurations():
+    cfgs = tta.configurations(["default=", "paper=paper", "fast="], ["fast:actor_critic.alpha_p=0.3"])
+    assert cfgs["paper"].coding.scales == "coarse+fine"
+    assert cfgs["fast"].actor_critic.alpha_p == 0.3 and cfgs["default"].actor_critic.alpha_p == 0.2
+    with pytest.raises(SystemExit, match="no --config named 'x'"):
+        tta.configurations(["default="], ["x:actor_critic.alpha_p=0.3"])
+
+
+@pytest.mark.slow
+def test_time_to_accuracy_end_to_end(tmp_path):
+    """Two points of one seed: trained, calibrated, tested, tabled, drawn; run again, reused."""
+    cmd = [sys.executable, str(BENCHMARKS / "time_to_accuracy.py"), "--config", "small=",
+           "--set", "small:coding.scales=coarse", "--set", "small:sense.sequences=5", "--seeds", "0",
+           "--at", "100,200", "--sequences", "3", "--out", str(tmp_path)]
+    first = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    assert "small seed 0 at 200:" in first.stdout
+    rows = tta.read_csv(tmp_path / "results.csv")
+    assert sorted(rows) == [("small", 0, 100), ("small", 0, 200)]
+    assert all(r["wall_s"] > r["train_s"] > 0 for r in rows.values())
+    assert (tmp_path / "time_to_accuracy.png").stat().st_size > 10_000
+    assert "| small | 200 | 1 |" in (tmp_path / "results.md").read_text()
+    again = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    assert "seed 0 at" not in again.stdout and tta.read_csv(tmp_path / "results.csv") == rows
