@@ -9,7 +9,8 @@ fast:actor_critic.alpha_p=0.3`` changes it) trains each seed as ``pursuit train`
 (two threads, one run at a time), stopping at each iteration of ``--at``. There its
 model is copied, given its slip sense where the configuration calibrates one (the
 calibration's time counts, as ``pursuit train`` spends it), and tested by the protocol
-of ``pursuit test`` (``--sequences`` held-out sequences, seed 0, the test photographs).
+of ``pursuit test`` (``--sequences`` held-out sequences, seed 0, the test photographs);
+``--sense-range 40/40`` tests it again with its sense trusted over that range.
 
 It prints, per configuration and point, the error (mean over the seeds, and their
 range) against iterations and against wall time, and the training's it/s beside
@@ -80,46 +81,68 @@ def reference_rates(cfg: Config, textures) -> tuple[float, float]:
 
 
 def measure(label: str, cfg: Config, seed: int, at: list[int], sequences: int, out: Path,
-            done: dict, textures) -> list[dict]:
-    """Train one seed through the points of ``at``; each point's model calibrated and tested."""
+            done: dict, textures, ranges: list[tuple[float, float]] = ()) -> list[dict]:
+    """Train one seed through the points of ``at``; each point's model calibrated and tested, and
+    tested again with its sense trusted over each of ``ranges`` (``(small, span)``, deg/s: the
+    same model and wall time, labelled ``LABEL sense SMALL/SPAN``)."""
     run = out / "runs" / label / f"seed{seed}"
     rows, train_s, k_prev = [], 0.0, 0
-    naive, plain = reference_rates(cfg, textures)
+    extra = [(f"{label} sense {small:g}/{span:g}", small, span) for small, span in ranges] \
+        if cfg.sense.calibrate else []
+    naive = plain = None
     for k in at:
-        key = (label, seed, k)
-        if key in done:
-            rows.append(done[key])
-            train_s += done[key]["train_s"]
-            k_prev = k
-            continue
-        stage = cfg.override([f"training.seed={seed}", f"training.iterations={k}", "training.snapshot_every=0",
-                              "sense.calibrate=false"])
-        t0 = time.perf_counter()
-        result = train(stage, run, progress=False, textures=textures)
-        seconds = time.perf_counter() - t0
-        if result.iterations < k:
-            sys.exit(f"time_to_accuracy: {run} stopped at iteration {result.iterations:,}; run again to resume")
-        if result.resumed_from > k_prev:          # resumed past the last point measured: time unknown
-            seconds = float("nan")
-        train_s += seconds
         model = run / f"at_{k:09d}.npz"
-        shutil.copyfile(run / "model.npz", model)
-        t0 = time.perf_counter()
-        if cfg.sense.calibrate:
-            calibrate_run(model, textures)
-        sense_s = time.perf_counter() - t0
-        r = evaluate(Controller.load(model), sequences, 0, load_set("test")).summary()
-        row = {"label": label, "seed": seed, "iteration": k, "train_s": seconds, "sense_s": sense_s,
-               "wall_s": train_s + sense_s, "it_per_s": (k - k_prev) / seconds, "naive_it_per_s": naive,
-               "plain_it_per_s": plain, **{f: r[f] for f in ("mae_pan", "sd_pan", "mae_tilt", "sd_tilt")}}
-        print(f"  {label} seed {seed} at {k:,}: {row['mae_pan']:.2f} / {row['mae_tilt']:.2f} deg/s after "
-              f"{row['wall_s'] / 60:.1f} min ({row['it_per_s']:.0f} it/s, {row['it_per_s'] / naive:.1f}x the naive "
-              f"port's {naive:.0f})", flush=True)
+        row = done.get((label, seed, k))
+        if row is None:
+            if naive is None:
+                naive, plain = reference_rates(cfg, textures)
+            stage = cfg.override([f"training.seed={seed}", f"training.iterations={k}",
+                                  "training.snapshot_every=0", "sense.calibrate=false"])
+            t0 = time.perf_counter()
+            result = train(stage, run, progress=False, textures=textures)
+            seconds = time.perf_counter() - t0
+            if result.iterations < k:
+                sys.exit(f"time_to_accuracy: {run} stopped at iteration {result.iterations:,}; run again to resume")
+            if result.resumed_from > k_prev:      # resumed past the last point measured: time unknown
+                seconds = float("nan")
+            shutil.copyfile(run / "model.npz", model)
+            t0 = time.perf_counter()
+            if cfg.sense.calibrate:
+                calibrate_run(model, textures)
+            sense_s = time.perf_counter() - t0
+            row = {"label": label, "seed": seed, "iteration": k, "train_s": seconds, "sense_s": sense_s,
+                   "wall_s": train_s + seconds + sense_s, "it_per_s": (k - k_prev) / seconds,
+                   "naive_it_per_s": naive, "plain_it_per_s": plain, **test(model, sequences)}
+            report(row)
+            done[(label, seed, k)] = row
+            write_csv(out / "results.csv", done.values())
         rows.append(row)
+        train_s = row["wall_s"] - row["sense_s"]          # the training's time to k, from the row
         k_prev = k
-        done[key] = row
-        write_csv(out / "results.csv", done.values())
+        for name, small, span in extra:
+            if (name, seed, k) not in done:
+                if not model.exists():
+                    sys.exit(f"time_to_accuracy: {model} is gone; remove its rows from results.csv to measure it again")
+                done[(name, seed, k)] = dict(row, label=name, **test(model, sequences, (small, span)))
+                report(done[(name, seed, k)])
+                write_csv(out / "results.csv", done.values())
+            rows.append(done[(name, seed, k)])
     return rows
+
+
+def test(model: Path, sequences: int, sense_range: tuple[float, float] | None = None) -> dict:
+    """The protocol of ``pursuit test`` on the held-out photographs; the sense's range replaced if given."""
+    controller = Controller.load(model)
+    if sense_range is not None:
+        controller.sense.small, controller.sense.span = sense_range
+    r = evaluate(controller, sequences, 0, load_set("test")).summary()
+    return {f: r[f] for f in ("mae_pan", "sd_pan", "mae_tilt", "sd_tilt")}
+
+
+def report(row: dict) -> None:
+    print(f"  {row['label']} seed {row['seed']} at {row['iteration']:,}: {row['mae_pan']:.2f} / "
+          f"{row['mae_tilt']:.2f} deg/s after {row['wall_s'] / 60:.1f} min ({row['it_per_s']:.0f} it/s, "
+          f"{row['it_per_s'] / row['naive_it_per_s']:.1f}x the naive port's {row['naive_it_per_s']:.0f})", flush=True)
 
 
 def write_csv(path: Path, rows) -> None:
@@ -220,7 +243,16 @@ def main() -> None:
     p.add_argument("--at", default="30000,100000,200000,300000", help="iterations at which to test")
     p.add_argument("--sequences", type=int, default=1000, help="held-out test sequences per point")
     p.add_argument("--out", type=Path, default=Path("runs/time-to-accuracy"))
+    p.add_argument("--sense-range", action="append", default=[], metavar="SMALL/SPAN",
+                   help="also test each calibrated point with its sense trusted over this range (deg/s; "
+                        "[sense] small and span), e.g. 40/40")
     args = p.parse_args()
+    try:
+        ranges = [tuple(float(v) for v in r.split("/")) for r in args.sense_range]
+    except ValueError:
+        sys.exit("time_to_accuracy: --sense-range takes SMALL/SPAN, e.g. 40/40")
+    if any(len(r) != 2 or r[0] < 0 or r[1] <= 0 for r in ranges):
+        sys.exit("time_to_accuracy: --sense-range takes SMALL/SPAN with SMALL >= 0 and SPAN > 0")
 
     configs = configurations(args.config or ["default=", "paper=paper"], args.set)
     at = sorted({int(k.replace("_", "")) for k in args.at.split(",")})
@@ -233,7 +265,7 @@ def main() -> None:
     rows = []
     for label, cfg in configs.items():
         for seed in parse_seeds(args.seeds):
-            rows += measure(label, cfg, seed, at, args.sequences, args.out, done, textures)
+            rows += measure(label, cfg, seed, at, args.sequences, args.out, done, textures, ranges)
     stats = summary(rows)
     text = (f"Time to accuracy: {len(parse_seeds(args.seeds))} seed(s), {args.sequences} held-out sequences "
             f"per point (python benchmarks/time_to_accuracy.py {' '.join(sys.argv[1:])})\n\n" + table(stats))

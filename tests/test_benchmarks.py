@@ -63,15 +63,18 @@ def test_time_to_accuracy_configurations():
 
 @pytest.mark.slow
 def test_time_to_accuracy_end_to_end(tmp_path):
-    """Two points of one seed: trained, calibrated, tested, tabled, drawn; run again, reused."""
+    """Two points of one seed: trained, calibrated, tested (also with a wider sense), tabled, drawn;
+    run again, reused."""
     cmd = [sys.executable, str(BENCHMARKS / "time_to_accuracy.py"), "--config", "small=",
            "--set", "small:coding.scales=coarse", "--set", "small:sense.sequences=5", "--seeds", "0",
-           "--at", "100,200", "--sequences", "3", "--out", str(tmp_path)]
+           "--at", "100,200", "--sequences", "3", "--sense-range", "40/40", "--out", str(tmp_path)]
     first = subprocess.run(cmd, capture_output=True, text=True, check=True)
     assert "small seed 0 at 200:" in first.stdout
     rows = tta.read_csv(tmp_path / "results.csv")
-    assert sorted(rows) == [("small", 0, 100), ("small", 0, 200)]
+    assert sorted(rows) == [("small", 0, 100), ("small", 0, 200), ("small sense 40/40", 0, 100),
+                            ("small sense 40/40", 0, 200)]
     assert all(r["wall_s"] > r["train_s"] > 0 for r in rows.values())
+    assert rows["small sense 40/40", 0, 200]["wall_s"] == rows["small", 0, 200]["wall_s"]
     assert (tmp_path / "time_to_accuracy.png").stat().st_size > 10_000
     assert "| small | 200 | 1 |" in (tmp_path / "results.md").read_text()
     again = subprocess.run(cmd, capture_output=True, text=True, check=True)
