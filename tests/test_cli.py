@@ -141,10 +141,14 @@ def test_calibrate_writes_the_slip_sense_that_test_then_uses(tmp_path, capsys):
 
 def test_train_calibrates_the_slip_sense_by_its_config(tmp_path, capsys):
     out = tmp_path / "run"
-    sets = [*SMALL, "--set", "sense.calibrate=true", "--set", "sense.sequences=2", "--set", "sense.span=2"]
+    sets = [*SMALL, "--set", "sense.calibrate=true", "--set", "sense.sequences=2", "--set", "sense.span=2",
+            "--set", "sense.wide=0", "--set", "sense.trial_sequences=2"]
     assert main(["train", "--iterations", "20", "--out", str(out), *sets]) == 0
     said = capsys.readouterr().out
     assert "slip sense: 336 odd features" in said and "within 2 deg/s" in said     # 24 + 24 + 288 bases
     assert main(["calibrate", str(out)]) == 0              # the run's [sense]: 2 sequences, span 2
     got = capsys.readouterr()
     assert "on 2 sequences of the train textures" in got.err and "within 2 deg/s" in got.out
+    assert main(["calibrate", str(out), "--wide", "40"]) == 0  # and the wider range, tried by the reward
+    got = capsys.readouterr()
+    assert "trying it over 2.5/2 and 40/40 deg/s on 2 sequences each" in got.err

@@ -147,6 +147,29 @@ def test_calibrate_save_load_and_paper_strict(run_dir, tmp_path):
         Controller.load(model)
 
 
+def test_the_calibration_keeps_the_range_its_own_reward_prefers(run_dir, monkeypatch):
+    """With ``wide`` the calibration tries the sense over both ranges and keeps the one whose
+    commands earned the higher mean reward, read from the model's own steps (no label of the
+    world); without, it keeps small / span. The controller is left as it was given."""
+    from pursuit.training import calibration
+
+    textures = [np.random.default_rng(4).random((200, 200)).astype(np.float32)]
+    ctrl = Controller.load(run_dir)
+    narrow = calibrate(ctrl, sequences=3, textures=textures, wide=0.0)
+    assert (narrow.small, narrow.span) == (2.5, 3.0) and ctrl.sense is None
+    sense, means = calibration.choose_range(ctrl, narrow, [(2.5, 3.0), (40.0, 40.0)], 3, 2, textures)
+    assert len(means) == 2 and all(np.isfinite(means)) and means[0] != means[1]
+    assert (sense.small, sense.span) == [(2.5, 3.0), (40.0, 40.0)][int(np.argmax(means))]
+    np.testing.assert_array_equal(sense.weights, narrow.weights)
+    assert ctrl.sense is None
+    # the rewards decide: a range whose trial earns more wins, whichever it is
+    for better in (0, 1):
+        monkeypatch.setattr(calibration, "choose_range", lambda c, s, ranges, *a, b=better: (
+            SlipSense(s.scale, s.weights, *ranges[b]), [0.0, 0.0]))
+        chosen = calibrate(ctrl, sequences=3, textures=textures, wide=40.0, trial_sequences=3)
+        assert (chosen.small, chosen.span) == [(2.5, 3.0), (40.0, 40.0)][better]
+
+
 def test_training_ends_with_its_slip_sense_calibrated_once(tmp_path, monkeypatch):
     """pursuit train's default: a completed run calibrates its sense into model.npz by its
     [sense] (as pursuit.training.calibration.calibrate_run would), once; opened again, the run keeps its model
@@ -157,7 +180,7 @@ def test_training_ends_with_its_slip_sense_calibrated_once(tmp_path, monkeypatch
     from pursuit.training import loop
     from pursuit.training.calibration import calibrate_run
 
-    out = _train(tmp_path / "run", "sense.calibrate=true", "sense.sequences=3", "sense.small=1.5")
+    out = _train(tmp_path / "run", "sense.calibrate=true", "sense.sequences=3", "sense.small=1.5", "sense.wide=0")
     model = out / "model.npz"
     sense = Controller.load(out).sense
     assert sense is not None and sense.small == 1.5
@@ -184,7 +207,7 @@ def test_training_ends_with_its_slip_sense_calibrated_once(tmp_path, monkeypatch
     assert stopped.sense_stopped and stopped.sense is None and "sense" not in checkpoint.load(model)
     # a sweep or reproduction reuses a run only when it is complete: here, with its sense
     assert not training.complete(out, cfg) and training.complete(out, cfg.override(["sense.calibrate=false"]))
-    _train(out, "sense.calibrate=true", "sense.sequences=3", "sense.small=1.5")
+    _train(out, "sense.calibrate=true", "sense.sequences=3", "sense.small=1.5", "sense.wide=0")
     np.testing.assert_array_equal(Controller.load(out).sense.weights, sense.weights)
     assert training.complete(out, cfg) and not training.complete(out, cfg.override(["training.iterations=61"]))
     assert not training.complete(tmp_path / "nothing", cfg)

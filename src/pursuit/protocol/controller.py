@@ -137,6 +137,7 @@ class ModelController:
         """Forget the previous frame, the velocity history (the eye is taken to be at rest)
         and any adaptation of the feature normaliser: it restarts from its slow moments."""
         self.agent.reset()
+        self.info = None                     # the agent's StepInfo of the last step
         self.agent.normaliser.load_state_dict(self._normaliser)
         self.agent.normaliser.restore_prior()
         if self._detector is not None:
@@ -158,6 +159,7 @@ class ModelController:
         img = self._check(frame)
         earlier = self.agent.history[0].copy()                        # v(k-1)
         v, info = self.agent.step(central(img, self.agent.window), learn=False, hold=hold, eye_reset=eye_reset)
+        self.info = info                     # what the model measured itself: its errors, its reward
         if self.sense is not None and info.actions is not None:
             v = self.sense.correct(self.agent, earlier, info)
         return float(v[0]), float(v[1])

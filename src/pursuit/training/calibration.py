@@ -70,28 +70,82 @@ class _Jittered(ModelController):
 
 def calibrate(controller: ModelController, sequences: int = 300, sigma: float = 2.0, seed: int = 1,
               textures: list[np.ndarray] | None = None, ridge: float = 1.0, small: float = 2.5,
-              span: float = 3.0, stream=None, stop=None) -> SlipSense | None:
+              span: float = 3.0, stream=None, stop=None, wide: float = 0.0,
+              trial_sequences: int = 60) -> SlipSense | None:
     """The slip sense of ``controller``'s model, fitted on ``sequences`` test-schedule sequences
     of ``textures`` (default: the training photographs; seed ``seed``) with the commands
-    jittered by ``sigma`` deg/s. ``stream``: where a progress line goes every 30 s; ``stop``,
+    jittered by ``sigma`` deg/s, trusted over ``(small, span)``; or, where ``wide`` > 0, over
+    ``(small, span)`` or ``(wide, wide)``, whichever earns the better reward on ``trial_sequences``
+    more sequences (:func:`choose_range`). ``stream``: where a progress line goes every 30 s; ``stop``,
     asked at every frame: ends the calibration early, and then it returns None."""
     if sequences < 1 or sigma < 0:
         raise ValueError(f"calibrate needs sequences >= 1 and sigma >= 0, got {sequences} and {sigma}")
+    textures = textures if textures is not None else load_set("train")
     jittered = _Jittered(controller, sigma, seed, sequences * SEQUENCE, stream, stop)
     try:
-        evaluate(jittered, sequences, seed, textures if textures is not None else load_set("train"))
+        evaluate(jittered, sequences, seed, textures)
     except _Stopped:
         return None
     finally:
         controller.reset()
-    return fit_sense(jittered.rows, ridge, small=small, span=span)
+    sense = fit_sense(jittered.rows, ridge, small=small, span=span)
+    if wide <= 0 or (wide, wide) == (small, span):
+        return sense
+    if stream is not None:
+        stream.write(f"slip sense: trying it over {small:g}/{span:g} and {wide:g}/{wide:g} deg/s on "
+                     f"{trial_sequences} sequences each...\n")
+        stream.flush()
+    chosen = choose_range(controller, sense, [(small, span), (wide, wide)], trial_sequences, seed + 1, textures, stop)
+    return None if chosen is None else chosen[0]
+
+
+class _Rewarded:
+    """A model with its slip sense, as a :class:`Controller` that keeps the reward of each step."""
+
+    def __init__(self, controller: ModelController, stop=None):
+        self.controller, self.config, self.stop, self.rewards = controller, controller.config, stop, []
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def step(self, frame, *, eye_reset: bool = False) -> tuple[float, float]:
+        if self.stop is not None and self.stop():
+            raise _Stopped
+        v = self.controller.step(frame, eye_reset=eye_reset)
+        if self.controller.info.reward is not None:
+            self.rewards.append(self.controller.info.reward)
+        return v
+
+
+def choose_range(controller: ModelController, sense: SlipSense, ranges: list[tuple[float, float]],
+                 sequences: int = 60, seed: int = 2, textures: list[np.ndarray] | None = None,
+                 stop=None) -> tuple[SlipSense, list[float]] | None:
+    """Of the ``ranges`` ``(small, span)`` over which ``sense`` may take the policy's changes,
+    the one under which the model's greedy commands earn the highest mean reward (eq. 5: its
+    own coding error, no label from the world) on ``sequences`` test-schedule sequences of
+    ``textures`` (seed ``seed``). Returns the sense with that range and each range's mean
+    reward; None where ``stop`` ended it. The controller is left without a sense."""
+    means = []
+    try:
+        for small, span in ranges:
+            controller.sense = dataclasses.replace(sense, small=small, span=span)
+            trial = _Rewarded(controller, stop)
+            evaluate(trial, sequences, seed, textures if textures is not None else load_set("train"))
+            means.append(float(np.mean(trial.rewards)))
+    except _Stopped:
+        return None
+    finally:
+        controller.sense = None
+        controller.reset()
+    small, span = ranges[int(np.argmax(means))]
+    return dataclasses.replace(sense, small=small, span=span), means
 
 
 def calibrate_run(path: str | Path, textures: str | list[np.ndarray] | None = None, stream=None,
                   stop=None, seed: int = 1, **options) -> SlipSense | None:
     """Calibrate the model behind ``path`` (a run directory or a model file) by its own
     configuration's ``[sense]``, with ``options`` (``sequences``, ``sigma``, ``ridge``, ``small``,
-    ``span``) in place of its values, on ``textures`` (a set's name or the images; default its
+    ``span``, ``wide``, ``trial_sequences``) in place of its values, on ``textures`` (a set's name or the images; default its
     training textures), and write the sense into the file: what ``pursuit train`` does when a
     training completes, and ``pursuit calibrate``. ``stream``: where it says what it does.
     None where ``stop`` ended it (the file is left as it was)."""
@@ -103,7 +157,7 @@ def calibrate_run(path: str | Path, textures: str | list[np.ndarray] | None = No
         stream.write(f"calibrating the slip sense of {path} on {s.sequences} sequences of the {name} textures...\n")
         stream.flush()
     sense = calibrate(ctrl, s.sequences, s.sigma, seed, load_set(name) if textures is None or isinstance(
-        textures, str) else textures, s.ridge, s.small, s.span, stream, stop)
+        textures, str) else textures, s.ridge, s.small, s.span, stream, stop, s.wide, s.trial_sequences)
     if sense is not None:
         save_sense(path, sense)
     return sense
