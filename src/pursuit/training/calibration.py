@@ -145,8 +145,8 @@ def calibrate_run(path: str | Path, textures: str | list[np.ndarray] | None = No
                   stop=None, seed: int = 1, **options) -> SlipSense | None:
     """Calibrate the model behind ``path`` (a run directory or a model file) by its own
     configuration's ``[sense]``, with ``options`` (``sequences``, ``sigma``, ``ridge``, ``small``,
-    ``span``, ``wide``, ``trial_sequences``) in place of its values, on ``textures`` (a set's name or the images; default its
-    training textures), and write the sense into the file: what ``pursuit train`` does when a
+    ``span``, ``wide``, ``trial_sequences``) in place of its values, on ``textures`` (a set's
+    name or the images; default its training textures), and write the sense into the file: what ``pursuit train`` does when a
     training completes, and ``pursuit calibrate``. ``stream``: where it says what it does.
     None where ``stop`` ended it (the file is left as it was)."""
     ctrl = ModelController.load(path)
