@@ -156,8 +156,9 @@ def calibrate_run(path: str | Path, textures: str | list[np.ndarray] | None = No
     if stream is not None:
         stream.write(f"calibrating the slip sense of {path} on {s.sequences} sequences of the {name} textures...\n")
         stream.flush()
-    sense = calibrate(ctrl, s.sequences, s.sigma, seed, load_set(name) if textures is None or isinstance(
-        textures, str) else textures, s.ridge, s.small, s.span, stream, stop, s.wide, s.trial_sequences)
+    images = load_set(name) if textures is None or isinstance(textures, str) else textures
+    sense = calibrate(ctrl, s.sequences, s.sigma, seed, images, s.ridge, s.small, s.span, stream, stop,
+                      s.wide, s.trial_sequences)
     if sense is not None:
         save_sense(path, sense)
     return sense
