@@ -125,12 +125,12 @@ def choose_range(controller: ModelController, sense: SlipSense, ranges: list[tup
     own coding error, no label from the world) on ``sequences`` test-schedule sequences of
     ``textures`` (seed ``seed``). Returns the sense with that range and each range's mean
     reward; None where ``stop`` ended it. The controller is left without a sense."""
-    means = []
+    means, textures = [], textures if textures is not None else load_set("train")
     try:
         for small, span in ranges:
             controller.sense = dataclasses.replace(sense, small=small, span=span)
             trial = _Rewarded(controller, stop)
-            evaluate(trial, sequences, seed, textures if textures is not None else load_set("train"))
+            evaluate(trial, sequences, seed, textures)
             means.append(float(np.mean(trial.rewards)))
     except _Stopped:
         return None
