@@ -10,7 +10,8 @@ fast:actor_critic.alpha_p=0.3`` changes it) trains each seed as ``pursuit train`
 model is copied, given its slip sense where the configuration calibrates one (the
 calibration's time counts, as ``pursuit train`` spends it), and tested by the protocol
 of ``pursuit test`` (``--sequences`` held-out sequences, seed 0, the test photographs);
-``--sense-range 40/40`` tests it again with its sense trusted over that range.
+``--sense-range 40/40`` tests it again with its sense trusted over that range (a range the
+calibration chose is tested once; ``sense_small`` / ``sense_span`` in the table say which).
 
 It prints, per configuration and point, the error (mean over the seeds, and their
 range) against iterations and against wall time, and the training's it/s beside
@@ -47,7 +48,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from naive_port import NaivePort, rate  # noqa: E402
 
 FIELDS = ("label", "seed", "iteration", "train_s", "sense_s", "wall_s", "it_per_s", "naive_it_per_s",
-          "plain_it_per_s", "mae_pan", "sd_pan", "mae_tilt", "sd_tilt")
+          "plain_it_per_s", "sense_small", "sense_span", "mae_pan", "sd_pan", "mae_tilt", "sd_tilt")
 TARGETS = {"the paper's 2.6 / 2.2": (PAPER["mae_pan"], PAPER["mae_tilt"]), "1.0 / 0.6": (1.0, 0.6)}
 
 
@@ -107,12 +108,13 @@ def measure(label: str, cfg: Config, seed: int, at: list[int], sequences: int, o
                 seconds = float("nan")
             shutil.copyfile(run / "model.npz", model)
             t0 = time.perf_counter()
-            if cfg.sense.calibrate:
-                calibrate_run(model, textures)
+            sense = calibrate_run(model, textures) if cfg.sense.calibrate else None
             sense_s = time.perf_counter() - t0
             row = {"label": label, "seed": seed, "iteration": k, "train_s": seconds, "sense_s": sense_s,
                    "wall_s": train_s + seconds + sense_s, "it_per_s": (k - k_prev) / seconds,
-                   "naive_it_per_s": naive, "plain_it_per_s": plain, **test(model, sequences)}
+                   "naive_it_per_s": naive, "plain_it_per_s": plain,
+                   "sense_small": sense.small if sense else float("nan"),
+                   "sense_span": sense.span if sense else float("nan"), **test(model, sequences)}
             report(row)
             done[(label, seed, k)] = row
             write_csv(out / "results.csv", done.values())
@@ -120,12 +122,17 @@ def measure(label: str, cfg: Config, seed: int, at: list[int], sequences: int, o
         train_s = row["wall_s"] - row["sense_s"]          # the training's time to k, from the row
         k_prev = k
         for name, small, span in extra:
-            if (name, seed, k) not in done:
-                if not model.exists():
-                    sys.exit(f"time_to_accuracy: {model} is gone; remove its rows from results.csv to measure it again")
-                done[(name, seed, k)] = dict(row, label=name, **test(model, sequences, (small, span)))
+            if (name, seed, k) in done:
+                pass
+            elif (small, span) == (row["sense_small"], row["sense_span"]):
+                done[(name, seed, k)] = dict(row, label=name)     # the range the calibration chose: tested
+            elif not model.exists():
+                sys.exit(f"time_to_accuracy: {model} is gone; remove its rows from results.csv to measure it again")
+            else:
+                done[(name, seed, k)] = dict(row, label=name, sense_small=small, sense_span=span,
+                                             **test(model, sequences, (small, span)))
                 report(done[(name, seed, k)])
-                write_csv(out / "results.csv", done.values())
+            write_csv(out / "results.csv", done.values())
             rows.append(done[(name, seed, k)])
     return rows
 
@@ -140,7 +147,8 @@ def test(model: Path, sequences: int, sense_range: tuple[float, float] | None = 
 
 
 def report(row: dict) -> None:
-    print(f"  {row['label']} seed {row['seed']} at {row['iteration']:,}: {row['mae_pan']:.2f} / "
+    sense = "" if np.isnan(row["sense_small"]) else f" (sense {row['sense_small']:g}/{row['sense_span']:g})"
+    print(f"  {row['label']} seed {row['seed']} at {row['iteration']:,}{sense}: {row['mae_pan']:.2f} / "
           f"{row['mae_tilt']:.2f} deg/s after {row['wall_s'] / 60:.1f} min ({row['it_per_s']:.0f} it/s, "
           f"{row['it_per_s'] / row['naive_it_per_s']:.1f}x the naive port's {row['naive_it_per_s']:.0f})", flush=True)
 

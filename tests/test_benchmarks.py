@@ -63,18 +63,25 @@ def test_time_to_accuracy_configurations():
 
 @pytest.mark.slow
 def test_time_to_accuracy_end_to_end(tmp_path):
-    """Two points of one seed: trained, calibrated, tested (also with a wider sense), tabled, drawn;
-    run again, reused."""
+    """Two points of one seed: trained, calibrated, tested (also over each sense range; the one the
+    calibration chose is not tested twice), tabled, drawn; run again, reused."""
     cmd = [sys.executable, str(BENCHMARKS / "time_to_accuracy.py"), "--config", "small=",
-           "--set", "small:coding.scales=coarse", "--set", "small:sense.sequences=5", "--seeds", "0",
-           "--at", "100,200", "--sequences", "3", "--sense-range", "40/40", "--out", str(tmp_path)]
+           "--set", "small:coding.scales=coarse", "--set", "small:sense.sequences=5",
+           "--set", "small:sense.trial_sequences=2", "--seeds", "0", "--at", "100,200", "--sequences", "3",
+           "--sense-range", "2.5/3", "--sense-range", "40/40", "--out", str(tmp_path)]
     first = subprocess.run(cmd, capture_output=True, text=True, check=True)
-    assert "small seed 0 at 200:" in first.stdout
+    assert "small seed 0 at 200 (sense " in first.stdout
     rows = tta.read_csv(tmp_path / "results.csv")
-    assert sorted(rows) == [("small", 0, 100), ("small", 0, 200), ("small sense 40/40", 0, 100),
-                            ("small sense 40/40", 0, 200)]
+    ranges = ["small sense 2.5/3", "small sense 40/40"]
+    assert sorted(rows) == sorted([("small", 0, k) for k in (100, 200)] + [(r, 0, k) for r in ranges for k in (100, 200)])
     assert all(r["wall_s"] > r["train_s"] > 0 for r in rows.values())
-    assert rows["small sense 40/40", 0, 200]["wall_s"] == rows["small", 0, 200]["wall_s"]
+    for k in (100, 200):
+        chosen = rows["small", 0, k]
+        assert (chosen["sense_small"], chosen["sense_span"]) in [(2.5, 3.0), (40.0, 40.0)]
+        same = [r for r in ranges if (rows[r, 0, k]["sense_small"], rows[r, 0, k]["sense_span"]) ==
+                (chosen["sense_small"], chosen["sense_span"])]
+        assert len(same) == 1 and rows[same[0], 0, k] == dict(chosen, label=same[0])
+        assert all(rows[r, 0, k]["wall_s"] == chosen["wall_s"] for r in ranges)
     assert (tmp_path / "time_to_accuracy.png").stat().st_size > 10_000
     assert "| small | 200 | 1 |" in (tmp_path / "results.md").read_text()
     again = subprocess.run(cmd, capture_output=True, text=True, check=True)
