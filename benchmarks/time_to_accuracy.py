@@ -49,7 +49,9 @@ from naive_port import NaivePort, rate  # noqa: E402
 
 FIELDS = ("label", "seed", "iteration", "train_s", "sense_s", "wall_s", "it_per_s", "naive_it_per_s",
           "plain_it_per_s", "sense_small", "sense_span", "mae_pan", "sd_pan", "mae_tilt", "sd_tilt")
-TARGETS = {"the paper's 2.6 / 2.2": (PAPER["mae_pan"], PAPER["mae_tilt"]), "1.0 / 0.6": (1.0, 0.6)}
+# the issue's targets: the paper's result, 1.0 / 0.6, and the default's at 1M before this benchmark
+TARGETS = {"the paper's 2.6 / 2.2": (PAPER["mae_pan"], PAPER["mae_tilt"]), "1.0 / 0.6": (1.0, 0.6),
+           "the 1M default's 0.78 / 0.44": (0.78, 0.44)}
 
 
 def configurations(specs: list[str], sets: list[str]) -> dict[str, Config]:
@@ -251,6 +253,8 @@ def main() -> None:
     p.add_argument("--at", default="30000,100000,200000,300000", help="iterations at which to test")
     p.add_argument("--sequences", type=int, default=1000, help="held-out test sequences per point")
     p.add_argument("--out", type=Path, default=Path("runs/time-to-accuracy"))
+    p.add_argument("--report", action="store_true",
+                   help="train and test nothing: the table and figure of every row in --out's results.csv")
     p.add_argument("--sense-range", action="append", default=[], metavar="SMALL/SPAN",
                    help="also test each calibrated point with its sense trusted over this range (deg/s; "
                         "[sense] small and span), e.g. 40/40")
@@ -262,6 +266,15 @@ def main() -> None:
     if any(len(r) != 2 or r[0] < 0 or r[1] <= 0 for r in ranges):
         sys.exit("time_to_accuracy: --sense-range takes SMALL/SPAN with SMALL >= 0 and SPAN > 0")
 
+    if args.report:
+        rows = list(read_csv(args.out / "results.csv").values())
+        if not rows:
+            sys.exit(f"time_to_accuracy: no rows in {args.out / 'results.csv'} to report")
+        stats = summary(rows)
+        seeds = len({r["seed"] for r in rows})
+        write_report(stats, args.out, f"{seeds} seed(s), as measured (python benchmarks/time_to_accuracy.py "
+                                      f"{' '.join(sys.argv[1:])})")
+        return
     configs = configurations(args.config or ["default=", "paper=paper"], args.set)
     at = sorted({int(k.replace("_", "")) for k in args.at.split(",")})
     if not at or at[0] < 1 or args.sequences < 1:
@@ -274,12 +287,16 @@ def main() -> None:
     for label, cfg in configs.items():
         for seed in parse_seeds(args.seeds):
             rows += measure(label, cfg, seed, at, args.sequences, args.out, done, textures, ranges)
-    stats = summary(rows)
-    text = (f"Time to accuracy: {len(parse_seeds(args.seeds))} seed(s), {args.sequences} held-out sequences "
-            f"per point (python benchmarks/time_to_accuracy.py {' '.join(sys.argv[1:])})\n\n" + table(stats))
-    (args.out / "results.md").write_text(text)
+    write_report(summary(rows), args.out, f"{len(parse_seeds(args.seeds))} seed(s), {args.sequences} held-out "
+                 f"sequences per point (python benchmarks/time_to_accuracy.py {' '.join(sys.argv[1:])})")
+
+
+def write_report(stats: list[dict], out: Path, what: str) -> None:
+    """``results.md`` and ``time_to_accuracy.png`` of ``stats`` into ``out``; the table printed."""
+    text = f"Time to accuracy: {what}\n\n" + table(stats)
+    (out / "results.md").write_text(text)
     print(text)
-    print(f"figure: {figure(stats, args.out / 'time_to_accuracy.png')}")
+    print(f"figure: {figure(stats, out / 'time_to_accuracy.png')}")
 
 
 if __name__ == "__main__":

@@ -34,7 +34,8 @@ def test_the_naive_port_runs_the_paper_iteration():
 
 def _row(label, seed, k, mae, wall):
     return {"label": label, "seed": seed, "iteration": k, "train_s": wall, "sense_s": 0.0, "wall_s": wall,
-            "it_per_s": 100.0, "naive_it_per_s": 50.0, "plain_it_per_s": 10.0, "mae_pan": mae[0],
+            "it_per_s": 100.0, "naive_it_per_s": 50.0, "plain_it_per_s": 10.0, "sense_small": 2.5,
+            "sense_span": 3.0, "mae_pan": mae[0],
             "sd_pan": 1.0, "mae_tilt": mae[1], "sd_tilt": 1.0}
 
 
@@ -51,6 +52,20 @@ def test_time_to_accuracy_tables_mean_the_seeds_and_find_the_targets():
     assert "- a, the paper's 2.6 / 2.2: at 10 iterations, 1.5 min" in text
     assert "- a, 1.0 / 0.6: at 20 iterations, 3.5 min" in text
     assert "- b, 1.0 / 0.6: not reached" in text
+
+
+def test_time_to_accuracy_reports_what_is_measured(tmp_path):
+    """``--report`` tables and draws every row of results.csv and trains nothing."""
+    rows = [_row("a", 0, 10, (3.0, 2.0), 60), _row("a", 0, 20, (1.0, 0.5), 180), _row("b", 0, 10, (9.0, 9.0), 30)]
+    tta.write_csv(tmp_path / "results.csv", rows)
+    assert list(tta.read_csv(tmp_path / "results.csv").values()) == rows
+    cmd = [sys.executable, str(BENCHMARKS / "time_to_accuracy.py"), "--report", "--out", str(tmp_path)]
+    done = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    assert "| a | 20 | 1 | 1.00 (1.00-1.00) |" in done.stdout and "| b | 10 | 1 |" in done.stdout
+    assert (tmp_path / "results.md").read_text().startswith("Time to accuracy: 1 seed(s), as measured")
+    assert (tmp_path / "time_to_accuracy.png").stat().st_size > 10_000 and not (tmp_path / "runs").exists()
+    with pytest.raises(subprocess.CalledProcessError):
+        subprocess.run(cmd[:-1] + [str(tmp_path / "none")], capture_output=True, check=True)
 
 
 def test_time_to_accuracy_configurations():
