@@ -152,3 +152,7 @@ def test_train_calibrates_the_slip_sense_by_its_config(tmp_path, capsys):
     assert main(["calibrate", str(out), "--wide", "40"]) == 0  # and the wider range, tried by the reward
     got = capsys.readouterr()
     assert "trying it over 2.5/2 and 40/40 deg/s on 2 sequences each" in got.err
+    assert main(["calibrate", str(out), "--wide", "40", "--confidence", "100"]) == 0
+    assert "within 2 deg/s" in capsys.readouterr().out     # the wide range's gain is never 100 SE
+    assert main(["calibrate", str(out), "--confidence", "-1"]) == 2
+    assert "--confidence = -1.0 must be >= 0" in capsys.readouterr().err

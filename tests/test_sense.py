@@ -157,17 +157,35 @@ def test_the_calibration_keeps_the_range_its_own_reward_prefers(run_dir, monkeyp
     ctrl = Controller.load(run_dir)
     narrow = calibrate(ctrl, sequences=3, textures=textures, wide=0.0)
     assert (narrow.small, narrow.span) == (2.5, 3.0) and ctrl.sense is None
-    sense, means = calibration.choose_range(ctrl, narrow, [(2.5, 3.0), (40.0, 40.0)], 3, 2, textures)
+    ranges = [(2.5, 3.0), (40.0, 40.0)]
+    sense, means = calibration.choose_range(ctrl, narrow, ranges, 3, 2, textures, confidence=0.0)
     assert len(means) == 2 and all(np.isfinite(means)) and means[0] != means[1]
-    assert (sense.small, sense.span) == [(2.5, 3.0), (40.0, 40.0)][int(np.argmax(means))]
+    assert (sense.small, sense.span) == ranges[int(np.argmax(means))]       # no margin: the higher mean
     np.testing.assert_array_equal(sense.weights, narrow.weights)
     assert ctrl.sense is None
+    sure, again = calibration.choose_range(ctrl, narrow, ranges, 3, 2, textures, confidence=100.0)
+    assert again == means and (sure.small, sure.span) == ranges[0]          # the first, unless beyond doubt
     # the rewards decide: a range whose trial earns more wins, whichever it is
     for better in (0, 1):
         monkeypatch.setattr(calibration, "choose_range", lambda c, s, ranges, *a, b=better: (
             SlipSense(s.scale, s.weights, *ranges[b]), [0.0, 0.0]))
         chosen = calibrate(ctrl, sequences=3, textures=textures, wide=40.0, trial_sequences=3)
         assert (chosen.small, chosen.span) == [(2.5, 3.0), (40.0, 40.0)][better]
+
+
+def test_a_range_must_earn_more_than_its_noise():
+    """The gain of one range over the first is the mean paired difference of the sequences' rewards
+    in its standard errors: a consistent small gain counts, a large mean from one lucky sequence less."""
+    from pursuit.training.calibration import paired_gain
+
+    first = np.array([-0.30, -0.32, -0.28, -0.31])
+    assert paired_gain(first, first + 0.01) == np.inf and paired_gain(first, first) == 0.0
+    d = np.array([0.02, -0.01, 0.03, 0.0])
+    assert paired_gain(first, first + d) == pytest.approx(d.mean() / (d.std(ddof=1) / 2))
+    assert paired_gain(first, first - d) == pytest.approx(-paired_gain(first, first + d))
+    lucky = np.array([0.2, -0.01, -0.01, -0.01])              # a higher mean, from one sequence
+    assert lucky.mean() > d.mean() and paired_gain(first, first + lucky) < paired_gain(first, first + d)
+    assert paired_gain(first[:1], first[:1] + 1.0) == 0.0     # one sequence: no error to measure
 
 
 def test_training_ends_with_its_slip_sense_calibrated_once(tmp_path, monkeypatch):

@@ -214,8 +214,10 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--small", type=float,
                    help="the policy's changes up to this size (deg/s) come from the sense (default: sense.small, 2.5)")
     c.add_argument("--span", type=float, help="the largest sensed slip trusted, deg/s (default: sense.span, 3)")
-    c.add_argument("--wide", type=float, help="the wider range also tried, deg/s, the one earning the better reward "
-                                              "kept (default: sense.wide, 40; 0: not)")
+    c.add_argument("--wide", type=float, help="the wider range also tried, deg/s, kept where it earns a better reward "
+                                              "(default: sense.wide, 40; 0: not)")
+    c.add_argument("--confidence", type=float, help="standard errors by which the wide range's reward must be "
+                                                    "better to be kept (default: sense.confidence, 2)")
     c.add_argument("--seed", type=int, default=1, help="seed of the sequences watched (default 1)")
     c.add_argument("--textures", help="'train', 'test' or a folder (default: the run's training textures)")
     r = sub.add_parser("reproduce", help="regenerate the paper's figures and check its claims",
@@ -453,7 +455,8 @@ def _calibrate(args) -> int:
         raise ConfigError(f"--seed = {args.seed} >= 0 is required")
     options = {}                                        # unset: the run's [sense]
     for name, least, strict in (("sequences", 1, False), ("sigma", 0, False), ("ridge", 0, True),
-                                ("small", 0, False), ("span", 0, True), ("wide", 0, False)):
+                                ("small", 0, False), ("span", 0, True), ("wide", 0, False),
+                                ("confidence", 0, False)):
         value = getattr(args, name)
         if value is None:
             continue

@@ -285,10 +285,12 @@ class SenseConfig:
     small: float = _f(2.5, "it replaces the policy's velocity changes up to this size, deg/s", 0.0, 1000.0)
     span: float = _f(3.0, "... where the slip it senses is within this, deg/s", 0.0, 1000.0, True)
     wide: float = _f(40.0, "a wider range the calibration also tries (small = span = this: the sense then takes "
-                     "nearly every change); it keeps the range under which the model's commands earn the better "
-                     "reward, its own coding error, on trial_sequences more sequences (docs/continuous.md); "
-                     "0: small and span only", 0.0, 1000.0)
-    trial_sequences: int = _f(60, "sequences of the training textures each range is tried on", 1, 10**6)
+                     "nearly every change); it is kept where the model's commands earn a better reward under it, "
+                     "their own coding error, on trial_sequences more sequences, by confidence standard errors "
+                     "(docs/continuous.md); 0: small and span only", 0.0, 1000.0)
+    trial_sequences: int = _f(60, "sequences of the training textures each range is tried on", 2, 10**6)
+    confidence: float = _f(2.0, "standard errors of the paired difference of the sequences' mean rewards by which "
+                           "the wide range must earn more to be kept", 0.0, 100.0)
 
 
 @dataclass

@@ -12,6 +12,7 @@ makes the frames. :func:`save_sense` writes the result into the model file, wher
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from pathlib import Path
 
@@ -71,12 +72,12 @@ class _Jittered(ModelController):
 def calibrate(controller: ModelController, sequences: int = 300, sigma: float = 2.0, seed: int = 1,
               textures: list[np.ndarray] | None = None, ridge: float = 1.0, small: float = 2.5,
               span: float = 3.0, stream=None, stop=None, wide: float = 0.0,
-              trial_sequences: int = 60) -> SlipSense | None:
+              trial_sequences: int = 60, confidence: float = 2.0) -> SlipSense | None:
     """The slip sense of ``controller``'s model, fitted on ``sequences`` test-schedule sequences
     of ``textures`` (default: the training photographs; seed ``seed``) with the commands
     jittered by ``sigma`` deg/s, trusted over ``(small, span)``; or, where ``wide`` > 0, over
-    ``(small, span)`` or ``(wide, wide)``, whichever earns the better reward on ``trial_sequences``
-    more sequences (:func:`choose_range`). ``stream``: where a progress line goes every 30 s; ``stop``,
+    ``(small, span)`` or ``(wide, wide)``: the first unless the wide one earns a better reward on
+    ``trial_sequences`` more sequences by ``confidence`` standard errors (:func:`choose_range`). ``stream``: where a progress line goes every 30 s; ``stop``,
     asked at every frame: ends the calibration early, and then it returns None."""
     if sequences < 1 or sigma < 0:
         raise ValueError(f"calibrate needs sequences >= 1 and sigma >= 0, got {sequences} and {sigma}")
@@ -95,15 +96,18 @@ def calibrate(controller: ModelController, sequences: int = 300, sigma: float = 
         stream.write(f"slip sense: trying it over {small:g}/{span:g} and {wide:g}/{wide:g} deg/s on "
                      f"{trial_sequences} sequences each...\n")
         stream.flush()
-    chosen = choose_range(controller, sense, [(small, span), (wide, wide)], trial_sequences, seed + 1, textures, stop)
+    chosen = choose_range(controller, sense, [(small, span), (wide, wide)], trial_sequences, seed + 1, textures, stop,
+                          confidence)
     return None if chosen is None else chosen[0]
 
 
 class _Rewarded:
-    """A model with its slip sense, as a :class:`Controller` that keeps the reward of each step."""
+    """A model with its slip sense, as a :class:`Controller` that keeps the reward of each step
+    and the sequence it came in (``SEQUENCE`` steps each)."""
 
     def __init__(self, controller: ModelController, stop=None):
-        self.controller, self.config, self.stop, self.rewards = controller, controller.config, stop, []
+        self.controller, self.config, self.stop = controller, controller.config, stop
+        self.rewards, self.sequence, self.k = [], [], 0
 
     def reset(self) -> None:
         self.controller.reset()
@@ -114,30 +118,56 @@ class _Rewarded:
         v = self.controller.step(frame, eye_reset=eye_reset)
         if self.controller.info.reward is not None:
             self.rewards.append(self.controller.info.reward)
+            self.sequence.append(self.k // SEQUENCE)
+        self.k += 1
         return v
+
+    def per_sequence(self) -> np.ndarray:
+        """The mean reward of each sequence."""
+        seq, r = np.array(self.sequence), np.array(self.rewards)
+        return np.bincount(seq, r) / np.maximum(np.bincount(seq), 1)
+
+
+def paired_gain(first: np.ndarray, other: np.ndarray) -> float:
+    """How much ``other`` earns over ``first`` on the same sequences (their per-sequence mean
+    rewards), in standard errors of the mean paired difference; inf where every difference is
+    the same positive number, 0 where there is none."""
+    d = np.asarray(other, float) - np.asarray(first, float)
+    if len(d) < 2:
+        return 0.0
+    se = float(np.std(d, ddof=1)) / np.sqrt(len(d))
+    m = float(np.mean(d))
+    return m / se if se > 0 else (math.inf if m > 0 else 0.0)
 
 
 def choose_range(controller: ModelController, sense: SlipSense, ranges: list[tuple[float, float]],
                  sequences: int = 60, seed: int = 2, textures: list[np.ndarray] | None = None,
-                 stop=None) -> tuple[SlipSense, list[float]] | None:
+                 stop=None, confidence: float = 2.0) -> tuple[SlipSense, list[float]] | None:
     """Of the ``ranges`` ``(small, span)`` over which ``sense`` may take the policy's changes,
-    the one under which the model's greedy commands earn the highest mean reward (eq. 5: its
-    own coding error, no label from the world) on ``sequences`` test-schedule sequences of
-    ``textures`` (seed ``seed``). Returns the sense with that range and each range's mean
-    reward; None where ``stop`` ended it. The controller is left without a sense."""
-    means, textures = [], textures if textures is not None else load_set("train")
+    the first, unless another earns a higher reward (eq. 5: the model's own coding error, no
+    label from the world) on the same ``sequences`` test-schedule sequences of ``textures``
+    (seed ``seed``) by more than ``confidence`` standard errors of the paired difference of
+    the sequences' mean rewards (:func:`paired_gain`); of those that do, the one earning most.
+    The first range is the prior: late in the training the ranges' rewards differ by less
+    than their noise, and a range kept by noise costs more there than the first one does
+    early. Returns the sense with that range and each range's mean reward; None where
+    ``stop`` ended it. The controller is left without a sense."""
+    trials, textures = [], textures if textures is not None else load_set("train")
     try:
         for small, span in ranges:
             controller.sense = dataclasses.replace(sense, small=small, span=span)
             trial = _Rewarded(controller, stop)
             evaluate(trial, sequences, seed, textures)
-            means.append(float(np.mean(trial.rewards)))
+            trials.append(trial.per_sequence())
     except _Stopped:
         return None
     finally:
         controller.sense = None
         controller.reset()
-    small, span = ranges[int(np.argmax(means))]
+    means = [float(np.mean(t)) for t in trials]
+    better = [i for i in range(1, len(ranges)) if paired_gain(trials[0], trials[i]) > confidence]
+    best = max(better, key=lambda i: means[i]) if better else 0
+    small, span = ranges[best]
     return dataclasses.replace(sense, small=small, span=span), means
 
 
@@ -145,7 +175,7 @@ def calibrate_run(path: str | Path, textures: str | list[np.ndarray] | None = No
                   stop=None, seed: int = 1, **options) -> SlipSense | None:
     """Calibrate the model behind ``path`` (a run directory or a model file) by its own
     configuration's ``[sense]``, with ``options`` (``sequences``, ``sigma``, ``ridge``, ``small``,
-    ``span``, ``wide``, ``trial_sequences``) in place of its values, on ``textures`` (a set's
+    ``span``, ``wide``, ``trial_sequences``, ``confidence``) in place of its values, on ``textures`` (a set's
     name or the images; default its training textures), and write the sense into the file: what ``pursuit train`` does when a
     training completes, and ``pursuit calibrate``. ``stream``: where it says what it does.
     None where ``stop`` ended it (the file is left as it was)."""
@@ -158,7 +188,7 @@ def calibrate_run(path: str | Path, textures: str | list[np.ndarray] | None = No
         stream.flush()
     images = load_set(name) if textures is None or isinstance(textures, str) else textures
     sense = calibrate(ctrl, s.sequences, s.sigma, seed, images, s.ridge, s.small, s.span, stream, stop,
-                      s.wide, s.trial_sequences)
+                      s.wide, s.trial_sequences, s.confidence)
     if sense is not None:
         save_sense(path, sense)
     return sense

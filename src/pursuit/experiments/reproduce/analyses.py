@@ -104,7 +104,8 @@ def sensed_test_job(path: str, kw: dict):
         ctrl = Controller.load(path)
         s = ctrl.config.sense                   # [sense] as pursuit train would calibrate it
         ctrl.sense = calibrate(ctrl, n, s.sigma, textures=texture_set("train"), ridge=s.ridge, small=s.small,
-                               span=s.span, wide=s.wide, trial_sequences=s.trial_sequences)
+                               span=s.span, wide=s.wide, trial_sequences=s.trial_sequences,
+                               confidence=s.confidence)
         return evaluate(ctrl, textures=texture_set("test"), seed=0, **kw)
 
 
