@@ -140,18 +140,13 @@ def paired_gain(first: np.ndarray, other: np.ndarray) -> float:
     return m / se if se > 0 else (math.inf if m > 0 else 0.0)
 
 
-def choose_range(controller: ModelController, sense: SlipSense, ranges: list[tuple[float, float]],
-                 sequences: int = 60, seed: int = 2, textures: list[np.ndarray] | None = None,
-                 stop=None, confidence: float = 2.0) -> tuple[SlipSense, list[float]] | None:
-    """Of the ``ranges`` ``(small, span)`` over which ``sense`` may take the policy's changes,
-    the first, unless another earns a higher reward (eq. 5: the model's own coding error, no
-    label from the world) on the same ``sequences`` test-schedule sequences of ``textures``
-    (seed ``seed``) by more than ``confidence`` standard errors of the paired difference of
-    the sequences' mean rewards (:func:`paired_gain`); of those that do, the one earning most.
-    The first range is the prior: late in the training the ranges' rewards differ by less
-    than their noise, and a range kept by noise costs more there than the first one does
-    early. Returns the sense with that range and each range's mean reward; None where
-    ``stop`` ended it. The controller is left without a sense."""
+def trial_rewards(controller: ModelController, sense: SlipSense, ranges: list[tuple[float, float]],
+                  sequences: int = 60, seed: int = 2, textures: list[np.ndarray] | None = None,
+                  stop=None) -> list[np.ndarray] | None:
+    """Per range ``(small, span)`` of ``sense``: the mean reward (eq. 5) of each of ``sequences``
+    test-schedule sequences of ``textures`` (seed ``seed``; the same sequences for every range)
+    that the greedy model earns with the sense over that range. None where ``stop`` ended it.
+    The controller is left without a sense."""
     trials, textures = [], textures if textures is not None else load_set("train")
     try:
         for small, span in ranges:
@@ -164,6 +159,24 @@ def choose_range(controller: ModelController, sense: SlipSense, ranges: list[tup
     finally:
         controller.sense = None
         controller.reset()
+    return trials
+
+
+def choose_range(controller: ModelController, sense: SlipSense, ranges: list[tuple[float, float]],
+                 sequences: int = 60, seed: int = 2, textures: list[np.ndarray] | None = None,
+                 stop=None, confidence: float = 2.0) -> tuple[SlipSense, list[float]] | None:
+    """Of the ``ranges`` ``(small, span)`` over which ``sense`` may take the policy's changes,
+    the first, unless another earns a higher reward (eq. 5: the model's own coding error, no
+    label from the world) on the same ``sequences`` sequences (:func:`trial_rewards`) by more
+    than ``confidence`` standard errors of the paired difference of the sequences' mean rewards
+    (:func:`paired_gain`); of those that do, the one earning most. The first range is the
+    prior: late in the training the ranges' rewards differ by less than their noise, and a
+    range kept by noise costs more there than the first one does early. Returns the sense with
+    that range and each range's mean reward; None where ``stop`` ended it. The controller is
+    left without a sense."""
+    trials = trial_rewards(controller, sense, ranges, sequences, seed, textures, stop)
+    if trials is None:
+        return None
     means = [float(np.mean(t)) for t in trials]
     better = [i for i in range(1, len(ranges)) if paired_gain(trials[0], trials[i]) > confidence]
     best = max(better, key=lambda i: means[i]) if better else 0
