@@ -77,8 +77,9 @@ def calibrate(controller: ModelController, sequences: int = 300, sigma: float = 
     of ``textures`` (default: the training photographs; seed ``seed``) with the commands
     jittered by ``sigma`` deg/s, trusted over ``(small, span)``; or, where ``wide`` > 0, over
     ``(small, span)`` or ``(wide, wide)``: the first unless the wide one earns a better reward on
-    ``trial_sequences`` more sequences by ``confidence`` standard errors (:func:`choose_range`). ``stream``: where a progress line goes every 30 s; ``stop``,
-    asked at every frame: ends the calibration early, and then it returns None."""
+    ``trial_sequences`` more sequences by ``confidence`` standard errors (:func:`choose_range`).
+    ``stream``: where a progress line goes every 30 s; ``stop``, asked at every frame: ends the
+    calibration early, and then it returns None."""
     if sequences < 1 or sigma < 0:
         raise ValueError(f"calibrate needs sequences >= 1 and sigma >= 0, got {sequences} and {sigma}")
     textures = textures if textures is not None else load_set("train")
@@ -170,10 +171,9 @@ def choose_range(controller: ModelController, sense: SlipSense, ranges: list[tup
     label from the world) on the same ``sequences`` sequences (:func:`trial_rewards`) by more
     than ``confidence`` standard errors of the paired difference of the sequences' mean rewards
     (:func:`paired_gain`); of those that do, the one earning most. The first range is the
-    prior: late in the training the ranges' rewards differ by less than their noise, and a
-    range kept by noise costs more there than the first one does early. Returns the sense with
-    that range and each range's mean reward; None where ``stop`` ended it. The controller is
-    left without a sense."""
+    prior: another must earn its place beyond the trial's noise (docs/continuous.md). Returns
+    the sense with that range and each range's mean reward; None where ``stop`` ended it. The
+    controller is left without a sense."""
     trials = trial_rewards(controller, sense, ranges, sequences, seed, textures, stop)
     if trials is None:
         return None
