@@ -124,17 +124,16 @@ def measure(label: str, cfg: Config, seed: int, at: list[int], sequences: int, o
         train_s = row["wall_s"] - row["sense_s"]          # the training's time to k, from the row
         k_prev = k
         for name, small, span in extra:
-            if (name, seed, k) in done:
-                pass
-            elif (small, span) == (row["sense_small"], row["sense_span"]):
-                done[(name, seed, k)] = dict(row, label=name)     # the range the calibration chose: tested
-            elif not model.exists():
-                sys.exit(f"time_to_accuracy: {model} is gone; remove its rows from results.csv to measure it again")
-            else:
-                done[(name, seed, k)] = dict(row, label=name, sense_small=small, sense_span=span,
-                                             **test(model, sequences, (small, span)))
-                report(done[(name, seed, k)])
-            write_csv(out / "results.csv", done.values())
+            if (name, seed, k) not in done:
+                if (small, span) == (row["sense_small"], row["sense_span"]):
+                    done[(name, seed, k)] = dict(row, label=name)     # the range the calibration chose: tested
+                elif not model.exists():
+                    sys.exit(f"time_to_accuracy: {model} is gone; remove its rows from results.csv to measure it again")
+                else:
+                    done[(name, seed, k)] = dict(row, label=name, sense_small=small, sense_span=span,
+                                                 **test(model, sequences, (small, span)))
+                    report(done[(name, seed, k)])
+                write_csv(out / "results.csv", done.values())
             rows.append(done[(name, seed, k)])
     return rows
 
