@@ -129,3 +129,35 @@ def test_a_one_step_delay_fails_the_credit_check(texture):
 
     with pytest.raises(AssertionError):
         _assert_two_step_credit(OneStepLate, texture)
+
+
+@pytest.mark.parametrize("engine", ["plain", "compiled"])
+def test_the_bases_learn_on_every_learn_every_th_training_step(texture, engine):
+    """``coding.learn_every = 2``: a basis step on the first coded pair, none on the next, and
+    so on; test-mode steps neither learn nor count; the count survives a state round trip."""
+    from pursuit.config import Config
+    from pursuit.engine.agent import CompiledAgent
+    from pursuit.model.agent import Agent
+
+    cfg = Config().override(["coding.coarse.n_bases=16", "coding.fine.n_bases=16", 'coding.scales="coarse+fine"',
+                             "coding.learn_every=2"])
+    Cls = Agent if engine == "plain" else CompiledAgent
+    agent = Cls(cfg, 0)
+    rng = np.random.default_rng(3)
+
+    def window():
+        r0, c0 = rng.integers(0, 300, 2)
+        return texture[r0:r0 + 96, c0:c0 + 96].copy()
+
+    def moved(learn=True):
+        before = {n: c.D.copy() for n, c in agent.coders.items()}
+        agent.step(window(), learn=learn)
+        return [not np.array_equal(before[n], c.D) for n, c in agent.coders.items()]
+
+    agent.step(window())                                  # primes p(k-1): nothing coded
+    assert [moved() for _ in range(5)] == [[True, True], [False, False]] * 2 + [[True, True]]
+    assert moved(learn=False) == [False, False]            # a test step: no step, not counted
+    twin = Cls(cfg, 1)
+    twin.load_state_dict(agent.state_dict())
+    agent = twin
+    assert moved() == [False, False] and moved() == [True, True]

@@ -167,6 +167,9 @@ class CodingConfig:
     scales: str = _f("coarser+coarse+fine", "scales used (the paper: coarse+fine; the default adds the "
                      "coarser one, which sees the large slips: docs/beyond.md)",
                      choices=("coarse+fine", "coarse", "fine", "coarser+coarse+fine", "coarser+coarse", "coarser"))
+    learn_every: int = _f(1, "training iterations per basis step (eq. 3) of every scale: 2 learns the bases on "
+                          "every other iteration (the others still code, reward and act), half the basis "
+                          "steps' cost", 1, 10**6)
     gram_refresh: int = _f(1000, "iterations between exact recomputations of the Gram matrix", 1, 10**9)
     gram_update: str = _f("auto", "how the compiled coders keep the Gram matrix D D^T after a basis step: "
                           "'low-rank' (an exact update, its cost grows with the patches squared), 'recompute' "

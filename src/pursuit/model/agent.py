@@ -103,6 +103,7 @@ class Agent:
                          if j.detector == "learned" else None)
         self.remembered = {}                       # the detector's frames: "older", "newer" patches per scale
         self.steps = 0                             # training steps, for the detector's schedule
+        self.coded = 0                             # training steps that coded a frame pair (coding.learn_every)
         self.recent = deque(maxlen=j.slip_lag + 1)  # the last p(k) per scale, for the detector's slip pairs
         self.since_reset = 0                       # steps since the eye was last re-centred (told)
         self.limits = np.array([cfg.eye.max_pan_velocity, cfg.eye.max_tilt_velocity])
@@ -130,6 +131,8 @@ class Agent:
 
         ``window`` is at least ``cfg.max_window`` pixels square (float32 in [0, 1]).
         With ``learn=False`` nothing is updated and actions are greedy (test mode).
+        In training the bases take their step (eq. 3) on every ``coding.learn_every``-th
+        coded pair (every one by default).
         ``hold`` (test mode only) takes no action: ``v(k+1) = v(k-1)``, the command
         eq. (9) gives with ``a(k) = 0``, for a frame pair known to span a jump.
         ``eye_reset``: the eye was re-centred between frames ``k-1`` and ``k`` (the
@@ -141,7 +144,9 @@ class Agent:
         if not self.primed:                                        # no frame pair yet
             self.primed = True
             return self.command(None), StepInfo({}, None, None)
-        results = self.code(learn)                                 # eqs. (2)-(4), per scale
+        learn_bases = learn and self.coded % self.cfg.coding.learn_every == 0
+        self.coded += learn
+        results = self.code(learn_bases)                           # eqs. (2)-(4), per scale
         f = np.concatenate([f for f, _ in results.values()])       # a copy: the coders reuse theirs
         errors = {name: e for name, (_, e) in results.items()}
         reward = self.reward(errors)                               # eq. (5)
@@ -252,7 +257,7 @@ class Agent:
         return {"coders": {n: c.state_dict() for n, c in self.coders.items()},
                 "normaliser": self.normaliser.state_dict(), "ac": self.ac.state_dict(),
                 "explore": self.explore.bit_generator.state, "history": self.history.copy(),
-                "X": {n: X.copy() for n, X in self.X.items()}, "primed": self.primed,
+                "X": {n: X.copy() for n, X in self.X.items()}, "primed": self.primed, "coded": self.coded,
                 "pending": [None if p is None else (p[0].copy(), list(p[1]), [q.copy() for q in p[2]])
                             for p in self.pending],
                 **({"detector": self.detector.state_dict(), "steps": self.steps,
@@ -268,6 +273,7 @@ class Agent:
         self.history = np.array(s["history"], float)
         self.X = {n: np.array(s["X"][n], self.coders[n].D.dtype) for n in self.scales}
         self.primed = bool(s["primed"])
+        self.coded = int(s.get("coded", 0))           # absent from a model saved before learn_every
         self.pending = deque((None if p is None else
                               (np.array(p[0]), tuple(pol.action_of(v) for pol, v in zip(self.ac.policies, p[1])),
                                [np.array(q) for q in p[2]])
