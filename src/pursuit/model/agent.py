@@ -102,8 +102,7 @@ class Agent:
         self.detector = (JumpDetector(n_features, j.rate, j.threshold, max(2, len(self.scales)))
                          if j.detector == "learned" else None)
         self.remembered = {}                       # the detector's frames: "older", "newer" patches per scale
-        self.steps = 0                             # training steps, for the detector's schedule
-        self.coded = 0                             # training steps that coded a frame pair (coding.learn_every)
+        self.steps = 0                             # training steps that coded a pair: coding.learn_every, the detector
         self.recent = deque(maxlen=j.slip_lag + 1)  # the last p(k) per scale, for the detector's slip pairs
         self.since_reset = 0                       # steps since the eye was last re-centred (told)
         self.limits = np.array([cfg.eye.max_pan_velocity, cfg.eye.max_tilt_velocity])
@@ -144,8 +143,9 @@ class Agent:
         if not self.primed:                                        # no frame pair yet
             self.primed = True
             return self.command(None), StepInfo({}, None, None)
-        learn_bases = learn and self.coded % self.cfg.coding.learn_every == 0
-        self.coded += learn
+        learn_bases = learn and self.steps % self.cfg.coding.learn_every == 0
+        if learn:
+            self.steps += 1
         results = self.code(learn_bases)                           # eqs. (2)-(4), per scale
         f = np.concatenate([f for f, _ in results.values()])       # a copy: the coders reuse theirs
         errors = {name: e for name, (_, e) in results.items()}
@@ -168,7 +168,6 @@ class Agent:
         re-centred between them, as far as the agent is told). Every ``jumps.memory`` steps
         the remembered frames move on."""
         j, det = self.cfg.jumps, self.detector
-        self.steps += 1
         current = {name: self.X[name][:, sc.patch ** 2:] for name, sc in self.scales.items()}   # p(k)
         if j.slip_lag:
             self.recent.append({n: p.copy() for n, p in current.items()})
@@ -257,10 +256,10 @@ class Agent:
         return {"coders": {n: c.state_dict() for n, c in self.coders.items()},
                 "normaliser": self.normaliser.state_dict(), "ac": self.ac.state_dict(),
                 "explore": self.explore.bit_generator.state, "history": self.history.copy(),
-                "X": {n: X.copy() for n, X in self.X.items()}, "primed": self.primed, "coded": self.coded,
+                "X": {n: X.copy() for n, X in self.X.items()}, "primed": self.primed, "steps": self.steps,
                 "pending": [None if p is None else (p[0].copy(), list(p[1]), [q.copy() for q in p[2]])
                             for p in self.pending],
-                **({"detector": self.detector.state_dict(), "steps": self.steps,
+                **({"detector": self.detector.state_dict(),
                     "remembered": self.remembered, "since_reset": self.since_reset,
                     "recent": list(self.recent)} if self.detector is not None else {})}
 
@@ -273,14 +272,13 @@ class Agent:
         self.history = np.array(s["history"], float)
         self.X = {n: np.array(s["X"][n], self.coders[n].D.dtype) for n in self.scales}
         self.primed = bool(s["primed"])
-        self.coded = int(s.get("coded", 0))           # absent from a model saved before learn_every
+        self.steps = int(s.get("steps", 0))           # a model saved before learn_every without a detector: none
         self.pending = deque((None if p is None else
                               (np.array(p[0]), tuple(pol.action_of(v) for pol, v in zip(self.ac.policies, p[1])),
                                [np.array(q) for q in p[2]])
                               for p in s["pending"]), maxlen=2)
         if self.detector is not None and "detector" in s:
             self.detector.load_state_dict(s["detector"])
-            self.steps = int(s["steps"])
             self.remembered = {k: None if v is None else {n: np.array(p, self.X[n].dtype) for n, p in v.items()}
                                for k, v in s["remembered"].items()}
             self.since_reset = int(s.get("since_reset", 0))
