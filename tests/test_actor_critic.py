@@ -167,6 +167,26 @@ def test_sample_follows_the_probabilities(Policy):
     assert counts[1] == 0
 
 
+def test_rows_dot_sums_each_row_in_order_four_rows_at_a_time():
+    """``_rows_dot`` keeps the order of each row's sum: the same bits as one row at a time.
+    Both sides are strict IEEE (no fast-math, no fused multiply-add), so the equality is
+    exact on any CPU; the row counts take the kernel's groups of four and its remainder."""
+    from pursuit.engine.actor_critic import _rows_dot
+
+    rng = np.random.default_rng(11)
+    for rows in (1, 3, 4, 5, 8, 13):
+        W, x = rng.normal(size=(rows, 37)), rng.normal(size=37)
+        z = np.empty(rows)
+        _rows_dot(W, x, z)
+        expected = []
+        for b in range(rows):
+            s = 0.0
+            for j in range(37):
+                s += float(W[b, j]) * float(x[j])
+            expected.append(s)
+        assert z.tolist() == expected
+
+
 @pytest.mark.rounding
 def test_compiled_softmax_and_sampling_equal_the_numpy_versions():
     from pursuit.engine.actor_critic import _inverse_cdf, _softmax_kernel

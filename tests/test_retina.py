@@ -69,6 +69,38 @@ def test_fused_patch_kernel_equals_reference(texture, scale, sigma):
                                atol=1e-12)
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_patch_kernel_sums_each_patch_in_order_four_patches_at_a_time(texture, dtype):
+    """The compiled kernel takes four patches side by side and keeps each one's order of
+    operations in the dtype it stores: the same bits as one patch at a time in NumPy
+    scalars. Strict IEEE on both sides, so exact on any CPU; 5 x 5 = 25 patches take the
+    groups of four and the remainder, and a flat patch the zero branch."""
+    img = texture[:24, :24].copy()
+    img[:6, :6] = 0.5
+    patch, stride, sigma = 4, 5, 0.05
+    g = (24 - patch) // stride + 1
+    out = np.empty((g * g, patch * patch), dtype)
+    compiled._patches_kernel(img, patch, stride, sigma, out)
+    expected = np.empty_like(out)
+    for i in range(g * g):
+        r0, c0 = (i // g) * stride, (i % g) * stride
+        o = expected[i]
+        s = 0.0
+        for q in range(patch * patch):
+            o[q] = img[r0 + q // patch, c0 + q % patch]
+            s += float(img[r0 + q // patch, c0 + q % patch])
+        mean = s / (patch * patch)
+        ss = 0.0
+        for q in range(patch * patch):
+            o[q] = float(o[q]) - mean             # in float64, stored in the dtype
+            ss += float(o[q] * o[q])              # the square in the dtype
+        f = 1.0 / np.sqrt(ss + sigma * sigma) if np.sqrt(ss) > retina.FLAT else 0.0
+        for q in range(patch * patch):
+            o[q] = float(o[q]) * f
+    assert np.all(out[0] == 0)
+    np.testing.assert_array_equal(out, expected)
+
+
 @pytest.mark.rounding
 def test_agent_builds_eq1_patches_from_successive_frames(texture):
     """The agent's spatio-temporal patches are [p(k-1) | p(k)] (eq. 1)."""

@@ -23,16 +23,35 @@ from . import say_once
 
 
 @numba.njit(cache=True, nogil=True)
+def _rows_dot(W, x, z):
+    """``z = W x``, each row's sum taken in the order of ``j`` as a plain loop over one row
+    would (the same bits), four rows at a time: four independent chains of additions
+    instead of one, which the CPU overlaps. No fast-math: the order of the sums is kept."""
+    A, n = W.shape
+    b = 0
+    while b + 4 <= A:
+        s0, s1, s2, s3 = 0.0, 0.0, 0.0, 0.0
+        for j in range(n):
+            xj = x[j]
+            s0 += W[b, j] * xj
+            s1 += W[b + 1, j] * xj
+            s2 += W[b + 2, j] * xj
+            s3 += W[b + 3, j] * xj
+        z[b], z[b + 1], z[b + 2], z[b + 3] = s0, s1, s2, s3
+        b += 4
+    for c in range(b, A):
+        s = 0.0
+        for j in range(n):
+            s += W[c, j] * x[j]
+        z[c] = s
+
+
+@numba.njit(cache=True, nogil=True)
 def _scores(W, x):
     """``W x``, a new array: the softmax's scores (eq. 7) and the residual's means ``U x``
     (the model: ``W @ x``, ``U @ x``)."""
-    A, n = W.shape
-    z = np.empty(A)
-    for b in range(A):
-        s = 0.0
-        for j in range(n):
-            s += W[b, j] * x[j]
-        z[b] = s
+    z = np.empty(W.shape[0])
+    _rows_dot(W, x, z)
     return z
 
 
@@ -92,13 +111,12 @@ def _policy_update(W, w, W_mean, x, a, pi, delta, T, alpha_n, alpha_p, decay, me
     ``w += alpha_n psi (delta - psi.w)``.
     """
     A, n = W.shape
+    wx = np.empty(A)
+    _rows_dot(w, x, wx)
     dot = 0.0
     for b in range(A):
         g = ((1.0 if b == a else 0.0) - pi[b]) / T
-        s = 0.0
-        for j in range(n):
-            s += w[b, j] * x[j]
-        dot += g * s
+        dot += g * wx[b]
     keep = 1.0 - alpha_p * decay
     for b in range(A):
         c = alpha_n * ((1.0 if b == a else 0.0) - pi[b]) / T * (delta - dot)
