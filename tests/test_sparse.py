@@ -364,3 +364,55 @@ def test_mirrored_step_keeps_each_basis_and_its_reversal_in_the_dictionary(dicti
         coder.step(_batch(rng, n=cfg.n_patches, dim=cfg.dim), learn=True)
     np.testing.assert_allclose(coder.D[32:], model.reversed_in_time(coder.D[:32]), atol=1e-6)
     np.testing.assert_allclose(coder.G, coder.D @ coder.D.T, atol=1e-5)
+
+
+@pytest.mark.rounding
+def test_pursuit_on_the_exact_gram_matrix_is_matching_pursuit(dictionary):
+    """The model's pursuit on the correlations (``coding.gram_every``) with ``G = D D^T``: the
+    textbook loop's atoms, values and residual, to float64 rounding."""
+    D, G = dictionary
+    X = _batch(np.random.default_rng(21))
+    ref, gram = model.matching_pursuit(X, D, 10), model.gram_pursuit(X, D, G, 10)
+    np.testing.assert_array_equal(gram.index, ref.index)
+    np.testing.assert_allclose(gram.value, ref.value, atol=1e-12)
+    np.testing.assert_allclose(gram.residual, ref.residual, atol=1e-12)
+    np.testing.assert_allclose(gram.coef, ref.coef, atol=1e-12)
+
+
+@pytest.mark.rounding
+@pytest.mark.parametrize("every, update", [(2, "auto"), (3, "low-rank")])
+def test_a_lagging_gram_matrix_is_one_model_in_both_engines(every, update):
+    """``gram_every = n``: the compiled coder and the model's coder both read a Gram matrix
+    recomputed after every n-th basis step only: the same atoms, features, errors and bases to
+    float64 rounding over 12 steps (a low-rank update asked for is overruled: it cannot update a
+    lagging matrix). The lag is real: between the updates ``G`` is not ``D D^T``, and a coder
+    with the exact matrix picks other atoms."""
+    from pursuit.config import ScaleConfig
+
+    cfg = ScaleConfig(n_bases=64, stride=4)
+    a = sp.CompiledSparseCoder(cfg, np.random.default_rng(13), gram_update=update, gram_every=every)
+    b = model.SparseCoder(cfg, np.random.default_rng(13), gram_every=every)
+    exact = sp.CompiledSparseCoder(cfg, np.random.default_rng(13))
+    assert a.recompute
+    rng = np.random.default_rng(14)
+    differs = False
+    for step in range(12):
+        X = _batch(rng, n=cfg.n_patches, dim=cfg.dim)
+        f, e = (np.copy(v) for v in a.step(X, learn=True))
+        exact.step(X, learn=True)
+        code = b.encode(X)
+        f2, e2 = b.summarise(X, code)
+        np.testing.assert_array_equal(a.work.index, code.index, err_msg=f"atoms at step {step}")
+        np.testing.assert_allclose(f, f2, rtol=1e-9, err_msg=f"features at step {step}")
+        assert e == pytest.approx(e2, rel=1e-9)
+        b.learn(code)
+        differs |= not np.array_equal(a.work.index, exact.work.index)
+        stale = (step + 1) % every != 0
+        assert stale == (not np.allclose(a.G, a.D @ a.D.T, atol=1e-9)), f"G at step {step}"
+        np.testing.assert_allclose(a.G, b.G, atol=1e-10)
+    np.testing.assert_allclose(a.D, b.D, atol=1e-10)
+    assert differs
+    state = b.state_dict()                        # the lagging matrix is kept, not recomputed
+    c = model.SparseCoder(cfg, np.random.default_rng(0), gram_every=every)
+    c.load_state_dict(state)
+    np.testing.assert_array_equal(c.G, b.G)

@@ -229,6 +229,22 @@ def test_three_scales_fast_path_matches_the_plain_numpy_reference(small_cfg, tex
 
 
 @pytest.mark.rounding
+def test_a_lagging_gram_matrix_trains_as_the_plain_reference(small_cfg, texture):
+    """``coding.gram_every = 2`` (matching pursuit on a Gram matrix recomputed every other basis
+    step) on the compiled engine in two threads, float64, trains as the plain reference does."""
+    cfg = small_cfg.override(["coding.gram_every=2", "training.threads=2"])
+    a = Trainer(cfg.override(["coding.precision=float64"]), [texture])
+    b = Trainer(cfg.override(["training.engine=plain"]), [texture])
+    for _ in range(30):
+        a.step(), b.step()
+        np.testing.assert_array_equal(a.world.eye_velocity, b.world.eye_velocity)
+    for (k, x), (_, y) in zip(_agent_arrays(a.state_dict()).items(), _agent_arrays(b.state_dict()).items()):
+        assert np.abs(x - y).max() <= 1e-8 * max(np.abs(y).max(), 1e-12), k
+    G, D = a.agent.coders["fine"].G, a.agent.coders["fine"].D
+    assert not np.allclose(G, D @ D.T, atol=1e-9)          # 29 basis steps: the last one left G behind
+
+
+@pytest.mark.rounding
 def test_gaussian_fast_path_matches_the_plain_numpy_reference(small_cfg, texture):
     """The same with the Gaussian policy in float64, the two agents shown the same frames.
     Its actions are continuous: in closed loop a difference of rounding in a command moves

@@ -170,6 +170,10 @@ class CodingConfig:
     learn_every: int = _f(1, "training iterations per basis step (eq. 3) of every scale: 2 learns the bases on "
                           "every other iteration (the others still code, reward and act), half the basis "
                           "steps' cost", 1, 10**6)
+    gram_every: int = _f(1, "basis steps per update of the Gram matrix G = D D^T that matching pursuit reads "
+                         "(eq. 2 on the correlations): 1 keeps G exact; n > 1 recomputes it on every n-th step "
+                         "only, so that between it lags the bases by up to n - 1 steps (an approximation of "
+                         "matching pursuit that saves G's upkeep)", 1, 1000)
     gram_refresh: int = _f(1000, "iterations between exact recomputations of the Gram matrix", 1, 10**9)
     gram_update: str = _f("auto", "how the compiled coders keep the Gram matrix D D^T after a basis step: "
                           "'low-rank' (an exact update, its cost grows with the patches squared), 'recompute' "

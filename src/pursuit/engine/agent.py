@@ -112,7 +112,7 @@ class CompiledAgent(Agent):
     def coder(self, scale, rng: np.random.Generator, rule) -> CompiledSparseCoder:
         coding = self.cfg.coding
         return CompiledSparseCoder(scale, rng, coding.gram_refresh, np.dtype(coding.precision), rule,
-                                   coding.gram_update)
+                                   coding.gram_update, coding.gram_every)
 
     def step(self, window: np.ndarray, learn: bool = True, hold: bool = False, eye_reset: bool = False,
              render: tuple | None = None) -> tuple[np.ndarray, StepInfo]:

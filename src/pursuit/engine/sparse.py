@@ -378,12 +378,12 @@ def _encode_kernel(X, D, G, n_coef, corr, bits, keys, coef, index, value, residu
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def code_kernel(X, D, G, n_coef, energy_pooling, learn, syrk, rate, corr, bits, keys, coef, index, value,
+def code_kernel(X, D, G, n_coef, energy_pooling, learn, syrk, gram, rate, corr, bits, keys, coef, index, value,
                 residual, features, atom_coef, M, U, T, inv, slot, atoms):
     """One scale's whole iteration in one call, so that two scales in two threads never wait
     for the GIL: correlations, :func:`_encode_kernel`, then, if ``learn`` and everything is
-    finite, the basis step (with ``G`` recomputed by the BLAS routine at ``syrk`` if that is not 0,
-    else the low-rank update).
+    finite, the basis step (with ``G`` recomputed by the BLAS routine at ``syrk`` if that is not 0
+    and ``gram`` (``coding.gram_every``: else ``G`` is left to lag), else the low-rank update).
     Returns ``(energy, error energy, learned)``."""
     np.dot(X, D.T, corr)
     energy, err, finite = _encode_kernel(X, D, G, n_coef, corr, bits, keys, coef, index, value,
@@ -392,7 +392,8 @@ def code_kernel(X, D, G, n_coef, energy_pooling, learn, syrk, rate, corr, bits, 
         return energy, err, False
     if syrk:
         _move_kernel(D, residual, index, value, rate, slot, atoms)
-        _gram_kernel(D, G, syrk)
+        if gram:
+            _gram_kernel(D, G, syrk)
         return energy, err, True
     np.dot(residual, residual.T, M)
     _learn_kernel(D, G, corr, residual, M, index, value, rate, U, T, inv, slot, atoms)
@@ -446,12 +447,14 @@ def matching_pursuit(X: np.ndarray, D: np.ndarray, G: np.ndarray, n_coef: int,
 
 
 def learn_step(D: np.ndarray, G: np.ndarray, code: Code, rate: float, work: Workspace,
-               recompute: bool = False) -> None:
+               recompute: bool = False, gram: bool = True) -> None:
     """In place: ``D += rate coef^T E``, renormalised, and ``G`` kept equal to ``D D^T`` (by the
-    low-rank update, or recomputed). ``code.corr`` is used up (the kernel's work space)."""
+    low-rank update, or recomputed; with ``recompute`` and not ``gram``, left to lag).
+    ``code.corr`` is used up (the kernel's work space)."""
     if recompute:
         _move_kernel(D, code.residual, code.index, code.value, D.dtype.type(rate), *work.learn[3:])
-        np.matmul(D, D.T, out=G)
+        if gram:
+            np.matmul(D, D.T, out=G)
         return
     np.matmul(code.residual, code.residual.T, out=work.M)
     _learn_kernel(D, G, code.corr, code.residual, work.M, code.index, code.value,
@@ -489,19 +492,23 @@ class CompiledSparseCoder(SparseCoder):
         other runs as written (plain NumPy, float64), with ``G`` recomputed after it.
     gram_update : str
         ``coding.gram_update``: 'auto', 'low-rank' or 'recompute' (:func:`recomputes`).
+    gram_every : int
+        ``coding.gram_every``: ``n > 1`` recomputes ``G`` after every ``n``-th basis step only
+        (it lags the bases between, as the model's coder's), whatever ``gram_update`` says.
     """
 
     def __init__(self, cfg: ScaleConfig, rng: np.random.Generator, gram_refresh: int = 1000,
-                 dtype=np.float64, rule=gradient_step, gram_update: str = "auto"):
+                 dtype=np.float64, rule=gradient_step, gram_update: str = "auto", gram_every: int = 1):
         self.cfg = cfg
         self.rule = rule
         self.compiled_rule = rule is gradient_step      # else: the model's rule, in plain NumPy
         self.gram_refresh = gram_refresh
+        self.gram_every = gram_every
         self.dtype = np.dtype(dtype)
         self.D = random_dictionary(cfg.n_bases, cfg.dim, rng).astype(self.dtype)  # (N, dim), rows Phi_n
         self.G = self._gram()                                                     # (N, N) Gram matrix
         self.steps = 0                                                            # learning steps taken
-        self.recompute = recomputes(cfg, gram_update)
+        self.recompute = recomputes(cfg, gram_update) or gram_every > 1   # a lagging G cannot be updated
         self.work = Workspace(cfg.n_patches, cfg.n_bases, cfg.dim, cfg.n_coefficients, self.dtype,
                               low_rank=not self.recompute)
 
@@ -529,7 +536,7 @@ class CompiledSparseCoder(SparseCoder):
     def _kernel_args(self, X: np.ndarray, learn: bool) -> tuple:
         w = self.work
         return (np.ascontiguousarray(X, self.dtype), self.D, self.G, self.cfg.n_coefficients,
-                self.cfg.pooling == "energy", learn, SYRK[self.dtype] if self.recompute else 0,
+                self.cfg.pooling == "energy", learn, SYRK[self.dtype] if self.recompute else 0, self._gram_due(),
                 self.dtype.type(self.cfg.eta / self.cfg.n_patches), w.corr, w.bits, w.keys, w.coef,
                 w.index, w.value, w.residual, w.features, w.atom_coef, w.M, *w.learn)
 
@@ -552,13 +559,14 @@ class CompiledSparseCoder(SparseCoder):
         return Code(coef, w.index, w.value, w.residual)
 
     def _learn_by_rule(self, code: Code) -> None:
-        """The model's rule as written (plain NumPy, float64), then ``G`` recomputed."""
+        """The model's rule as written (plain NumPy, float64), then ``G`` recomputed (where due)."""
         say_once(f"coding.basis_rule {getattr(self.rule, '__name__', self.rule)!r} has no compiled kernel: "
                   f"the basis step runs as plain NumPy (pursuit.model), the encoding stays compiled")
         plain = Code(np.asarray(code.coef, np.float64), code.index.copy(), np.asarray(code.value, np.float64),
                      np.asarray(code.residual, np.float64))
         self.D = np.ascontiguousarray(self.rule(self.D.astype(np.float64), plain, self.cfg.eta), self.dtype)
-        self.G = self._gram()
+        if self._gram_due():
+            self.G = self._gram()
         self.steps += 1
 
     def learn(self, code: Code) -> None:
@@ -567,8 +575,13 @@ class CompiledSparseCoder(SparseCoder):
         if not self.compiled_rule:
             self._learn_by_rule(code)
             return
-        learn_step(self.D, self.G, code, self.cfg.eta / code.coef.shape[0], self.work, self.recompute)
+        learn_step(self.D, self.G, code, self.cfg.eta / code.coef.shape[0], self.work, self.recompute,
+                   self._gram_due())
         self._stepped()
+
+    def _gram_due(self) -> bool:
+        """Is ``G`` brought up to date after the next basis step (``coding.gram_every``)?"""
+        return (self.steps + 1) % self.gram_every == 0
 
     def _stepped(self) -> None:
         self.steps += 1
@@ -576,10 +589,12 @@ class CompiledSparseCoder(SparseCoder):
             self.refresh()
 
     def refresh(self) -> None:
-        """Renormalise the bases exactly and recompute the Gram matrix."""
+        """Renormalise the bases exactly and recompute the Gram matrix (a lagging one only where
+        it is due, as the model's coder's)."""
         D = self.D.astype(np.float64)
         self.D = (D / np.linalg.norm(D, axis=1, keepdims=True)).astype(self.dtype)
-        self.G = self._gram()
+        if self.steps % self.gram_every == 0:
+            self.G = self._gram()
 
     def state_dict(self) -> dict:
         return {"D": self.D.copy(), "G": self.G.copy(), "steps": self.steps}

@@ -111,7 +111,7 @@ class Agent:
 
     def coder(self, scale, rng: np.random.Generator, rule):
         """One scale's sparse coder."""
-        return self.Coder(scale, rng, rule)
+        return self.Coder(scale, rng, rule, self.cfg.coding.gram_every)
 
     # ----------------------------------------------------------------- state
     def reset(self) -> None:

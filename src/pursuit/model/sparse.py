@@ -73,6 +73,27 @@ def matching_pursuit(X: np.ndarray, D: np.ndarray, n_coef: int) -> Code:
     return Code(coef, index, value, residual)
 
 
+def gram_pursuit(X: np.ndarray, D: np.ndarray, G: np.ndarray, n_coef: int) -> Code:
+    """Eq. (2) on the correlations: ``c = D x``, then at each step ``k = argmax |c|``,
+    ``alpha_k += c_k``, ``c -= c_k G[k]``. With ``G = D D^T`` this is :func:`matching_pursuit`
+    (to rounding); with a ``G`` that lags the bases (``coding.gram_every``) its approximation,
+    whose residual is still ``x`` less the code's reconstruction."""
+    n, N = X.shape[0], D.shape[0]
+    coef = np.zeros((n, N))
+    index = np.zeros((n, n_coef), np.int64)
+    value = np.zeros((n, n_coef))
+    C = np.asarray(X, float) @ D.T
+    for i in range(n):
+        c = C[i]
+        for s in range(n_coef):
+            k = int(np.argmax(np.abs(c)))
+            ck = c[k]
+            coef[i, k] += ck
+            index[i, s], value[i, s] = k, ck
+            c -= ck * G[k]
+    return Code(coef, index, value, np.asarray(X, float) - coef @ D)
+
+
 def normalised_error(energy: float, err: float) -> float:
     """``err / energy``, and 1 for a batch with no energy (see :func:`reconstruction_error`)."""
     return err / energy if energy > 1e-12 else 1.0
@@ -156,16 +177,24 @@ class SparseCoder:
         Draws the initial bases.
     rule : BasisRule
         The basis step (:func:`gradient_step` unless ``coding.basis_rule`` names another).
+    gram_every : int
+        ``coding.gram_every``: 1 encodes by the textbook loop; ``n > 1`` by
+        :func:`gram_pursuit` on a Gram matrix recomputed after every ``n``-th basis step.
     """
 
-    def __init__(self, cfg: ScaleConfig, rng: np.random.Generator, rule: BasisRule = gradient_step):
+    def __init__(self, cfg: ScaleConfig, rng: np.random.Generator, rule: BasisRule = gradient_step,
+                 gram_every: int = 1):
         self.cfg = cfg
         self.rule = rule
+        self.gram_every = gram_every
         self.D = random_dictionary(cfg.n_bases, cfg.dim, rng)     # (N, dim), rows Phi_n
+        self.G = self.D @ self.D.T if gram_every > 1 else None   # the lagging Gram matrix, if any
         self.steps = 0                                            # learning steps taken
 
     def encode(self, X: np.ndarray) -> Code:
         """Eq. (2) for the ``(n, dim)`` patches ``X``."""
+        if self.G is not None:
+            return gram_pursuit(X, self.D, self.G, self.cfg.n_coefficients)
         return matching_pursuit(X, self.D, self.cfg.n_coefficients)
 
     def summarise(self, X: np.ndarray, code: Code) -> tuple[np.ndarray, float]:
@@ -177,6 +206,8 @@ class SparseCoder:
         """The basis rule: by default a gradient step on eq. (3), bases renormalised."""
         self.D = self.rule(self.D, code, self.cfg.eta)
         self.steps += 1
+        if self.G is not None and self.steps % self.gram_every == 0:
+            self.G = self.D @ self.D.T
 
     def step(self, X: np.ndarray, learn: bool) -> tuple[np.ndarray, float]:
         """Encode, summarise and (if ``learn``) learn: ``(f, e)``. The bases learn only from
@@ -188,9 +219,11 @@ class SparseCoder:
         return f, e
 
     def state_dict(self) -> dict:
-        # G = D D^T is stored for the compiled engine, which keeps it up to date instead
-        return {"D": self.D.copy(), "G": self.D @ self.D.T, "steps": self.steps}
+        # G = D D^T is stored for the compiled engine, which keeps it up to date instead; a lagging one as it is
+        return {"D": self.D.copy(), "G": self.D @ self.D.T if self.G is None else self.G.copy(), "steps": self.steps}
 
     def load_state_dict(self, s: dict) -> None:
         self.D = np.array(s["D"], np.float64)
         self.steps = int(s["steps"])
+        if self.G is not None:
+            self.G = np.array(s["G"], np.float64)
