@@ -1,6 +1,12 @@
 """The anchor of the speed benchmarks: the paper's two-scale iteration as a first NumPy port writes it.
 
     python benchmarks/naive_port.py [--iterations 300]
+    python benchmarks/naive_port.py --against default --against paper [--rounds 12]
+
+The second form measures the ratio of the issue's target: ``pursuit train``'s iteration
+(a bundled preset, or ``default``; two threads) against the port, in turns within one
+process, the order alternating, and prints the median and quartiles of the paired ratios
+(a shared host's drift moves both sides of a pair alike).
 
 What a researcher porting the MATLAB code writes first, and the yardstick that the
 project's speed is measured against, in the same run, on the same host
@@ -172,16 +178,59 @@ def rate(port: NaivePort, iterations: int, warmup: int = 20) -> float:
     return iterations / (time.perf_counter() - t0)
 
 
+def paired(against: list[str], rounds: int, iterations: int) -> dict[str, list[float]]:
+    """Per configuration of ``against`` (``default`` or a bundled preset), the ratios of its
+    training iteration's rate (two threads) to the port's, one per round of turns; the turns'
+    order alternates. Each turn steps a few iterations first, to refill the caches."""
+    from pursuit.config import Config
+    from pursuit.textures import load_set
+    from pursuit.training import Trainer
+
+    textures = load_set("train")
+    port = NaivePort(textures)
+    runs = {name: Trainer((Config() if name == "default" else Config.from_toml(name)).override(["training.threads=2"]),
+                          textures) for name in against}
+
+    def turn(step, n):
+        for _ in range(10):
+            step()
+        t0 = time.perf_counter()
+        for _ in range(n):
+            step()
+        return n / (time.perf_counter() - t0)
+
+    for t in runs.values():
+        turn(t.step, 200)
+    turn(port.step, 20)
+    ratios: dict[str, list[float]] = {name: [] for name in runs}
+    for r in range(rounds):
+        order = ["naive", *runs] if r % 2 == 0 else [*list(runs)[::-1], "naive"]
+        rates = {name: turn(port.step, iterations) if name == "naive" else turn(runs[name].step, 4 * iterations)
+                 for name in order}
+        for name in runs:
+            ratios[name].append(rates[name] / rates["naive"])
+    return ratios
+
+
 def main() -> None:
     from pursuit.engine.timing import single_threaded_libraries
     from pursuit.textures import load_set
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--iterations", type=int, default=300)
+    p.add_argument("--iterations", type=int, default=300, help="the port's iterations per turn (the others: 4x)")
+    p.add_argument("--against", action="append", default=[], metavar="CONFIG",
+                   help="default or a bundled preset (paper): its it/s as a multiple of the port's, paired")
+    p.add_argument("--rounds", type=int, default=12)
     args = p.parse_args()
     with single_threaded_libraries():
-        r = rate(NaivePort(load_set("train")), args.iterations)
-    print(f"naive NumPy port of the paper's two-scale iteration: {r:.0f} it/s (one thread)")
+        if not args.against:
+            r = rate(NaivePort(load_set("train")), args.iterations)
+            print(f"naive NumPy port of the paper's two-scale iteration: {r:.0f} it/s (one thread)")
+            return
+        ratios = paired(args.against, args.rounds, args.iterations)
+    for name, rs in ratios.items():
+        q = np.percentile(rs, [25, 50, 75])
+        print(f"{name}: {q[1]:.2f}x the naive port (quartiles of {len(rs)} paired turns {q[0]:.2f}-{q[2]:.2f})")
 
 
 if __name__ == "__main__":

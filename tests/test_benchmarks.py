@@ -101,3 +101,10 @@ def test_time_to_accuracy_end_to_end(tmp_path):
     assert "| small | 200 | 1 |" in (tmp_path / "results.md").read_text()
     again = subprocess.run(cmd, capture_output=True, text=True, check=True)
     assert "seed 0 at" not in again.stdout and tta.read_csv(tmp_path / "results.csv") == rows
+
+
+def test_the_paired_ratio_against_the_naive_port_runs():
+    """``naive_port.py --against``: one ratio per round and configuration, positive and finite."""
+    ratios = naive_port.paired(["paper"], rounds=2, iterations=3)
+    assert list(ratios) == ["paper"] and len(ratios["paper"]) == 2
+    assert all(np.isfinite(r) and r > 0 for r in ratios["paper"])
