@@ -1,13 +1,15 @@
 """Training speed of this working tree against a git revision, in one process, paired.
 
-    python benchmarks/compare.py [REV] [--config NAME|FILE] [--rev-config NAME|FILE|default] [--threads 2] [--rounds 30] [--chunk 200] [--set KEY=VALUE ...]
+    python benchmarks/compare.py [REV] [--config NAME|FILE] [--rev-config NAME|FILE|default] [--threads 2] [--rounds 30] [--chunk 200] [--set KEY=VALUE ...] [--rev-set KEY=VALUE ...]
 
 REV (default ``HEAD``: the last commit) is exported into a temporary folder and
 imported under another package name beside this tree's ``pursuit``. Both train
 the default configuration, or ``--config`` (a bundled preset such as ``paper``, or
 a TOML file, as ``pursuit train --config``; ``--rev-config`` gives REV another one, e.g.
 ``default`` for a revision from before the preset, whose defaults were the paper's),
-with ``--set`` overrides if given, in turns of ``--chunk`` iterations (after a few to refill the caches),
+with ``--set`` overrides if given (``--rev-set``: REV's own instead, so that
+``compare.py HEAD --set coding.gram_every=4 --rev-set coding.gram_every=1`` weighs
+one setting against another on the same code), in turns of ``--chunk`` iterations (after a few to refill the caches),
 the order alternating; the ratio of each pair of turns
 cancels most of a shared host's drift (``bench_training.py``'s absolute it/s
 moved by 20 % between runs here; the same code against itself, ``REV = HEAD``
@@ -76,6 +78,8 @@ def main() -> None:
     p.add_argument("--chunk", type=int, default=200)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a configuration override, as pursuit train's (e.g. coding.fine.stride=4)")
+    p.add_argument("--rev-set", action="append", default=None, metavar="KEY=VALUE",
+                   help="REV's overrides instead of --set's")
     args = p.parse_args()
 
     from pursuit.engine.timing import single_threaded_libraries
@@ -88,7 +92,8 @@ def main() -> None:
             rev_config = args.config if args.rev_config is None else \
                 (None if args.rev_config == "default" else args.rev_config)
             configs = {"this tree": args.config, args.rev: rev_config}
-            trainers = {label: trainer(pkg, args.threads, args.set, configs[label]) for label, pkg in names.items()}
+            sets = {"this tree": args.set, args.rev: args.set if args.rev_set is None else args.rev_set}
+            trainers = {label: trainer(pkg, args.threads, sets[label], configs[label]) for label, pkg in names.items()}
             for t in trainers.values():
                 for _ in range(300):
                     t.step()
@@ -110,7 +115,8 @@ def main() -> None:
     q = [ratios[int(f * (len(ratios) - 1))] for f in (0.25, 0.5, 0.75)]
     setup = (f"configuration {args.config}" if args.config else "default configuration") + \
         (f" ({args.rev}: {args.rev_config})" if args.rev_config else "") + \
-        (f" with {', '.join(args.set)}" if args.set else "")
+        (f" with {', '.join(args.set)}" if args.set else "") + \
+        (f" ({args.rev}: {', '.join(args.rev_set) or 'none'})" if args.rev_set is not None else "")
     print(f"{setup}, {args.threads} thread(s), {args.rounds} turns of {args.chunk} iterations each")
     for label in labels:
         print(f"  {label:<14} median {statistics.median(rates[label]):7.0f} it/s")
