@@ -261,8 +261,9 @@ def check_finite(trainer: Trainer) -> None:
     k = trainer.iteration
     agent = trainer.agent
     for name, coder in agent.coders.items():
-        kept = (("bases", coder.D),) + ((("Gram matrix", coder.G),) if hasattr(coder, "G") else ())
-        for label, a in kept:                      # the plain coder keeps no Gram matrix
+        G = getattr(coder, "G", None)              # the plain coder keeps one only if it lags (coding.gram_every)
+        kept = (("bases", coder.D),) + ((("Gram matrix", G),) if G is not None else ())
+        for label, a in kept:
             if not np.all(np.isfinite(a)):
                 raise NumericalError(f"non-finite {label} of the {name} scale at iteration {k:,}")
     if not np.all(np.isfinite(agent.ac.v)) or not np.isfinite(agent.ac.J):
