@@ -168,14 +168,19 @@ class NaivePort:
         self.world(self.eye_v + change)
 
 
-def rate(port: NaivePort, iterations: int, warmup: int = 20) -> float:
-    """Iterations per second of the port's training iteration."""
+def timed(step, iterations: int, warmup: int) -> float:
+    """Calls per second of ``step`` over ``iterations`` calls, after ``warmup`` untimed ones."""
     for _ in range(warmup):
-        port.step()
+        step()
     t0 = time.perf_counter()
     for _ in range(iterations):
-        port.step()
+        step()
     return iterations / (time.perf_counter() - t0)
+
+
+def rate(port: NaivePort, iterations: int, warmup: int = 20) -> float:
+    """Iterations per second of the port's training iteration."""
+    return timed(port.step, iterations, warmup)
 
 
 def paired(against: list[str], rounds: int, iterations: int) -> dict[str, list[float]]:
@@ -191,21 +196,13 @@ def paired(against: list[str], rounds: int, iterations: int) -> dict[str, list[f
     runs = {name: Trainer((Config() if name == "default" else Config.from_toml(name)).override(["training.threads=2"]),
                           textures) for name in against}
 
-    def turn(step, n):
-        for _ in range(10):
-            step()
-        t0 = time.perf_counter()
-        for _ in range(n):
-            step()
-        return n / (time.perf_counter() - t0)
-
     for t in runs.values():
-        turn(t.step, 200)
-    turn(port.step, 20)
+        timed(t.step, 200, 10)
+    timed(port.step, 20, 10)
     ratios: dict[str, list[float]] = {name: [] for name in runs}
     for r in range(rounds):
         order = ["naive", *runs] if r % 2 == 0 else [*list(runs)[::-1], "naive"]
-        rates = {name: turn(port.step, iterations) if name == "naive" else turn(runs[name].step, 4 * iterations)
+        rates = {name: timed(port.step, iterations, 10) if name == "naive" else timed(runs[name].step, 4 * iterations, 10)
                  for name in order}
         for name in runs:
             ratios[name].append(rates[name] / rates["naive"])

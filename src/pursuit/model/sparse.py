@@ -82,7 +82,8 @@ def gram_pursuit(X: np.ndarray, D: np.ndarray, G: np.ndarray, n_coef: int) -> Co
     coef = np.zeros((n, N))
     index = np.zeros((n, n_coef), np.int64)
     value = np.zeros((n, n_coef))
-    C = np.asarray(X, float) @ D.T
+    X = np.asarray(X, float)
+    C = X @ D.T
     for i in range(n):
         c = C[i]
         for s in range(n_coef):
@@ -91,7 +92,7 @@ def gram_pursuit(X: np.ndarray, D: np.ndarray, G: np.ndarray, n_coef: int) -> Co
             coef[i, k] += ck
             index[i, s], value[i, s] = k, ck
             c -= ck * G[k]
-    return Code(coef, index, value, np.asarray(X, float) - coef @ D)
+    return Code(coef, index, value, X - coef @ D)
 
 
 def normalised_error(energy: float, err: float) -> float:
