@@ -167,6 +167,7 @@ def test_sample_follows_the_probabilities(Policy):
     assert counts[1] == 0
 
 
+@pytest.mark.rounding
 def test_rows_dot_sums_each_row_in_order_four_rows_at_a_time():
     """``_rows_dot`` keeps the order of each row's sum: the same bits as one row at a time.
     Both sides are strict IEEE (no fast-math, no fused multiply-add), so the equality is

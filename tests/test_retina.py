@@ -69,6 +69,7 @@ def test_fused_patch_kernel_equals_reference(texture, scale, sigma):
                                atol=1e-12)
 
 
+@pytest.mark.rounding
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_patch_kernel_sums_each_patch_in_order_four_patches_at_a_time(texture, dtype):
     """The compiled kernel takes four patches side by side and keeps each one's order of
