@@ -52,3 +52,12 @@ def test_differences_name_what_bears_on_the_arithmetic():
     assert any(d.startswith("CPU ") and "Test CPU 9000" in d for d in found)
     assert any(d.startswith("BLAS") and "NotAKernel" in d for d in found)
     assert any("OPENBLAS_CORETYPE" in d for d in found)
+
+
+def test_the_environment_names_the_source_commit_where_it_is_a_checkout():
+    from pursuit.store.provenance import environment
+
+    source = environment()["source"]
+    if source is not None:                  # a git checkout (an installed wheel records None)
+        assert len(source["commit"]) == 40 and isinstance(source["modified"], bool)
+        assert provenance.differences(environment(), dict(environment(), source=None)) == []   # not arithmetic

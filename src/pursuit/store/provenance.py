@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -83,11 +84,29 @@ def _packages() -> dict:
             "opencv": cv2.__version__}
 
 
+def _commit() -> dict | None:
+    """The git commit of the source this package runs from, and whether its tracked files differ
+    from it; None outside a git checkout (an installed wheel) or without git."""
+    source = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "-C", str(source), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=10)
+        if head.returncode != 0:
+            return None
+        status = subprocess.run(["git", "-C", str(source), "status", "--porcelain", "--untracked-files=no"],
+                                capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"commit": head.stdout.strip(), "modified": bool(status.stdout.strip())}
+
+
 def environment() -> dict:
-    """This process's machine and software: what decides whether two runs can be equal bit for bit."""
+    """This process's machine and software: what decides whether two runs can be equal bit for bit,
+    and the source's git commit where it runs from a checkout (provenance only: :func:`differences`
+    leaves it out)."""
     return {"cpu": _cpu(), "blas": _blas(), "packages": _packages(),
             "knobs": {k: os.environ[k] for k in KNOBS if k in os.environ},
-            "platform": platform.platform()}
+            "platform": platform.platform(), "source": _commit()}
 
 
 def differences(a: dict, b: dict) -> list[str]:
