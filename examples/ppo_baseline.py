@@ -16,12 +16,15 @@ test protocol through the Controller API (:class:`pursuit.envs.PolicyController`
 gets the samples, the training's wall time so far (the tests not counted) and the
 MAE per axis. ``OUT/ppo.zip`` is the last policy. The environment is the world
 ``pursuit train`` trains in (the training photographs, the paper's schedule).
+Beside it, ``--aec`` (default ``pretrained``, the bundled model) runs the same test
+on the active-efficient-coding model once, for the comparison (``OUT/aec.json``).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import time
 from pathlib import Path
 
@@ -40,6 +43,7 @@ except ImportError as exc:
                      "pip install -e '.[rl]'") from None
 
 import pursuit.envs
+from pursuit import Controller
 from pursuit.config import Config
 from pursuit.protocol.evaluation import evaluate
 from pursuit.textures import load_set
@@ -112,9 +116,16 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1, help="torch threads (2 only on an otherwise idle machine)")
     p.add_argument("--stop-at-paper", action="store_true", help="stop once the test reaches 2.6 / 2.2 deg/s")
+    p.add_argument("--aec", default="pretrained",
+                   help="the model to test beside it on the same sequences (default: the bundled one; 'none': not)")
     p.add_argument("--out", type=Path, default=Path("runs/ppo"))
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.aec != "none":
+        aec = evaluate(Controller.load(args.aec), args.sequences, seed=0, textures=load_set("test")).summary()
+        (args.out / "aec.json").write_text(json.dumps({"run": args.aec, **aec}))
+        print(f"the active-efficient-coding model ({args.aec}), the same test: MAE pan {aec['mae_pan']:.2f} "
+              f"tilt {aec['mae_tilt']:.2f} deg/s", flush=True)
     torch.set_num_threads(args.threads)
 
     env = make_vec_env(pursuit.envs.ENV_ID, n_envs=args.envs, seed=args.seed,

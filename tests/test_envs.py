@@ -1,5 +1,6 @@
 """The Gymnasium environment (pursuit.envs)."""
 
+import json
 import warnings
 
 import numpy as np
@@ -134,3 +135,4 @@ def test_the_ppo_baseline_example_learns_and_tests_through_the_protocol(tmp_path
     rows = (tmp_path / "curve.csv").read_text().splitlines()
     assert rows[0] == "samples,train_seconds,mae_pan,mae_tilt" and len(rows) == 3
     assert (tmp_path / "ppo.zip").is_file()
+    assert json.loads((tmp_path / "aec.json").read_text())["run"] == "pretrained"   # the bundled model beside it

@@ -55,6 +55,23 @@ def test_track_synthetic_from_the_command_line(tmp_path, capsys, monkeypatch):
     assert "tracking error before each velocity change (2)" in out
     err = [float(x) for x in out.split("MAE pan ")[1].split(" deg/s")[0].replace("tilt ", "").split(", ")]
     assert np.max(err) < 1.0
+    assert (tmp_path / "sub" / "s.png").stat().st_size > 10_000 and "wrote" in out.splitlines()[-1]
+
+
+def test_the_video_names_each_box_in_a_legend(tmp_path, texture):
+    from pursuit.config import Config
+    from pursuit.worlds.video import _annotate, legend
+
+    cfg = Config()
+    labels = [label for label, _, _ in legend(cfg)]
+    assert labels == ["camera 320x240", "coarser scale 192 px", "coarse scale 96 px", "fine scale 72 px"]
+    paper = cfg.override(["coding.scales=coarse+fine"])
+    assert [label.split()[0] for label, _, _ in legend(paper)] == ["camera", "coarse", "fine"]
+    raw = np.full((600, 800), 128, np.uint8)
+    img = _annotate(raw, np.array([400.0, 300.0]), np.zeros(2), cfg)
+    corner = img[-110:, :200]
+    for _, _, colour in legend(cfg):                                    # each box's colour is in the legend
+        assert np.any(np.all(corner == colour, axis=-1)), colour
 
 
 def test_any_controller_drives_the_eye_over_a_video(tmp_path, texture):

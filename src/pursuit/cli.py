@@ -86,14 +86,29 @@ TRACK_HELP = """\
 Move a virtual eye over a video: the model sees a 320x240 window of each frame
 (the camera), and its velocity commands move the window (deg/s at the camera's
 4.49 px per degree, one model step every 0.1 s of video). Writes OUT, the video
-with the camera window and the coarse and fine foveal windows drawn, and a CSV
-of the gaze per frame. --synthetic makes its own video of known motion from a
-held-out photograph and prints the tracking error, |v_eye - v_obj| before each
-velocity change, as the test protocol measures it.
+with the camera window and each scale's foveal window drawn and named in a
+legend, and a CSV of the gaze per frame. --synthetic makes its own video of
+known motion from a held-out photograph, prints the tracking error,
+|v_eye - v_obj| before each velocity change, as the test protocol measures it,
+and draws OUT.png: a frame, and the eye's velocity against the object's.
 
 examples:
-  pursuit track clip.mp4 --run runs/paper --out tracked.mp4
-  pursuit track --synthetic --run runs/paper --out synthetic.mp4
+  pursuit track --synthetic --run pretrained --out demo.mp4
+  pursuit track clip.mp4 --run runs/default --out tracked.mp4
+"""
+
+
+PRETRAINED_HELP = """\
+The bundled model: the default configuration trained to its full length
+(seed 0), with its slip sense. Wherever a run directory is taken, the name
+`pretrained` stands for it (a `pretrained` of yours in the working directory
+is taken first, with a warning). This command prints where it is, how it was
+made and what it measured; --copy makes a run directory of it, which
+`pursuit calibrate` can write and `pursuit train --from` can branch from.
+
+examples:
+  pursuit test pretrained
+  pursuit pretrained --copy runs/mine && pursuit calibrate runs/mine
 """
 
 
@@ -170,7 +185,7 @@ def _parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("test", help="test a trained model", description=TEST_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    e.add_argument("run", type=Path, nargs="?", help="run directory (or a checkpoint file)")
+    e.add_argument("run", type=Path, nargs="?", help="run directory (or a checkpoint file; 'pretrained': the bundled model)")
     e.add_argument("--sequences", type=int, default=200, help="test sequences (default 200)")
     e.add_argument("--seed", type=int, default=0, help="seed of the test velocities and textures (default 0)")
     e.add_argument("--textures", default="test", help="'test' (default, held out), 'low_texture' (the held-out "
@@ -242,7 +257,7 @@ def _parser() -> argparse.ArgumentParser:
                        description=TRACK_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     k.add_argument("video", type=Path, nargs="?", help="video file (anything OpenCV reads)")
     src = k.add_mutually_exclusive_group(required=True)
-    src.add_argument("--run", type=Path, help="run directory or checkpoint of the model")
+    src.add_argument("--run", type=Path, help="run directory or checkpoint of the model ('pretrained': the bundled one)")
     src.add_argument("--servo", action="store_true", help="the calibrated servo instead of a model")
     k.add_argument("--out", type=Path, required=True, help="annotated video to write (MP4)")
     k.add_argument("--csv", type=Path, help="gaze per frame (default: OUT with .csv)")
@@ -251,6 +266,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="instead of VIDEO: write a video of a held-out photograph moving at known velocities "
                         "(the test protocol's) next to OUT, track it and print the tracking error")
     k.add_argument("--seed", type=int, default=0, help="with --synthetic: seed of the velocities (default 0)")
+    b = sub.add_parser("pretrained", help="the bundled trained model: its provenance, or a copy of it",
+                       description=PRETRAINED_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    b.add_argument("--copy", type=Path, metavar="DIR", help="copy it and its provenance into the new run directory DIR")
     g = sub.add_parser("plot", help="draw a run's learning curves into DIR/training.png",
                        description="Draw the training MAE, the reconstruction errors and (after "
                        "'pursuit test DIR --snapshots') the test learning curve into DIR/training.png.")
@@ -348,6 +366,7 @@ def _train(args) -> int:
 
 
 def _test(args) -> int:
+    from . import pretrained
     from .protocol.controller import Controller, resolve
     from .protocol.evaluation import evaluate
     from .store import checkpoint
@@ -394,17 +413,18 @@ def _test(args) -> int:
             print(f"{'MAE pan':>10}{'SD pan':>10}{'MAE tilt':>10}{'SD tilt':>10}   (deg/s)")
             print(f"{res['mae_pan']:>10.2f}{res['sd_pan']:>10.2f}{res['mae_tilt']:>10.2f}{res['sd_tilt']:>10.2f}")
         return 0
-    res = {"trained": test(args.run, trained=True)}
-    run_dir = args.run if args.run.is_dir() else args.run.parent
-    if run_dir.name == "snapshots":
-        run_dir = run_dir.parent
+    model = resolve(args.run)
+    run_dir = model.parent.parent if model.parent.name == "snapshots" else model.parent
+    if args.snapshots and pretrained.is_bundled(model):
+        raise ConfigError("--snapshots: the bundled model has no snapshots (and is read-only)")
+    res = {"trained": test(model, trained=True)}
     if (run_dir / "initial.npz").exists():
         res["initial"] = test(run_dir / "initial.npz")
     if args.snapshots:
         rows = [(0, res.get("initial"))]
         for snap in sorted((run_dir / "snapshots").glob("model_*.npz")):
             rows.append((int(snap.stem.split("_")[1]), test(snap)))
-        rows.append((int(checkpoint.load(resolve(args.run))["iteration"]), res["trained"]))
+        rows.append((int(checkpoint.load(model)["iteration"]), res["trained"]))
         rows = sorted({k: r for k, r in rows if r is not None}.items())
         with open(run_dir / "test_curve.csv", "w") as f:
             f.write("iteration,mae_pan,sd_pan,mae_tilt,sd_tilt\n")
@@ -469,6 +489,24 @@ def _calibrate(args) -> int:
     return 0
 
 
+def _pretrained(args) -> int:
+    from . import pretrained
+
+    if args.copy is not None:
+        path = pretrained.copy_to(args.copy)
+        print(f"copied the bundled model into {path}")
+        return 0
+    p = pretrained.provenance()
+    t = p["test"]
+    print(f"the bundled model: {pretrained.model_file()} ({p['bytes'] / 1e6:.2f} MB)")
+    print(f"  configuration {p['configuration']}, seed {p['seed']}, {p['iterations']:,} iterations, "
+          f"with its slip sense; trained at commit {p['commit']}")
+    print(f"  held-out protocol, {t['sequences']:,} sequences: MAE pan {t['mae_pan']:.2f}, tilt {t['mae_tilt']:.2f} deg/s "
+          f"(SD {t['sd_pan']:.2f} / {t['sd_tilt']:.2f})")
+    print(f"  made by: {p['command']}")
+    return 0
+
+
 def _print_by_speed(b: dict) -> None:
     def f(x, sign=""):
         return "" if x is None else format(x, f"{sign}.2f")
@@ -517,9 +555,18 @@ def _track(args) -> int:
     print(f"tracked {len(result.rows)} frames ({result.fps:g} fps, a model step every {result.frames_per_step}); "
           f"wrote {args.out} and {csv_path}")
     if args.synthetic:
+        from .figures import tracking_figure
+        from .worlds.video import read_frame
+
         e = segment_errors(result, truth, round(result.fps))
         print(f"tracking error before each velocity change ({len(e)}): MAE pan {e[:, 0].mean():.2f}, "
               f"tilt {e[:, 1].mean():.2f} deg/s; median {np.median(e[:, 0]):.2f} / {np.median(e[:, 1]):.2f}")
+        n = min(len(truth), len(result.rows))
+        times = np.array([r["time_s"] for r in result.rows[:n]])
+        at = n // 3
+        png = tracking_figure(read_frame(args.out, at), times[at], times, result.velocity[:n], truth[:n], e,
+                              args.out.with_suffix(".png"))
+        print(f"wrote {png}: a frame, and the eye's velocity against the object's")
     return 0
 
 
@@ -527,7 +574,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return {"train": _train, "test": _test, "plot": _plot, "reproduce": _reproduce, "track": _track,
-                "sweep": _sweep, "calibrate": _calibrate}[args.command](args)
+                "sweep": _sweep, "calibrate": _calibrate, "pretrained": _pretrained}[args.command](args)
     except (ConfigError, TextureError, CheckpointError, VideoError) as exc:
         print(f"pursuit {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -3,7 +3,7 @@
 ::
 
     from pursuit import Controller
-    ctrl = Controller.load(path)       # a run directory or a checkpoint file
+    ctrl = Controller.load(path)       # a run directory, a checkpoint file or "pretrained"
     ctrl.reset()                       # forget the previous frame and velocities
     v_pan, v_tilt = ctrl.step(frame)   # frame: full 240x320 greyscale camera image
 
@@ -38,6 +38,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from .. import pretrained
 from ..build import build_agent
 from ..config import Config
 from ..model.agent import Agent
@@ -49,7 +50,11 @@ MODEL_FILES = ("model.npz", "checkpoint.npz")
 
 
 def resolve(path: str | Path) -> Path:
-    """The checkpoint file behind a run directory (final model first) or a file path."""
+    """The checkpoint file behind a run directory (final model first) or a file path; the
+    bundled model's file for the name ``pretrained`` (:func:`pursuit.pretrained.locate`)."""
+    bundled = pretrained.locate(path)
+    if bundled is not None:
+        return bundled
     path = Path(path)
     if path.is_dir():
         for name in MODEL_FILES:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import pretrained
 from ..model.retina import central
 from ..model.slip_sense import SlipSense, fit_sense, odd_features
 from ..protocol.controller import ModelController, resolve
@@ -191,7 +192,9 @@ def calibrate_run(path: str | Path, textures: str | list[np.ndarray] | None = No
     ``span``, ``wide``, ``trial_sequences``, ``confidence``) in place of its values, on ``textures`` (a set's
     name or the images; default its training textures), and write the sense into the file: what ``pursuit train`` does when a
     training completes, and ``pursuit calibrate``. ``stream``: where it says what it does.
-    None where ``stop`` ended it (the file is left as it was)."""
+    None where ``stop`` ended it (the file is left as it was). The bundled model
+    (``pretrained``) is read-only: a one-line error before any work."""
+    pretrained.check_writable(resolve(path))
     ctrl = ModelController.load(path)
     ctrl.sense = None                                   # calibrated on the policy alone
     s = dataclasses.replace(ctrl.config.sense, **options)
@@ -211,6 +214,7 @@ def save_sense(path: str | Path, sense: SlipSense) -> Path:
     """Write ``sense`` into the model file behind ``path`` (a run directory or a checkpoint),
     atomically (the model is never half-written); returns the file."""
     path = resolve(path)
+    pretrained.check_writable(path)
     state = checkpoint.load(path)
     n = sum(int(np.size(c["D"], 0)) for c in state["agent"]["coders"].values())
     if sense.n_features != n:

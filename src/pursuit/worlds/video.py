@@ -139,20 +139,54 @@ def track(video: str | Path, controller, out: str | Path | None = None, csv_path
     return TrackResult(rows, fps, frames_per_step)
 
 
-def _annotate(raw: np.ndarray, gaze: np.ndarray, velocity: np.ndarray, cfg) -> np.ndarray:
-    """The frame with the camera window (white), the coarser (magenta), coarse (green) and fine
-    (blue) windows of the scales that take part."""
-    img = raw.copy() if raw.ndim == 3 else cv2.cvtColor(raw, cv2.COLOR_GRAY2BGR)
+SCALE_COLOURS = {"coarser": (200, 0, 200), "coarse": (0, 200, 0), "fine": (255, 120, 0)}   # BGR
+
+
+def legend(cfg) -> list[tuple[str, tuple[int, int], tuple[int, int, int]]]:
+    """What :func:`_annotate` draws: ``(label, (width, height) in px, BGR colour)`` per box, the
+    camera window first, then each scale's foveal window."""
     cam = cfg.camera
-    boxes = [((cam.width, cam.height), (255, 255, 255))]
-    colours = {"coarser": (200, 0, 200), "coarse": (0, 200, 0), "fine": (255, 120, 0)}
-    boxes += [((getattr(cfg.coding, s).window,) * 2, colours[s]) for s in cfg.coding.active]
-    for (bw, bh), colour in boxes:
+    boxes = [(f"camera {cam.width}x{cam.height}", (cam.width, cam.height), (255, 255, 255))]
+    for s in cfg.coding.active:
+        w = getattr(cfg.coding, s).window
+        boxes.append((f"{s} scale {w} px", (w, w), SCALE_COLOURS[s]))
+    return boxes
+
+
+def _annotate(raw: np.ndarray, gaze: np.ndarray, velocity: np.ndarray, cfg) -> np.ndarray:
+    """The frame with the camera window (white) and the windows of the scales that take part:
+    coarser (magenta), coarse (green), fine (blue); a legend names them, and the eye's
+    command is written above it."""
+    img = raw.copy() if raw.ndim == 3 else cv2.cvtColor(raw, cv2.COLOR_GRAY2BGR)
+    boxes = legend(cfg)
+    for _, (bw, bh), colour in boxes:
         p0 = (int(round(gaze[0] - bw / 2)), int(round(gaze[1] - bh / 2)))
         cv2.rectangle(img, p0, (p0[0] + bw, p0[1] + bh), colour, 2)
-    cv2.putText(img, f"eye {velocity[0]:+5.1f} {velocity[1]:+5.1f} deg/s", (10, 24),
-                cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 255, 255), 2)
+    font, size, line = cv2.FONT_HERSHEY_SIMPLEX, 0.5, 20
+    rows = [(f"eye {velocity[0]:+5.1f} {velocity[1]:+5.1f} deg/s", (0, 255, 255))]
+    rows += [(label, colour) for label, _, colour in boxes]
+    width = max(cv2.getTextSize(text, font, size, 1)[0][0] for text, _ in rows) + 34
+    y0 = img.shape[0] - line * len(rows) - 8
+    cv2.rectangle(img, (4, y0 - 4), (4 + width, img.shape[0] - 4), (0, 0, 0), -1)   # the legend's ground
+    for k, (text, colour) in enumerate(rows):
+        y = y0 + line * k + 14
+        if k:                                                    # a swatch of the box's colour
+            cv2.rectangle(img, (10, y - 9), (26, y + 1), colour, 2)
+        cv2.putText(img, text, (32 if k else 10, y), font, size, colour, 1, cv2.LINE_AA)
     return img
+
+
+def read_frame(video: str | Path, index: int) -> np.ndarray:
+    """Frame ``index`` of ``video`` (BGR); a :class:`VideoError` where it has no such frame."""
+    cap = cv2.VideoCapture(str(video))
+    try:
+        cap.set(cv2.CAP_PROP_POS_FRAMES, index)
+        ok, frame = cap.read()
+    finally:
+        cap.release()
+    if not ok:
+        raise VideoError(f"cannot read frame {index} of the video {video}")
+    return frame
 
 
 def synthetic_video(path: str | Path, photograph: np.ndarray, velocities: list[tuple[float, float]],
