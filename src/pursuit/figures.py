@@ -128,9 +128,8 @@ def overview_figure(frames: tuple[np.ndarray, np.ndarray], cfg, out: str | Path)
 def tracking_figure(frame: np.ndarray, frame_time: float, times: np.ndarray, eye: np.ndarray, truth: np.ndarray,
                     errors: np.ndarray, out: str | Path) -> Path:
     """``pursuit track --synthetic``'s picture: one annotated frame of its video (BGR, at
-    ``frame_time`` s), and the
-    eye's velocity against the object's over time, per axis; ``errors`` is
-    :func:`pursuit.worlds.video.segment_errors`'s, whose means the title gives."""
+    ``frame_time`` s), and the eye's velocity against the object's over time, per axis;
+    ``errors`` is :func:`pursuit.worlds.video.segment_errors`'s, whose means the title gives."""
     plt = _pyplot()
     fig = plt.figure(figsize=(11, 4.2))
     grid = fig.add_gridspec(2, 2, width_ratios=(1, 1.35))
@@ -138,12 +137,12 @@ def tracking_figure(frame: np.ndarray, frame_time: float, times: np.ndarray, eye
     ax.imshow(frame[..., ::-1])
     ax.set_title(f"the video at {frame_time:.1f} s")
     ax.axis("off")
-    for row, (axis, unit) in enumerate((("pan", 0), ("tilt", 1))):
-        a = fig.add_subplot(grid[row, 1])
-        a.plot(times, truth[:, unit], color="0.6", lw=2, label="object")
-        a.plot(times, eye[:, unit], color="C0", lw=1, label="eye")
+    for i, axis in enumerate(("pan", "tilt")):
+        a = fig.add_subplot(grid[i, 1])
+        a.plot(times, truth[:, i], color="0.6", lw=2, label="object")
+        a.plot(times, eye[:, i], color="C0", lw=1, label="eye")
         a.set_ylabel(f"{axis} (deg/s)")
-        if row == 0:
+        if i == 0:
             a.set_title(f"velocity; error before each change: pan {errors[:, 0].mean():.2f}, "
                         f"tilt {errors[:, 1].mean():.2f} deg/s", fontsize=10)
             a.legend(loc="upper right", fontsize=8, ncol=2)
