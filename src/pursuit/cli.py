@@ -503,7 +503,7 @@ def _pretrained(args) -> int:
           f"with its slip sense; trained at commit {p['commit']}")
     print(f"  held-out protocol, {t['sequences']:,} sequences: MAE pan {t['mae_pan']:.2f}, tilt {t['mae_tilt']:.2f} deg/s "
           f"(SD {t['sd_pan']:.2f} / {t['sd_tilt']:.2f})")
-    print(f"  made by: {p['command']}")
+    print(f"  trained by: {p['trained_by']}; packaged by: {p['command']}")
     return 0
 
 
