@@ -108,3 +108,21 @@ def test_the_paired_ratio_against_the_naive_port_runs():
     ratios = naive_port.paired(["paper"], rounds=2, iterations=3)
     assert list(ratios) == ["paper"] and len(ratios["paper"]) == 2
     assert all(np.isfinite(r) and r > 0 for r in ratios["paper"])
+
+
+def test_make_pretrained_packages_only_the_default_at_full_length(tmp_path, capsys):
+    """benchmarks/make_pretrained.py: a short run of another configuration is refused, naming
+    each thing that is not what the bundle promises; the bundle's own file passes."""
+    import make_pretrained
+
+    from pursuit import pretrained
+    from pursuit.cli import main
+
+    run = tmp_path / "short"
+    assert main(["train", "--iterations", "30", "--seed", "2", "--out", str(run), "--quiet",
+                 "--set", "coding.scales=coarse", "--set", "sense.calibrate=false"]) == 0
+    with pytest.raises(SystemExit, match="not the default's.*seed is 2.*stopped at 30.*no slip sense"):
+        make_pretrained.check(run / "model.npz")
+    assert make_pretrained.check(pretrained.model_file())["iteration"] == 1_000_000
+    with pytest.raises(SystemExit, match="records no commit: give --commit"):
+        make_pretrained.commit_of(tmp_path, None)
