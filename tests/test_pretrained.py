@@ -85,6 +85,8 @@ def test_a_copy_is_a_run_directory_of_the_same_model(tmp_path, capsys):
     assert Controller.load(out).sense is not None
     assert main(["pretrained", "--copy", str(out)]) == 2               # a model is never overwritten
     assert "already holds a model" in capsys.readouterr().err
+    assert main(["pretrained", "--copy", str(out / "model.npz")]) == 2
+    assert "is a file" in capsys.readouterr().err
 
 
 def test_pursuit_pretrained_prints_its_provenance(capsys):

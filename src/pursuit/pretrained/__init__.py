@@ -91,6 +91,8 @@ def copy_to(out: str | Path) -> Path:
     Returns the copied model file."""
     out = Path(out)
     src = model_file()
+    if out.exists() and not out.is_dir():
+        raise PretrainedError(f"{out} is a file: give a new directory")
     if any((out / name).exists() for name in ("model.npz", "checkpoint.npz")):
         raise PretrainedError(f"{out} already holds a model: give a new directory")
     out.mkdir(parents=True, exist_ok=True)
