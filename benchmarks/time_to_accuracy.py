@@ -174,7 +174,9 @@ def read_csv(path: Path) -> dict:
 
 
 def summary(rows: list[dict]) -> list[dict]:
-    """Per configuration and point: the seeds' mean (and range) of the error, wall time and rates."""
+    """Per configuration and point: the seeds' mean (and range) of the error, wall time and rates.
+    A timing is the mean of the seeds that recorded one (a run resumed past its last point
+    has none), NaN where none did."""
     out = []
     for label in dict.fromkeys(r["label"] for r in rows):
         for k in sorted({r["iteration"] for r in rows if r["label"] == label}):
@@ -182,10 +184,12 @@ def summary(rows: list[dict]) -> list[dict]:
             s = {"label": label, "iteration": k, "seeds": len(g)}
             for f in ("wall_s", "it_per_s", "naive_it_per_s", "plain_it_per_s", "mae_pan", "mae_tilt",
                       "sd_pan", "sd_tilt"):
-                v = np.array([r[f] for r in g])
+                v = np.array([r[f] for r in g], float)
+                v = v[np.isfinite(v)] if np.isfinite(v).any() else np.array([np.nan])
                 s[f], s[f + "_lo"], s[f + "_hi"] = float(np.mean(v)), float(np.min(v)), float(np.max(v))
-            s["vs_naive"] = float(np.mean([r["it_per_s"] / r["naive_it_per_s"] for r in g]))
-            s["vs_plain"] = float(np.mean([r["it_per_s"] / r["plain_it_per_s"] for r in g]))
+            for f, ref in (("vs_naive", "naive_it_per_s"), ("vs_plain", "plain_it_per_s")):
+                v = np.array([r["it_per_s"] / r[ref] for r in g], float)
+                s[f] = float(np.mean(v[np.isfinite(v)])) if np.isfinite(v).any() else float("nan")
             out.append(s)
     return out
 

@@ -52,6 +52,10 @@ def test_time_to_accuracy_tables_mean_the_seeds_and_find_the_targets():
     assert "- a, the paper's 2.6 / 2.2: at 10 iterations, 1.5 min" in text
     assert "- a, 1.0 / 0.6: at 20 iterations, 3.5 min" in text
     assert "- b, 1.0 / 0.6: not reached" in text
+    untimed = dict(_row("a", 2, 20, (0.9, 0.5), 0), wall_s=float("nan"), it_per_s=float("nan"))
+    late = [s for s in tta.summary(rows + [untimed]) if s["iteration"] == 20][0]
+    assert late["seeds"] == 3 and late["wall_s"] == pytest.approx(210)    # the timed seeds' mean
+    assert late["mae_pan"] == pytest.approx(0.9) and late["vs_naive"] == pytest.approx(2.0)
 
 
 def test_time_to_accuracy_reports_what_is_measured(tmp_path):
