@@ -173,6 +173,12 @@ def read_csv(path: Path) -> dict:
     return {(r["label"], r["seed"], r["iteration"]): r for r in rows}
 
 
+def _recorded(values) -> np.ndarray:
+    """The finite ones of ``values`` (the seeds that recorded them), or one NaN where none is."""
+    v = np.array(values, float)
+    return v[np.isfinite(v)] if np.isfinite(v).any() else np.array([np.nan])
+
+
 def summary(rows: list[dict]) -> list[dict]:
     """Per configuration and point: the seeds' mean (and range) of the error, wall time and rates.
     A timing is the mean of the seeds that recorded one (a run resumed past its last point
@@ -184,12 +190,10 @@ def summary(rows: list[dict]) -> list[dict]:
             s = {"label": label, "iteration": k, "seeds": len(g)}
             for f in ("wall_s", "it_per_s", "naive_it_per_s", "plain_it_per_s", "mae_pan", "mae_tilt",
                       "sd_pan", "sd_tilt"):
-                v = np.array([r[f] for r in g], float)
-                v = v[np.isfinite(v)] if np.isfinite(v).any() else np.array([np.nan])
+                v = _recorded([r[f] for r in g])
                 s[f], s[f + "_lo"], s[f + "_hi"] = float(np.mean(v)), float(np.min(v)), float(np.max(v))
             for f, ref in (("vs_naive", "naive_it_per_s"), ("vs_plain", "plain_it_per_s")):
-                v = np.array([r["it_per_s"] / r[ref] for r in g], float)
-                s[f] = float(np.mean(v[np.isfinite(v)])) if np.isfinite(v).any() else float("nan")
+                s[f] = float(np.mean(_recorded([r["it_per_s"] / r[ref] for r in g])))
             out.append(s)
     return out
 

@@ -29,7 +29,7 @@ import shutil
 import warnings
 from pathlib import Path
 
-from ..store.checkpoint import CheckpointError
+from ..store.checkpoint import MODEL_FILES, CheckpointError
 
 NAME = "pretrained"
 DIRECTORY = Path(__file__).resolve().parent
@@ -93,7 +93,7 @@ def copy_to(out: str | Path) -> Path:
     src = model_file()
     if out.exists() and not out.is_dir():
         raise PretrainedError(f"{out} is a file: give a new directory")
-    if any((out / name).exists() for name in ("model.npz", "checkpoint.npz")):
+    if any((out / name).exists() for name in MODEL_FILES):
         raise PretrainedError(f"{out} already holds a model: give a new directory")
     out.mkdir(parents=True, exist_ok=True)
     for name in FILES:

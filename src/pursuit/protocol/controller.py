@@ -46,7 +46,7 @@ from ..model.retina import central
 from ..model.slip_sense import SlipSense
 from ..store import checkpoint
 
-MODEL_FILES = ("model.npz", "checkpoint.npz")
+MODEL_FILES = checkpoint.MODEL_FILES
 
 
 def resolve(path: str | Path) -> Path:

@@ -26,6 +26,9 @@ VERSION = 2
 READABLE = (1, 2)  # version 1 had no checksum
 
 
+MODEL_FILES = ("model.npz", "checkpoint.npz")   # a run directory's model files, the final one first
+
+
 class CheckpointError(ValueError):
     """A checkpoint that cannot be read (the message names the file)."""
 
