@@ -54,13 +54,18 @@ before each velocity change. Reports MAE and SD per axis for the initial model
 The body (--body: the lens and the motors, docs/body.md) is the one the model
 trained in unless given: a model tested in a body it never saw. --servo tests
 the calibrated visual servo instead of a model (calibrated for the ideal body,
-or with --recalibrate for the body it is tested in).
+or with --recalibrate for the body it is tested in). --adapt lets the model
+calibrate its body while it works, from its frames and its own commands
+(docs/body.md, "Self-calibration while it works"); --change-at FRAME changes
+the body only from that frame of the test, unannounced, and the error is then
+reported per --window of frames after it.
 
 examples:
   pursuit test runs/paper
   pursuit test runs/paper --sequences 50 --json
   pursuit test runs/paper --body pan_gain=2
   pursuit test --servo --body focal_scale=2
+  pursuit test pretrained --adapt --body pan_gain=-1 --change-at 2000 --sequences 300
 """
 
 
@@ -75,10 +80,14 @@ the world. From then on `pursuit test`, `track` and Controller.load use it for
 the small velocity changes (--no-sense / paper_strict leave it out);
 calibrating again replaces it. `pursuit train` does this when a training
 completes (sense.calibrate); the options' defaults are the run's [sense].
+It then calibrates the body sense too (sense.body, half a minute), which a
+model that adapts to its body fits on (pursuit test --adapt); --body-only
+calibrates that alone and keeps the slip sense.
 
 examples:
   pursuit calibrate runs/default
   pursuit calibrate runs/default --sequences 100 && pursuit test runs/default
+  pursuit calibrate runs/default --body-only && pursuit test runs/default --adapt
 """
 
 
@@ -217,6 +226,13 @@ def _parser() -> argparse.ArgumentParser:
                    help="test every snapshot of the run too: the learning curve (written to test_curve.csv)")
     e.add_argument("--no-sense", action="store_true",
                    help="leave out a slip sense the model file holds (pursuit calibrate): the policy's own changes")
+    e.add_argument("--adapt", action="store_true",
+                   help="the model calibrates its body while it works (Controller.load(path, adapt=True); the "
+                        "model file needs a body sense: pursuit calibrate)")
+    e.add_argument("--change-at", type=int, default=0, metavar="FRAME",
+                   help="the --body holds from this frame of the test, before it the ideal body (default 0)")
+    e.add_argument("--window", type=int, default=500, metavar="FRAMES",
+                   help="with --change-at or --adapt: the error per window of this many frames (default 500)")
     c = sub.add_parser("calibrate", help="calibrate a trained model's slip sense from its own commands",
                        description=CALIBRATE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     c.add_argument("run", type=Path, help="run directory (or a checkpoint file); the sense is written into it")
@@ -234,6 +250,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--confidence", type=float, help="standard errors by which the wide range's reward must be "
                                                     "better to be kept (default: sense.confidence, 2)")
     c.add_argument("--seed", type=int, default=1, help="seed of the sequences watched (default 1)")
+    c.add_argument("--body-only", action="store_true",
+                   help="calibrate only the body sense that --adapt fits on (sense.body_*), keeping the slip sense")
     c.add_argument("--textures", help="'train', 'test' or a folder (default: the run's training textures)")
     r = sub.add_parser("reproduce", help="regenerate the paper's figures and check its claims",
                        description=REPRODUCE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -380,19 +398,28 @@ def _test(args) -> int:
         raise ConfigError("give a RUN to test, or --servo (not both)")
     if args.recalibrate and not args.servo:
         raise ConfigError("--recalibrate is an option of --servo")
+    if args.change_at < 0 or args.window < 1:
+        raise ConfigError(f"--change-at = {args.change_at} must be >= 0 and --window = {args.window} >= 1")
+    if args.change_at and not args.body:
+        raise ConfigError("--change-at needs a --body to change to")
+    if args.adapt and (args.servo or args.paper_strict or args.snapshots):
+        raise ConfigError("--adapt is for a model's own test: not with --servo, --paper-strict or --snapshots")
+    windowed = bool(args.adapt or args.change_at)
     body = Config().override([f"body.{b.removeprefix('body.')}" for b in args.body]).body if args.body else None
     textures = load_set(args.textures)
     names = set_names(args.textures)
 
     def test(path, trained=False):
-        ctrl = Controller.load(path, paper_strict=args.paper_strict)
+        ctrl = Controller.load(path, paper_strict=args.paper_strict, adapt=args.adapt and trained)
         if args.no_sense:
             ctrl.sense = None
         print(f"testing {path} ({args.sequences} sequences)...", file=sys.stderr, flush=True)
         r = evaluate(ctrl, args.sequences, args.seed, textures, args.reset_each_sequence,
-                     hold_on_jumps=args.hold_on_jumps, body=body, simulator=args.world)
+                     hold_on_jumps=args.hold_on_jumps, body=body, simulator=args.world, change_at=args.change_at)
         w = ctrl.config.world
         return {**r.summary(), "paper_strict": args.paper_strict, "slip_sense": ctrl.sense is not None,
+                **({"adapt": True, "body_map": ctrl.body_map.B.tolist()} if ctrl.body_map is not None else {}),
+                **({"change_at": args.change_at, "windows": r.windows(args.window, args.change_at)} if trained and windowed else {}),
                 **({"per_texture": r.per_texture(names)} if trained and args.per_texture else {}),
                 **({"by_speed": r.by_speed((w.max_pan_speed, w.max_tilt_speed))}
                    if trained and args.by_speed else {})}
@@ -418,7 +445,7 @@ def _test(args) -> int:
     if args.snapshots and pretrained.is_bundled(model):
         raise ConfigError("--snapshots: the bundled model has no snapshots (and is read-only)")
     res = {"trained": test(model, trained=True)}
-    if (run_dir / "initial.npz").exists():
+    if (run_dir / "initial.npz").exists() and not args.adapt:
         res["initial"] = test(run_dir / "initial.npz")
     if args.snapshots:
         rows = [(0, res.get("initial"))]
@@ -445,6 +472,8 @@ def _test(args) -> int:
               + ("; paper-strict: current weights, normaliser frozen" if args.paper_strict else "")
               + ("; with its slip sense" if res["trained"]["slip_sense"] else "")
               + (f"; body {' '.join(args.body)}" if args.body else "")
+              + (f" from frame {args.change_at}" if args.change_at else "")
+              + ("; adapting to its body" if args.adapt else "")
               + (f"; world {args.world}" if args.world else ""))
         print(f"{'model':<10}{'MAE pan':>10}{'SD pan':>10}{'MAE tilt':>10}{'SD tilt':>10}   (deg/s)")
         for name in ("initial", "trained"):
@@ -459,6 +488,8 @@ def _test(args) -> int:
                 print(f"{name:<24}{r['mae_pan']:>10.2f}{r['mae_tilt']:>10.2f}{r['measurements']:>6}")
         if args.by_speed:
             _print_by_speed(res["trained"]["by_speed"])
+        if windowed:
+            _print_windows(res["trained"])
         if "curve" in res:
             print(f"\nlearning curve ({run_dir / 'test_curve.csv'}):")
             print(f"{'iteration':>10}{'MAE pan':>10}{'MAE tilt':>10}")
@@ -467,9 +498,24 @@ def _test(args) -> int:
     return 0
 
 
+def _print_windows(res: dict) -> None:
+    """The error per window of frames, the body's change marked, and the body map learned."""
+    print(f"\nper window of frames{' (the body changes at frame ' + format(res['change_at'], ',') + ')' if res['change_at'] else ''}:")
+    print(f"{'frames':>16}{'MAE pan':>10}{'MAE tilt':>10}{'n':>6}")
+    for w in res["windows"]:
+        mark = "  <- changed" if res["change_at"] and w["from"] <= res["change_at"] < w["to"] else ""
+        print(f"{w['from']:>7,}-{w['to']:<8,}{w['mae_pan']:>10.2f}{w['mae_tilt']:>10.2f}{w['measurements']:>6}{mark}")
+    if "body_map" in res:
+        (a, b), (c, d) = res["body_map"]
+        print(f"body map in use at the end: [[{a:.2f}, {b:.2f}], [{c:.2f}, {d:.2f}]] (eye velocity per command, "
+              f"pan and tilt)")
+
+
 def _calibrate(args) -> int:
     from .protocol.controller import resolve
-    from .training.calibration import calibrate_run, describe
+    from .model.self_calibration import BodySense
+    from .store import checkpoint
+    from .training.calibration import calibrate_body_run, calibrate_run, describe, describe_body
 
     if args.seed < 0:
         raise ConfigError(f"--seed = {args.seed} >= 0 is required")
@@ -483,8 +529,18 @@ def _calibrate(args) -> int:
         if value < least or (strict and value == least):
             raise ConfigError(f"--{name} = {value} must be {'>' if strict else '>='} {least}")
         options[name] = value
+    if args.body_only:
+        if options:
+            raise ConfigError(f"--body-only keeps the slip sense: not with --{', --'.join(options)}")
+        body = calibrate_body_run(args.run, args.textures, sys.stderr, seed=args.seed)
+        print(describe_body(body))
+        print(f"wrote it into {resolve(args.run)}")
+        return 0
     sense = calibrate_run(args.run, args.textures, sys.stderr, seed=args.seed, **options)
     print(describe(sense))
+    body = checkpoint.load(resolve(args.run)).get("body_sense")
+    if body is not None:
+        print(describe_body(BodySense.from_state(body)))
     print(f"wrote it into {resolve(args.run)}")
     return 0
 

@@ -298,6 +298,13 @@ class SenseConfig:
     trial_sequences: int = _f(60, "sequences of the training textures each range is tried on", 2, 10**6)
     confidence: float = _f(2.0, "standard errors of the paired difference of the sequences' mean rewards by which "
                            "the wide range must earn more to be kept", 0.0, 100.0)
+    body: bool = _f(True, "also calibrate the body sense, which a controller that adapts to its body fits on "
+                    "(Controller.load(path, adapt=True), docs/body.md)")
+    body_sequences: int = _f(100, "sequences of the training textures its wide read-out is calibrated on", 1, 10**6)
+    body_sigma: float = _f(8.0, "SD of the jitter while the wide read-out calibrates, deg/s: wide, so that it reads "
+                           "large slips", 0.0, 100.0, True)
+    body_ideal_sequences: int = _f(150, "sequences (no jitter) over which the read-out's map of the commands in this "
+                                   "body is fitted", 1, 10**6)
 
 
 @dataclass

@@ -90,12 +90,12 @@ class SlipSense:
         """The sensed slip (deg/s) of odd features ``D`` (one pair, or rows of pairs)."""
         return (np.asarray(D, float) / self.scale) @ self.weights
 
-    def correct(self, agent, earlier: np.ndarray, info) -> np.ndarray:
+    def correct(self, agent, earlier: np.ndarray, info, D: np.ndarray | None = None) -> np.ndarray:
         """After ``agent.step`` (test mode) took greedy actions from ``v(k-1) = earlier`` (its
         ``StepInfo`` ``info``): the command with the small changes replaced by ``-s`` (eq. 9),
-        kept as ``v(k+1)``."""
+        kept as ``v(k+1)``. ``D``: the pair's odd features, if already computed."""
         v, actions = agent.history[1].copy(), info.actions
-        slip = self(odd_features(agent, info.features))
+        slip = self(odd_features(agent, info.features) if D is None else D)
         for axis, policy in enumerate(agent.ac.policies):
             if abs(policy.increment(actions[axis])) <= self.small and abs(slip[axis]) <= self.span:
                 v[axis] = min(max(earlier[axis] - slip[axis], -agent.limits[axis]), agent.limits[axis])

@@ -29,6 +29,12 @@ moments), so that a new scene starts from the same state whichever texture train
 ended on. After ``reset`` the controller assumes the eye is at rest. A model file that
 holds a slip sense (:mod:`pursuit.model.slip_sense`) gives a controller whose small
 velocity changes come from it; ``paper_strict`` leaves it out.
+
+``Controller.load(path, adapt=True)`` gives a controller that goes on calibrating its body
+while it works (:mod:`pursuit.model.self_calibration`): from the frames and its own commands
+it fits how the body maps them (a motor's gain or sign, swapped axes) and sends its
+commands through the inverse. ``reset()`` keeps what it learned of the body; ``forget_body()``
+drops it. The model file must hold a body sense (``pursuit calibrate``).
 """
 
 from __future__ import annotations
@@ -43,7 +49,8 @@ from ..build import build_agent
 from ..config import Config
 from ..model.agent import Agent
 from ..model.retina import central
-from ..model.slip_sense import SlipSense
+from ..model.self_calibration import BodyMap, BodySense
+from ..model.slip_sense import SlipSense, odd_features
 from ..store import checkpoint
 
 MODEL_FILES = checkpoint.MODEL_FILES
@@ -70,9 +77,9 @@ class _Loads(type(Protocol)):
     as the API of docs/design.md §6 writes it, without making ``load`` a member that every
     controller must have."""
 
-    def load(cls, path: str | Path, paper_strict: bool = False) -> "ModelController":
+    def load(cls, path: str | Path, paper_strict: bool = False, adapt: bool = False) -> "ModelController":
         """:meth:`ModelController.load`."""
-        return ModelController.load(path, paper_strict)
+        return ModelController.load(path, paper_strict, adapt)
 
 
 @runtime_checkable
@@ -90,10 +97,12 @@ class Controller(Protocol, metaclass=_Loads):
 class ModelController:
     """A trained model, frozen and greedy, as a :class:`Controller`."""
 
-    def __init__(self, agent: Agent, iteration: int | None = None, sense: SlipSense | None = None):
+    def __init__(self, agent: Agent, iteration: int | None = None, sense: SlipSense | None = None,
+                 body_map: BodyMap | None = None):
         self.agent = agent
         self.iteration = iteration          # of the training the model comes from, if known
         self.sense = sense                  # the model's slip sense, if calibrated
+        self.body_map = body_map            # what it learns of its body while it works (adapt)
         cam = agent.cfg.camera
         self.shape = (cam.height, cam.width)
         self._normaliser = agent.normaliser.state_dict()   # the trained state, restored by reset
@@ -101,8 +110,10 @@ class ModelController:
         self.reset()
 
     @classmethod
-    def load(cls, path: str | Path, paper_strict: bool = False) -> "ModelController":
-        """The model in a run directory or checkpoint file. ``paper_strict``: as the paper's
+    def load(cls, path: str | Path, paper_strict: bool = False, adapt: bool = False) -> "ModelController":
+        """The model in a run directory or checkpoint file. ``adapt``: it calibrates its body
+        while it works (module docstring; a one-line error where the file holds no body
+        sense, or with ``paper_strict``). ``paper_strict``: as the paper's
         protocol measures a model, without this project's test-time additions: the
         greedy policy reads the current actor weights (not their running average), the
         feature normaliser is frozen (at the long-memory state ``reset`` restores), and an
@@ -132,7 +143,12 @@ class ModelController:
             if sense.n_features != n:
                 raise checkpoint.CheckpointError(f"checkpoint {path}: its slip sense reads {sense.n_features} "
                                                  f"features, the model has {n}")
-        return cls(agent, int(state["iteration"]), sense)
+        body_map = None
+        if adapt:
+            if paper_strict:
+                raise ValueError("adapt is not part of the paper's protocol: leave out paper_strict")
+            body_map = BodyMap(load_body_sense(path, state, agent), agent.limits)
+        return cls(agent, int(state["iteration"]), sense, body_map)
 
     @property
     def config(self) -> Config:
@@ -147,6 +163,13 @@ class ModelController:
         self.agent.normaliser.restore_prior()
         if self._detector is not None:
             self.agent.detector.load_state_dict(self._detector)
+        if self.body_map is not None:
+            self.body_map.reset()              # a new scene; the body is still the one it learned
+
+    def forget_body(self) -> None:
+        """Forget what it learned of its body (``adapt``): back to the body it was calibrated in."""
+        if self.body_map is not None:
+            self.body_map.forget()
 
     def step(self, frame, *, eye_reset: bool = False, hold: bool = False) -> tuple[float, float]:
         """The command ``(v_pan, v_tilt)`` in deg/s for the frame after this one.
@@ -165,12 +188,33 @@ class ModelController:
         earlier = self.agent.history[0].copy()                        # v(k-1)
         v, info = self.agent.step(central(img, self.agent.window), learn=False, hold=hold, eye_reset=eye_reset)
         self.info = info                     # what the model measured itself: its errors, its reward
-        if self.sense is not None and info.actions is not None:
-            v = self.sense.correct(self.agent, earlier, info)
+        D = None
+        if info.actions is not None and (self.sense is not None or self.body_map is not None):
+            D = odd_features(self.agent, info.features)
+        if self.sense is not None and D is not None:
+            v = self.sense.correct(self.agent, earlier, info, D)
+        if self.body_map is not None:
+            v = self.body_map.step(D, bool(eye_reset or info.jump), v)
         return float(v[0]), float(v[1])
 
     def _check(self, frame) -> np.ndarray:
         return check_frame(frame, self.shape)
+
+
+def load_body_sense(path: Path, state: dict, agent: Agent) -> BodySense:
+    """The body sense in a loaded model file, or a one-line CheckpointError."""
+    if "body_sense" not in state:
+        raise checkpoint.CheckpointError(f"checkpoint {path} holds no body sense to adapt with: "
+                                         f"pursuit calibrate {path} --body-only")
+    try:
+        body = BodySense.from_state(state["body_sense"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise checkpoint.CheckpointError(f"checkpoint {path}: its body sense is damaged ({exc})") from None
+    n = sum(sc.n_bases for sc in agent.scales.values())
+    if body.readout.n_features != n:
+        raise checkpoint.CheckpointError(f"checkpoint {path}: its body sense reads {body.readout.n_features} "
+                                         f"features, the model has {n}")
+    return body
 
 
 def check_frame(frame, shape: tuple[int, int]) -> np.ndarray:

@@ -65,6 +65,7 @@ class TestResult:
     slips: np.ndarray | None = None       # the foveal slip at each measurement (World.slip)
     velocities: np.ndarray | None = None  # the object velocity v_obj at each measurement, (n, 2)
     resets: np.ndarray | None = None      # was the eye re-centred since the previous measurement?
+    frames: np.ndarray | None = None      # the frame of each measurement, from the test's first
 
     @property
     def reset_share(self) -> float | None:
@@ -131,6 +132,23 @@ class TestResult:
                         "mae_tilt": float(e[m, 1].mean()) if m.any() else None}
         return out
 
+    def windows(self, size: int, at: int = 0) -> list[dict]:
+        """The MAE per axis over windows of ``size`` frames, one of them starting at frame ``at``
+        (a change of the body, ``evaluate(change_at=...)``): ``from``, ``to``, ``mae_pan``,
+        ``mae_tilt``, ``measurements``; the first and last windows may be shorter."""
+        if self.frames is None:
+            raise ValueError("windows needs the frame of each measurement")
+        if size < 1:
+            raise ValueError(f"a window of {size} frames: it must be >= 1")
+        out, e = [], np.abs(self.errors)
+        last = int(self.frames.max()) + 1 if len(self.frames) else 0
+        for lo in range(at - -(-at // size) * size if at > 0 else at, last, size):
+            m = (self.frames >= lo) & (self.frames < lo + size)
+            if m.any():
+                out.append({"from": max(lo, 0), "to": min(lo + size, last), "mae_pan": float(e[m, 0].mean()),
+                            "mae_tilt": float(e[m, 1].mean()), "measurements": int(m.sum())})
+        return out
+
     def per_texture(self, names: list[str]) -> dict:
         """MAE, SD and the number of measurements per texture (``names`` in the set's order)."""
         out = {}
@@ -149,14 +167,17 @@ def _lead(errors: np.ndarray, velocities: np.ndarray) -> np.ndarray:
 
 
 def test_world(cfg: Config, textures: list[np.ndarray], seed: int, constant: bool = False,
-               body: BodyConfig | None = None, simulator: str | None = None) -> World:
+               body: BodyConfig | None = None, simulator: str | None = None, change_at: int = 0) -> World:
     """A world on the test schedule: a new texture and velocity every sequence, reversed
-    half-way (or, if ``constant``, kept for the whole sequence), in ``body`` from its first
-    frame (default: ``cfg.body``), rendered by ``simulator`` (default: ``cfg.world.simulator``)."""
+    half-way (or, if ``constant``, kept for the whole sequence), in ``body`` (default:
+    ``cfg.body``) from frame ``change_at`` (before it: the ideal body), rendered by
+    ``simulator`` (default: ``cfg.world.simulator``)."""
     w = dataclasses.replace(cfg.world, texture_interval=SEQUENCE, velocity_interval=SEQUENCE,
                             reversal_interval=SEQUENCE if constant else SEQUENCE // 2,
                             simulator=simulator or cfg.world.simulator)
-    b = dataclasses.replace(cfg.body if body is None else body, change_at=0)
+    if change_at < 0:
+        raise ValueError(f"change_at = {change_at}: a frame of the test, >= 0")
+    b = dataclasses.replace(cfg.body if body is None else body, change_at=change_at)
     return build_world(dataclasses.replace(cfg, world=w, body=b), textures, np.random.default_rng(seed))
 
 
@@ -178,18 +199,20 @@ def evaluate(controller: Controller, sequences: int = 200, seed: int = 0,
              textures: list[np.ndarray] | None = None, reset_each_sequence: bool = False,
              constant: bool = False, speed: float | None = None, hold_on_jumps: bool = False,
              body: BodyConfig | None = None, simulator: str | None = None,
-             clear_of_resets: bool = False, config: Config | None = None) -> TestResult:
+             clear_of_resets: bool = False, config: Config | None = None, change_at: int = 0) -> TestResult:
     """Run the test protocol with the held-out textures (or the given ones).
 
     ``constant`` and ``speed`` select the variants of Figs. 7-8 (``clear_of_resets``: each
     sequence of a fixed speed starts where its pursuit reaches no eye reset, :func:`_begin`),
     ``hold_on_jumps`` the diagnostic, ``body`` the eye's optics and motors (module docstring),
     ``simulator`` the world's renderer (``"icub"``: the iCub's eye in MuJoCo, :mod:`pursuit.worlds.icub`),
-    ``config`` the world's configuration for a controller that has none (:func:`config_of`).
+    ``config`` the world's configuration for a controller that has none (:func:`config_of`),
+    ``change_at`` the frame from which ``body`` holds (before it: the ideal body; the driver
+    changes it and tells the controller nothing, :meth:`TestResult.windows`).
     """
     cfg = config_of(controller, config)
     world = test_world(cfg, textures if textures is not None else load_set("test"), seed, constant,
-                       body_of(controller, cfg) if body is None else body, simulator)
+                       body_of(controller, cfg) if body is None else body, simulator, change_at)
     signs = np.random.default_rng([seed, 7])          # the sign of a fixed speed, apart from the world's draws
     controller.reset()
     record = _Record()
@@ -214,7 +237,7 @@ class _Record:
     (a sequence whose eye was ``placed`` anew at its start starts afresh)."""
 
     def __init__(self):
-        self.errors, self.slips, self.seen, self.velocities, self.resets = [], [], [], [], []
+        self.errors, self.slips, self.seen, self.velocities, self.resets, self.frames = [], [], [], [], [], []
         self.reset = False
 
     def __call__(self, world: World, placed: bool = False) -> None:
@@ -225,13 +248,14 @@ class _Record:
             self.seen.append(world.texture_index)
             self.velocities.append(world.obj_velocity.copy())
             self.resets.append(self.reset)
+            self.frames.append(world.k)
             self.reset = False
 
     def result(self, sequences: int, seed: int, reset_each_sequence: bool = False,
                hold_on_jumps: bool = False) -> TestResult:
         return TestResult(np.array(self.errors), sequences, seed, reset_each_sequence, np.array(self.seen),
                           hold_on_jumps, np.array(self.slips), np.array(self.velocities),
-                          np.array(self.resets, bool))
+                          np.array(self.resets, bool), np.array(self.frames, int))
 
 
 def _begin(world: World, speed: float, signs: np.random.Generator, clear_of_resets: bool) -> None:

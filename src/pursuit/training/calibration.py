@@ -20,6 +20,7 @@ import numpy as np
 
 from .. import pretrained
 from ..model.retina import central
+from ..model.self_calibration import BodyMap, BodySense, fit_map
 from ..model.slip_sense import SlipSense, fit_sense, odd_features
 from ..protocol.controller import ModelController, resolve
 from ..protocol.evaluation import SEQUENCE, evaluate
@@ -207,19 +208,92 @@ def calibrate_run(path: str | Path, textures: str | list[np.ndarray] | None = No
                       s.wide, s.trial_sequences, s.confidence)
     if sense is not None:
         save_sense(path, sense)
+        if s.body and calibrate_body_run(path, images, stream, stop, seed) is None:
+            return None
     return sense
+
+
+class _Recording(BodyMap):
+    """A body map that only keeps the changes it is shown (the ideal map's data), its map the identity."""
+
+    def __init__(self, sense: BodySense, limits, stop=None):
+        self.changes, self.stop = [], stop
+        super().__init__(sense, limits)
+
+    def observe(self, ds: np.ndarray, dc: np.ndarray) -> None:
+        if self.stop is not None and self.stop():
+            raise _Stopped
+        self.changes.append((ds.copy(), dc.copy()))
+
+
+def calibrate_body(controller: ModelController, sequences: int = 100, sigma: float = 8.0,
+                   ideal_sequences: int = 150, seed: int = 1, textures: list[np.ndarray] | None = None,
+                   ridge: float = 1.0, stream=None, stop=None) -> BodySense | None:
+    """The body sense of ``controller``'s model (:mod:`pursuit.model.self_calibration`): a slip
+    read-out fitted like the slip sense (:func:`calibrate`) on ``sequences`` sequences with the
+    commands jittered by ``sigma`` deg/s, then its map ``M0`` of the sent commands' changes,
+    fitted while the model (with its slip sense, unjittered, as it works) watches
+    ``ideal_sequences`` more, in the body it is in. None where ``stop`` ended it."""
+    textures = textures if textures is not None else load_set("train")
+    own, controller.sense = controller.sense, None
+    try:
+        readout = calibrate(controller, sequences, sigma, seed, textures, ridge, 40.0, 40.0, stream, stop)
+    finally:
+        controller.sense = own
+    if readout is None:
+        return None
+    if stream is not None:
+        stream.write(f"body sense: its map of the commands, over {ideal_sequences} sequences...\n")
+        stream.flush()
+    recording = _Recording(BodySense(readout, np.eye(2)), controller.agent.limits, stop)
+    try:
+        evaluate(ModelController(controller.agent, controller.iteration, own, recording), ideal_sequences,
+                 seed + 2, textures)
+    except _Stopped:
+        return None
+    finally:
+        controller.reset()
+    ds, dc = (np.array(x) for x in zip(*recording.changes))
+    return BodySense(readout, fit_map(ds, dc))
+
+
+def calibrate_body_run(path: str | Path, textures: str | list[np.ndarray] | None = None, stream=None,
+                       stop=None, seed: int = 1) -> BodySense | None:
+    """Calibrate the body sense of the model behind ``path`` by its configuration's ``[sense]``
+    and write it into the file, leaving its slip sense as it is (``pursuit calibrate
+    --body-only``); None where ``stop`` ended it (the file is left as it was)."""
+    pretrained.check_writable(resolve(path))
+    ctrl = ModelController.load(path)
+    s = ctrl.config.sense
+    images = load_set(textures or ctrl.config.world.textures) if textures is None or isinstance(textures, str) \
+        else textures
+    if stream is not None:
+        stream.write(f"calibrating the body sense of {path}: a wide read-out on {s.body_sequences} sequences, "
+                     f"jitter {s.body_sigma:g} deg/s...\n")
+        stream.flush()
+    body = calibrate_body(ctrl, s.body_sequences, s.body_sigma, s.body_ideal_sequences, seed, images, s.ridge,
+                          stream, stop)
+    if body is not None:
+        save_state(path, "body_sense", body.state_dict(), body.readout.n_features)
+    return body
 
 
 def save_sense(path: str | Path, sense: SlipSense) -> Path:
     """Write ``sense`` into the model file behind ``path`` (a run directory or a checkpoint),
     atomically (the model is never half-written); returns the file."""
+    return save_state(path, "sense", sense.state_dict(), sense.n_features)
+
+
+def save_state(path: str | Path, key: str, value: dict, n_features: int) -> Path:
+    """Write ``value`` (a read-out of ``n_features`` features) as ``key`` into the model file
+    behind ``path``, atomically (the model is never half-written); returns the file."""
     path = resolve(path)
     pretrained.check_writable(path)
     state = checkpoint.load(path)
     n = sum(int(np.size(c["D"], 0)) for c in state["agent"]["coders"].values())
-    if sense.n_features != n:
-        raise ValueError(f"the slip sense reads {sense.n_features} features, the model in {path} has {n}")
-    state["sense"] = sense.state_dict()
+    if n_features != n:
+        raise ValueError(f"the {key.replace('_', ' ')} reads {n_features} features, the model in {path} has {n}")
+    state[key] = value
     checkpoint.save(path, state)
     return path
 
@@ -230,3 +304,11 @@ def describe(sense: SlipSense) -> str:
             f"command changes (pan / tilt), their residual {sense.spread[0]:.2f} / {sense.spread[1]:.2f} deg/s; "
             f"replaces the policy's changes up to {sense.small:g} deg/s where the sensed slip is within "
             f"{sense.span:g} deg/s")
+
+
+def describe_body(body: BodySense) -> str:
+    """One line: the body sense's read-out and its map of the commands in the calibrated body."""
+    (a, b), (c, d) = body.ideal
+    return (f"body sense: a read-out of {body.readout.n_features} odd features, its residual "
+            f"{body.readout.spread[0]:.2f} / {body.readout.spread[1]:.2f} deg/s; its change per command change "
+            f"in this body [[{a:.2f}, {b:.2f}], [{c:.2f}, {d:.2f}]] (Controller.load(path, adapt=True) fits it anew)")

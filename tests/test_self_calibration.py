@@ -1,0 +1,138 @@
+"""The body map (pursuit.model.self_calibration): fitted from the model's own commands, it
+learns a sign, a swap and the ratio of the motors' gains, stays the identity in the body the
+model knows, and a controller that adapts keeps it across a new scene."""
+
+import numpy as np
+import pytest
+from test_controller import _train
+
+from pursuit import Controller
+from pursuit.model.self_calibration import BodyMap, BodySense, fit_map, one_motor
+from pursuit.model.slip_sense import SlipSense
+from pursuit.protocol.evaluation import evaluate
+from pursuit.store import checkpoint
+from pursuit.store.checkpoint import CheckpointError
+from pursuit.training.calibration import calibrate_body_run
+
+M0 = np.array([[0.7, 0.05], [0.02, 0.85]])     # a read-out's change per command change, as calibrated
+
+
+def _sense() -> BodySense:
+    """A read-out that reads D's first two entries as the slip (the map is fed ds directly)."""
+    return BodySense(SlipSense(np.ones(2), np.eye(2)), M0)
+
+
+def _changes(B, n, rng, scene=1.0, noise=0.5, outliers=0.05):
+    """n command changes and the read-out's changes in a body B, the read-out's gain on the
+    scene ``scene``; a share ``outliers`` of the changes are a new scene (the read-out jumps)."""
+    dc = rng.normal(0, 3.0, (n, 2))
+    ds = scene * dc @ (B @ M0).T + rng.normal(0, noise, (n, 2))
+    cut = rng.random(n) < outliers
+    ds[cut] = rng.normal(0, 30.0, (cut.sum(), 2))
+    return ds, dc
+
+
+def test_fit_map_recovers_the_map_through_outliers():
+    rng = np.random.default_rng(0)
+    ds, dc = _changes(np.eye(2), 3000, rng, outliers=0.1)
+    np.testing.assert_allclose(fit_map(ds, dc), M0, atol=0.05)
+    with pytest.raises(ValueError, match="fit_map needs"):
+        fit_map(ds[:2], dc[:2])
+
+
+def test_one_motor_keeps_the_shape_and_drops_the_scene_gain():
+    """A gain common to both axes (the scene, a zoom) is not told; the shape is."""
+    np.testing.assert_allclose(one_motor(1.35 * np.diag([2.0, 1.0])), np.diag([2.0, 1.0]))
+    np.testing.assert_allclose(one_motor(1.35 * np.diag([0.5, 1.0])), np.diag([0.5, 1.0]))
+    np.testing.assert_allclose(one_motor(0.8 * np.diag([-1.0, 1.0])), np.diag([-1.0, 1.0]))
+    swap = np.array([[0.0, 1.0], [1.0, 0.0]])
+    np.testing.assert_allclose(one_motor(1.3 * swap), swap)
+    np.testing.assert_allclose(one_motor(1.3 * np.eye(2)), np.eye(2))
+
+
+@pytest.mark.parametrize("B", [np.diag([-1.0, 1.0]), np.diag([2.0, 1.0]), np.diag([1.0, 0.5]),
+                               np.array([[0.0, 1.0], [1.0, 0.0]])])
+def test_the_map_learns_a_changed_body_after_the_known_one(B):
+    rng = np.random.default_rng(1)
+    m = BodyMap(_sense(), (30.0, 30.0))
+    for ds, dc in zip(*_changes(np.eye(2), 1500, rng, scene=1.3)):
+        m.observe(ds, dc)
+    assert not m.engaged and np.array_equal(m.B, np.eye(2))     # the scene's gain alone: no change
+    for ds, dc in zip(*_changes(B, 500, rng, scene=1.3)):
+        m.observe(ds, dc)
+    assert m.engaged
+    np.testing.assert_allclose(m.B, B, atol=0.15)
+    v = np.array([4.0, -2.0])
+    np.testing.assert_allclose(B @ m.step(None, False, v), v, atol=1.0)   # the eye moves as the model meant
+    m.forget()
+    assert not m.engaged and np.array_equal(m.B, np.eye(2))
+
+
+def test_the_map_stays_the_identity_in_the_known_body():
+    rng = np.random.default_rng(2)
+    m = BodyMap(_sense(), (30.0, 30.0))
+    for scene in (0.8, 1.0, 1.4):                          # photographs that the read-out reads differently
+        for ds, dc in zip(*_changes(np.eye(2), 1000, rng, scene=scene)):
+            m.observe(ds, dc)
+            assert not m.engaged
+    assert np.array_equal(m.step(None, False, np.array([3.0, 1.0])), [3.0, 1.0])
+
+
+def test_the_map_steps_with_the_timing_of_eq_9():
+    """The read-out's change at frame k follows the change of the commands sent at k-2 and k-3."""
+    seen = []
+
+    class Watching(BodyMap):
+        def observe(self, ds, dc):
+            seen.append((ds.copy(), dc.copy()))
+
+    m = Watching(_sense(), (100.0, 100.0))
+    sent = [m.step(np.array([float(k), 0.0]), k == 4, np.array([10.0 * k, 0.0])) for k in range(7)]
+    assert [s[0] for s in sent] == [0, 10, 20, 30, 40, 50, 60]
+    # frames 1-3 follow frames 0-2; frame 4 is a known jump, so frames 4 and 5 give none
+    assert [(ds[0], dc[0]) for ds, dc in seen] == [(1, 0), (1, 0), (1, 10), (1, 10)]
+    with pytest.raises(ValueError, match="a body map needs"):
+        BodyMap(_sense(), (30.0, 30.0), memory=10, alert_memory=100)
+    with pytest.raises(ValueError, match="invertible ideal map"):
+        BodySense(SlipSense(np.ones(2), np.eye(2)), np.zeros((2, 2)))
+
+
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory):
+    out = _train(tmp_path_factory.mktemp("run"))
+    rng = np.random.default_rng(0)
+    body = calibrate_body_run(out, [rng.random((200, 200)).astype(np.float32)])
+    return out, body
+
+
+def test_calibrate_body_writes_a_body_sense_that_adapt_loads(calibrated, tmp_path):
+    out, body = calibrated
+    assert np.all(np.isfinite(body.ideal)) and abs(np.linalg.det(body.ideal)) > 1e-6
+    ctrl = Controller.load(out, adapt=True)
+    np.testing.assert_array_equal(ctrl.body_map.sense.ideal, body.ideal)
+    assert Controller.load(out).body_map is None
+    with pytest.raises(ValueError, match="paper_strict"):
+        Controller.load(out, paper_strict=True, adapt=True)
+    bare = tmp_path / "bare.npz"
+    state = checkpoint.load(out / "model.npz")
+    del state["body_sense"]
+    checkpoint.save(bare, state)
+    with pytest.raises(CheckpointError, match=f"{bare} holds no body sense.*--body-only"):
+        Controller.load(bare, adapt=True)
+    state["body_sense"] = {"readout": state.get("sense", {}), "ideal": np.eye(2)}
+    checkpoint.save(bare, state)
+    with pytest.raises(CheckpointError, match="its body sense is damaged"):
+        Controller.load(bare, adapt=True)
+
+
+def test_reset_keeps_what_the_controller_learned_of_its_body(calibrated):
+    out, _ = calibrated
+    ctrl = Controller.load(out, adapt=True)
+    rng = np.random.default_rng(0)
+    tex = [rng.random((200, 200)).astype(np.float32)]
+    evaluate(ctrl, 5, 0, tex)
+    ctrl.body_map.B = np.diag([-1.0, 1.0])                 # as if it had learned an inverted pan motor
+    ctrl.reset()
+    assert np.array_equal(ctrl.body_map.B, np.diag([-1.0, 1.0]))
+    ctrl.forget_body()
+    assert np.array_equal(ctrl.body_map.B, np.eye(2))
