@@ -4,9 +4,10 @@
     python benchmarks/make_pretrained.py --from runs/pretrained # package a finished run
 
 1. ``pursuit train --out OUT --seed 0``: the default configuration to its full
-   length, its slip sense calibrated at the end (about half an hour on 2 cores).
+   length, its slip sense and body sense calibrated at the end (about half an hour
+   on 2 cores).
 2. Checks: the run is the default configuration with seed 0, trained to its full
-   length, and its model holds a slip sense.
+   length, and its model holds a slip sense and a body sense.
 3. ``pursuit test MODEL --sequences 1000 --json``: the held-out protocol, recorded
    as the model's test result; and the same on 20 sequences, which
    ``tests/test_pretrained.py`` measures again on the installed file.
@@ -73,6 +74,8 @@ def check(model: Path) -> dict:
         problems.append(f"it stopped at {state['iteration']:,} iterations, not {want.training.iterations:,}")
     if "sense" not in state:
         problems.append("it holds no slip sense (pursuit calibrate)")
+    if "body_sense" not in state:
+        problems.append("it holds no body sense (pursuit calibrate --body-only)")
     if problems:
         raise SystemExit(f"{model}: " + "; ".join(problems))
     return state

@@ -125,7 +125,7 @@ def test_make_pretrained_packages_only_the_default_at_full_length(tmp_path, caps
     run = tmp_path / "short"
     assert main(["train", "--iterations", "30", "--seed", "2", "--out", str(run), "--quiet",
                  "--set", "coding.scales=coarse", "--set", "sense.calibrate=false"]) == 0
-    with pytest.raises(SystemExit, match="not the default's.*seed is 2.*stopped at 30.*no slip sense"):
+    with pytest.raises(SystemExit, match="not the default.s.*seed is 2.*stopped at 30.*no slip sense.*no body sense"):
         make_pretrained.check(run / "model.npz")
     assert make_pretrained.check(pretrained.model_file())["iteration"] == 1_000_000
     with pytest.raises(SystemExit, match="records no commit: give --commit"):

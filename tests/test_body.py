@@ -197,10 +197,12 @@ def test_body_smoke_preset_end_to_end(tmp_path):
 
     report = reproduce("body-smoke", tmp_path / "body", workers=2, log=lambda *a: None)
     md = report.read_text()
-    assert "preset 'body-smoke'" in md and md.count("| yes |") + md.count("| **no** |") == 2 * len(BODY_CHANGES)
+    # per change: recovery and the servo; adapting at test: back in time and the servos; the unchanged body
+    assert "preset 'body-smoke'" in md and md.count("| yes |") + md.count("| **no** |") == 4 * len(BODY_CHANGES) + 1
     for change in BODY_CHANGES.values():
         assert f"| {change[0]} |" in md
-    for fig in ("body_recovery", "body_tests"):
+    assert "Adapting while it works" in md
+    for fig in ("body_recovery", "body_tests", "body_adaptation_default", "body_adaptation_paper"):
         assert (tmp_path / "body" / "figures" / f"{fig}.png").stat().st_size > 1000
 
 
@@ -211,3 +213,46 @@ def test_a_runs_plot_marks_the_change_of_its_body(tmp_path):
     assert _body_change(tmp_path) == 500
     (tmp_path / "config.toml").write_text(Config().override(["body.change_at=500"]).to_toml())
     assert _body_change(tmp_path) == 0                     # the ideal body "changed" into itself
+
+
+def _windows(levels, before=2000, window=500):
+    """Windows of frames at the given mean levels, the first ``before // window`` before the change."""
+    return [{"from": i * window, "to": (i + 1) * window, "mae_pan": x, "mae_tilt": x, "measurements": 50}
+            for i, x in enumerate(levels)]
+
+
+def test_adaptation_time_follows_its_rule():
+    from pursuit.experiments.adaptation import summarise
+
+    # before 1.0: back at 1.25 (0.3 would allow 1.3: the larger bound counts)
+    s = summarise([_windows([1.0] * 4 + [9.0, 3.0, 1.29, 1.0] + [1.1] * 8)], 2000, 500)
+    assert s["before"] == [1.0, 1.0] and s["just_after"] == [9.0, 9.0] and s["bound"] == pytest.approx(1.3)
+    assert s["back_at"] == 1500 and s["after_3000"] == [pytest.approx(1.1), pytest.approx(1.1)]
+    never = summarise([_windows([1.0] * 4 + [9.0] * 12)], 2000, 500)
+    assert never["back_at"] is None
+    # two models: their mean curve decides
+    two = summarise([_windows([1.0] * 4 + [9.0, 1.0] + [1.0] * 10), _windows([1.0] * 4 + [9.0, 3.0] + [1.0] * 10)],
+                    2000, 500)
+    assert two["back_at"] == 1500 and len(two["per_model"]) == 2
+
+
+def test_adaptation_claims_follow_their_rules():
+    from pursuit.experiments.reproduce.body import adaptation_claims
+
+    def change(label, back, late, old, new):
+        return {"label": label, "adapting": {"before": [1.0, 0.5], "just_after": [9.0, 2.0], "back_at": back,
+                                             "after_3000": [late, late]},
+                "servo_old": {"mae_pan": old, "mae_tilt": old}, "servo_new": {"mae_pan": new, "mae_tilt": new}}
+
+    r = {"default": {"changes": {"changes": {
+        "inverted_pan": change("pan motor wired backwards (gain -1)", 1000, 0.8, 20.0, 0.7),
+        "zoom_in": change("focal length x2", None, 3.0, 2.0, 0.8),
+        "barrel": change("barrel lens, k1 = -0.2", 500, 0.8, 0.5, 0.6)}},
+        "unchanged": {"sequences": 1000, "frozen": {"mae_pan": 0.8, "mae_tilt": 0.5},
+                      "adapting": {"mae_pan": 0.85, "mae_tilt": 0.5}}}}
+    c = adaptation_claims(r)
+    # the barrel lens leaves the servo's calibration alone: only the recalibrated servo counts there
+    assert [x.reproduced for x in c] == [True, True, False, False, True, True, True]
+    assert "beats the servo" not in c[5].text and "not back" in c[2].found
+    r["default"]["unchanged"]["adapting"]["mae_pan"] = 1.0
+    assert not adaptation_claims(r)[-1].reproduced

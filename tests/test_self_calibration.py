@@ -136,3 +136,49 @@ def test_reset_keeps_what_the_controller_learned_of_its_body(calibrated):
     assert np.array_equal(ctrl.body_map.B, np.diag([-1.0, 1.0]))
     ctrl.forget_body()
     assert np.array_equal(ctrl.body_map.B, np.eye(2))
+
+
+class _Constant:
+    """A controller that always commands the same velocity."""
+
+    def reset(self):
+        pass
+
+    def step(self, frame, *, eye_reset=False):
+        return 10.0, 0.0
+
+
+def test_a_body_changed_during_the_test_holds_from_its_frame(texture):
+    """evaluate(change_at=...): the driver changes the body at that frame, and the windows follow it."""
+    from pursuit.config import BodyConfig
+
+    r = evaluate(_Constant(), 10, 0, [texture], body=BodyConfig(pan_gain=-1.0), change_at=100)
+    eye = r.errors + r.velocities                            # v_eye = error + v_obj
+    np.testing.assert_allclose(eye[r.frames < 100, 0], 10.0)
+    np.testing.assert_allclose(eye[r.frames > 101, 0], -10.0)
+    w = r.windows(60, 100)
+    assert [(x["from"], x["to"]) for x in w] == [(0, 40), (40, 100), (100, 160), (160, 200)]
+    assert sum(x["measurements"] for x in w) == len(r.errors) == 20
+    with pytest.raises(ValueError, match="change_at = -1"):
+        evaluate(_Constant(), 1, 0, [texture], change_at=-1)
+
+
+def test_pursuit_test_adapt_reports_windows_and_names_bad_options(calibrated, capsys):
+    import json
+
+    from pursuit.cli import main
+
+    out, _ = calibrated
+    assert main(["test", str(out), "--adapt", "--body", "pan_gain=-1", "--change-at", "100", "--sequences", "10",
+                 "--window", "100", "--textures", "train", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["adapt"] and res["change_at"] == 100 and len(res["windows"]) == 2 and "initial" not in res
+    assert np.array(res["body_map"]).shape == (2, 2)
+    assert main(["test", str(out), "--adapt", "--sequences", "5", "--textures", "train"]) == 0
+    assert "per window of frames" in capsys.readouterr().out
+    for bad, says in ((["--change-at", "100"], "needs a --body"), (["--adapt", "--paper-strict"], "--adapt is for"),
+                      (["--window", "0"], "--window = 0")):
+        assert main(["test", str(out), *bad]) == 2
+        assert says in capsys.readouterr().err
+    assert main(["calibrate", str(out), "--body-only", "--sigma", "3"]) == 2
+    assert "--body-only keeps the slip sense" in capsys.readouterr().err

@@ -396,6 +396,37 @@ def body_tests(r: dict, out: Path) -> Path:
     return _save(fig, out, "body_tests")
 
 
+def body_adaptation(r: dict, out: Path, name: str = "body_adaptation") -> Path:
+    """The error (mean of pan and tilt) per window of frames after each change of the body
+    (:func:`pursuit.experiments.adaptation.through_changes`): the model adapting and frozen,
+    the mean over models with their range; the servo with its old calibration and
+    recalibrated; the level the model must come back to."""
+    plt = _pyplot()
+    changes = r["changes"]
+    cols = 4
+    rows = -(-len(changes) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), sharex=True, squeeze=False)
+    for ax, c in zip(axes.flat, changes.values()):
+        for mode, color in (("frozen", "C7"), ("adapting", "C0")):
+            s = c[mode]
+            ax.plot(s["frames"], s["curve"], color=color, marker=".", label=f"model, {mode}")
+            ax.fill_between(s["frames"], np.min(s["per_model"], 0), np.max(s["per_model"], 0), color=color,
+                            alpha=0.2)
+        for key, ls, label in (("servo_old", ":", "servo, old calibration"), ("servo_new", "--", "servo, recalibrated")):
+            ax.axhline((c[key]["mae_pan"] + c[key]["mae_tilt"]) / 2, color="C1", ls=ls, lw=1, label=label)
+        ax.axhline(c["adapting"]["bound"], color="C2", lw=0.8, label="back: 1.25x before, or +0.3")
+        ax.set(title=c["label"], xlabel="frames after the change", yscale="log")
+        _plain_log_axis(ax)
+    axes.flat[0].legend(fontsize=7)
+    for ax in axes.flat[len(changes):]:
+        ax.axis("off")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("MAE, mean of pan and tilt (deg/s)")
+    fig.suptitle(f"The body changes after {r['before']:,} frames, unannounced ({len(r['models'])} models; "
+                 f"band: their range; window {r['window']} frames)", fontsize=10)
+    return _save(fig, out, name)
+
+
 def _plain_log_axis(ax) -> None:
     """A log y axis labelled 1.5, 2, 3 rather than 1.5 x 10^0 (matplotlib labels the minor
     ticks of a range under a decade in scientific notation); over wider ranges 1, 2, 5 per decade.

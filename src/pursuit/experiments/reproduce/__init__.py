@@ -8,6 +8,7 @@ checked by a stated rule and marked as reproduced or not.
 The runs (``DIR/runs/NAME``, each an ordinary run directory)::
 
     two_scale/seed{s}   the paper's model, one per trial s (seed 0 is the main model)
+    default/seed{s}     the body presets only: pursuit train's default, with its senses
     fine/seed0          fine scale only (Fig. 8)
     coarse/seed0        coarse scale only (Fig. 8)
     rot30/seed{s}       branched from two_scale/seed{s} at the end of its training,
@@ -113,7 +114,9 @@ def reproduce(preset_name: str = "quick", out: str | Path | None = None, workers
     if preset.kind in ("body", "beyond"):
         if preset.kind == "body":
             figs = {"recovery": figures.body_recovery(r["body"], preset, fig_dir),
-                    "tests": figures.body_tests(r["body"], fig_dir)}
+                    "tests": figures.body_tests(r["body"], fig_dir),
+                    **{f"adapt_{k}": figures.body_adaptation(a["changes"], fig_dir, f"body_adaptation_{k}")
+                       for k, a in r["body"]["adapt"].items()}}
         else:
             figs = {"curves": figures.beyond_curves(r["beyond"], fig_dir),
                     "fig7": figures.fig7_variants(r["beyond"], fig_dir)}

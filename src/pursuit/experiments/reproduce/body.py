@@ -14,12 +14,20 @@ training goes on. For each change this measures
 
 The training error of a change is the mean of the pan and the tilt MAE (a
 change of one motor moves mostly one axis, a change of the lens both).
+
+Then the same seven changes made while a model works, at test only
+(:mod:`pursuit.experiments.adaptation`): ``pursuit train``'s default (``default/seed{s}``)
+and the paper's model, each frozen and adapting (``Controller.load(path, adapt=True)``),
+the body changed after ``preset.adapt_frames[0]`` frames of the test, unannounced; and
+each in the body it knows, adapting and not.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import shutil
+from pathlib import Path
 
 import numpy as np
 
@@ -112,7 +120,7 @@ def body_changes(lab: Lab) -> dict:
         return {"tests": tests, "servo": servo}
 
     base = lab.cached("body_nominal", lab.key(*parents, servo=1), nominal)
-    out = {"nominal": base, "changes": {}}
+    out = {"nominal": base, "changes": {}, "adapt": adaptation_tests(lab)}
     for name, (label, sets) in BODY_CHANGES.items():
         runs = [f"body/{name}/seed{s}" for s in range(p.trials)]
         paths = [lab.model(r) for r in runs]
@@ -136,6 +144,92 @@ def body_changes(lab: Lab) -> dict:
     return out
 
 
+MODEL_SETS = {"default": ("pursuit train's default", "default"), "paper": ("the paper's model", "two_scale")}
+
+
+def with_body_sense(src: str, dst: str) -> str:
+    """``src`` itself where it holds a body sense; else ``dst``, a copy of it with one calibrated
+    (once: a copy of the same iteration is reused)."""
+    from ...engine.timing import single_threaded_libraries
+    from ...store import checkpoint
+    from ...training.calibration import calibrate_body_run
+
+    state = checkpoint.load(src)
+    if "body_sense" in state:
+        return src
+    out = Path(dst)
+    if out.exists() and checkpoint.iteration(out) == int(state["iteration"]) and "body_sense" in checkpoint.load(out):
+        return dst
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.stem + ".part.npz")
+    shutil.copyfile(src, tmp)
+    with single_threaded_libraries():
+        calibrate_body_run(tmp)
+    tmp.replace(out)
+    return dst
+
+
+def adaptation_tests(lab: Lab) -> dict:
+    """For the default and the paper's models: every change made while they work, adapting
+    and frozen, beside the servo; and the unchanged body, adapting and not (module docstring)."""
+    from ..adaptation import through_changes, without_change
+
+    p = lab.preset
+    before, after, window = p.adapt_frames
+    out = {}
+    for kind, (_, prefix) in MODEL_SETS.items():
+        sources = [lab.model(f"{prefix}/seed{s}") for s in range(p.trials)]
+
+        def compute(sources=sources, kind=kind):
+            copies = lab.map(with_body_sense, [str(q) for q in sources],
+                             [str(lab.results / "adapt" / f"{kind}_seed{s}.npz") for s in range(p.trials)])
+            return {"changes": through_changes(copies, list(BODY_CHANGES), before, after, window, lab.map),
+                    "unchanged": without_change(copies, p.adapt_sequences, lab.map)}
+
+        out[kind] = lab.cached(f"adapt_{kind}", lab.key(*sources, frames=list(p.adapt_frames),
+                                                        unchanged=p.adapt_sequences), compute)
+    return out
+
+
+def adaptation_claims(r: dict) -> list[Claim]:
+    """Per change, of the default adapting at test: back within 3,000 frames; better than the
+    servo with its old calibration where the change touches it; within 1.5x of the servo
+    recalibrated. And adapting costs nothing in the body it knows."""
+    from ..adaptation import mean_error
+
+    out = []
+    res = r["default"]
+    for name, c in res["changes"]["changes"].items():
+        a = c["adapting"]
+        out.append(Claim(f"The default, adapting while it works, is back after the change ({c['label']}) "
+                         "within 3,000 frames.",
+                         "the first window of frames after the change whose MAE (mean of pan and tilt, mean over "
+                         "trials) is within 1.25x the level before it, or within 0.3 deg/s, ends by frame 3,000",
+                         f"before {np.mean(a['before']):.2f}, just after {np.mean(a['just_after']):.2f} deg/s; "
+                         + ("not back" if a["back_at"] is None else f"back after {a['back_at']:,} frames"),
+                         a["back_at"] is not None and a["back_at"] <= 3000))
+        late = float(np.mean(a["after_3000"]))
+        old, new = (float(mean_error([c[k]])[0]) for k in ("servo_old", "servo_new"))
+        # a barrel lens leaves the servo's calibration (the pixels per degree at the centre, the motors) as it was
+        touches = not any(x.startswith("body.lens_k1") for x in BODY_CHANGES[name][1])
+        out.append(Claim(f"With that change ({c['label']}), the adapting default "
+                         + ("beats the servo with its old calibration and " if touches else "")
+                         + "is within 1.5x of the servo recalibrated.",
+                         "MAE (mean of pan and tilt) from 3,000 frames after the change on: "
+                         + ("below the old servo's and " if touches else "") + "at most 1.5x the recalibrated servo's",
+                         f"model {late:.2f}, servo old {old:.2f}, recalibrated {new:.2f} deg/s",
+                         (late < old or not touches) and late <= 1.5 * new))
+    u = res["unchanged"]
+    f, a = u["frozen"], u["adapting"]
+    out.append(Claim("In the body it knows, adapting costs the default nothing.",
+                     f"test MAE on {u['sequences']} sequences per trial, adapting against frozen: the sum of the axes "
+                     "no worse than the frozen model's by more than 0.1 deg/s",
+                     f"frozen {f['mae_pan']:.2f} / {f['mae_tilt']:.2f}, adapting {a['mae_pan']:.2f} / "
+                     f"{a['mae_tilt']:.2f} deg/s",
+                     a["mae_pan"] + a["mae_tilt"] <= f["mae_pan"] + f["mae_tilt"] + 0.1))
+    return out
+
+
 def _share(undone: float | None) -> str:
     return "no rise" if undone is None else f"{undone:.0%}"
 
@@ -152,7 +246,7 @@ def _pt(tests) -> str:
 
 def body_claims(r: dict, preset: Preset) -> list[Claim]:
     """Per change: does the model recover by itself, and does it end better than the servo that
-    kept its calibration."""
+    kept its calibration; then those of the default adapting at test (:func:`adaptation_claims`)."""
     out = []
     for name, c in r["changes"].items():
         rec = c["recovery"]
@@ -178,7 +272,7 @@ def body_claims(r: dict, preset: Preset) -> list[Claim]:
                          "servo calibrated for the old body",
                          f"model {_pt(c['recovered'])}, servo {_pt(c['servo_old'])} deg/s (pan / tilt)",
                          aec < servo))
-    return out
+    return out + (adaptation_claims(r["adapt"]) if "adapt" in r else [])
 
 
 def write_body_report(rep, r: dict, preset: Preset, figs: dict) -> None:
@@ -209,3 +303,28 @@ def write_body_report(rep, r: dict, preset: Preset, figs: dict) -> None:
                 _share(t["undone"])]
                for c in r["changes"].values()
                for s, (a, b, t) in enumerate(zip(c["just_after"], c["recovered"], c["trials"]))])
+    if "adapt" in r:
+        _write_adaptation(rep, r["adapt"], figs)
+
+
+def _write_adaptation(rep, r: dict, figs: dict) -> None:
+    from ..adaptation import table
+
+    rep.h(2, "Adapting while it works: the body changes during a test")
+    first = next(iter(r.values()))["changes"]
+    rep.p(f"Test protocol on the held-out photographs: {first['before']:,} frames in the body the model knows, "
+          f"then the changed body for {first['after']:,} frames, unannounced. The model adapting "
+          "(Controller.load(path, adapt=True): it fits how its body maps its commands from the frames and its own "
+          "commands) and frozen; the servo in the changed body, with its old calibration and recalibrated. MAE "
+          f"pan / tilt (deg/s), mean over trials; windows of {first['window']} frames. Back after: the end of the "
+          "first window after the change within 1.25x the level before, or within 0.3 deg/s.")
+    for kind, (label, _) in MODEL_SETS.items():
+        rep.h(3, label)
+        head, rows = table(r[kind]["changes"])
+        rep.table(head, rows)
+        u = r[kind]["unchanged"]
+        rep.p(f"The body unchanged, {u['sequences']} sequences per trial: frozen "
+              f"{u['frozen']['mae_pan']:.2f} / {u['frozen']['mae_tilt']:.2f}, adapting "
+              f"{u['adapting']['mae_pan']:.2f} / {u['adapting']['mae_tilt']:.2f} deg/s.")
+        rep.figure(figs[f"adapt_{kind}"], f"{label}: the error per window of frames after each change, adapting and "
+                   "frozen (the band: the trials' range), beside the servo.")

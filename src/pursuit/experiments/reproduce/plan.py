@@ -69,6 +69,9 @@ class Preset:
     kind: str = "paper"         # "paper": the paper's figures; "body": the self-calibration tests;
                                 # "beyond": the table beyond the paper (VARIANTS)
     curve_sequences: int = 0    # "beyond": test sequences of each snapshot of the learning curves
+    adapt_frames: tuple = (2000, 5000, 500)   # "body": frames before and after a change made while a
+                                              # model adapts at test (docs/body.md), and the window
+    adapt_sequences: int = 1000  # "body": test sequences of the unchanged-body check, adapting and not
 
 
 PRESETS = {
@@ -83,7 +86,8 @@ PRESETS = {
                    description="self-calibration: the body changed after 1M iterations (7 ways, 4 trials), "
                                "training continued to 1.2M, against a calibrated servo", kind="body"),
     "body-smoke": Preset("body-smoke", 2_000, 3_000, 2, 6, 1_000, (0, 20, 40), 1_000,
-                         "a smoke test of the body pipeline (numbers meaningless)", kind="body"),
+                         "a smoke test of the body pipeline (numbers meaningless)", kind="body",
+                         adapt_frames=(100, 200, 100), adapt_sequences=10),
     "beyond": Preset("beyond", 1_000_000, 1_000_000, 4, 1_000, 100_000, checkpoint_every=50_000,
                      description="beyond the paper: discrete and continuous policies, with and without the eye's "
                                  "resets told, 4 trials of 1M iterations, 1,000 test sequences, paper-strict beside "
@@ -124,10 +128,13 @@ def plan(preset: Preset) -> list[RunSpec]:
     if preset.kind == "beyond":     # every variant, every trial, each with its learning curve
         return [RunSpec(f"{name}/seed{s}", s, preset.iterations, sets, snapshot_every=preset.curve_every)
                 for name, (_, sets) in VARIANTS.items() for s in range(preset.trials)]
-    if preset.kind == "body":       # each change of the body from the end of the nominal training
+    if preset.kind == "body":       # each change of the body from the end of the nominal training; and
+        # pursuit train's default, with its senses, for the changes made while a model adapts at test
         return runs + [RunSpec(f"body/{name}/seed{s}", s, preset.perturbed_iterations,
                                (*sets, f"body.change_at={preset.iterations}"), parent=f"two_scale/seed{s}")
-                       for name, (_, sets) in BODY_CHANGES.items() for s in range(preset.trials)]
+                       for name, (_, sets) in BODY_CHANGES.items() for s in range(preset.trials)] \
+            + [RunSpec(f"default/seed{s}", s, preset.iterations, (*DEFAULT, "sense.calibrate=true"))
+               for s in range(preset.trials)]
     runs += [RunSpec(f"{scale}/seed0", 0, preset.iterations, (f'coding.scales="{scale}"',),
                      snapshot_every=preset.curve_every) for scale in ("fine", "coarse")]
     runs += [RunSpec(f"rot{a}/seed{s}", s, preset.perturbed_iterations, (f"world.rotation={a}",),
