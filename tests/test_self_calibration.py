@@ -182,3 +182,20 @@ def test_pursuit_test_adapt_reports_windows_and_names_bad_options(calibrated, ca
         assert says in capsys.readouterr().err
     assert main(["calibrate", str(out), "--body-only", "--sigma", "3"]) == 2
     assert "--body-only keeps the slip sense" in capsys.readouterr().err
+
+
+def test_the_bundled_model_learns_an_inverted_pan_motor_as_it_works():
+    """Behavioural, on the held-out photographs: a pan motor wired backwards from the first
+    frame, never told. Frozen, the eye runs away from every object (~30 deg/s pan error);
+    adapting, the map finds the sign within a few hundred frames and the error comes back to
+    a few deg/s (the tolerance leaves room for other CPUs' rounding)."""
+    from pursuit.config import BodyConfig
+    from pursuit.engine.timing import single_threaded_libraries
+    from pursuit.textures import load_set
+
+    with single_threaded_libraries():
+        ctrl = Controller.load("pretrained", adapt=True)
+        r = evaluate(ctrl, 150, 0, load_set("test"), body=BodyConfig(pan_gain=-1.0))
+    assert ctrl.body_map.B[0, 0] < -0.7 and abs(ctrl.body_map.B[1, 1] - 1) < 0.3
+    late = [w for w in r.windows(500) if w["from"] >= 1000]
+    assert np.mean([w["mae_pan"] for w in late]) < 3.0 and np.mean([w["mae_tilt"] for w in late]) < 2.0

@@ -111,14 +111,14 @@ class BodyMap:
 
     def __init__(self, sense: BodySense, limits, memory: float = 600.0, deadband: float = 0.4,
                  bounds: tuple[float, float] = (0.3, 3.0), huber: float = 3.0, prior: float = 1.0,
-                 surprise: float = 4.0, recent: float = 25.0, alert_memory: float = 100.0):
+                 surprise: float = 4.0, recent: float = 25.0, alert_memory: float = 100.0, warmup: int = 100):
         if not (memory >= alert_memory >= 1 and recent >= 1 and deadband >= 0 and 0 < bounds[0] <= 1 <= bounds[1]
-                and huber > 0 and prior > 0 and surprise > 1):
+                and huber > 0 and prior > 0 and surprise > 1 and warmup >= 0):
             raise ValueError("a body map needs memory >= alert_memory >= 1, recent >= 1, deadband >= 0, bounds "
-                             "around 1, huber > 0, prior > 0 and surprise > 1")
+                             "around 1, huber > 0, prior > 0, surprise > 1 and warmup >= 0")
         self.sense, self.limits = sense, np.asarray(limits, float)
         self.memory, self.deadband, self.bounds, self.huber, self.prior = memory, deadband, bounds, huber, prior
-        self.surprise, self.recent, self.alert_memory = surprise, recent, alert_memory
+        self.surprise, self.recent, self.alert_memory, self.warmup = surprise, recent, alert_memory, warmup
         self._ideal_inv = np.linalg.inv(sense.ideal)
         self.forget()
 
@@ -128,7 +128,7 @@ class BodyMap:
         self.M = self.sense.ideal.copy()
         self.B = np.eye(2)                    # the map in use
         self.engaged = False                  # does the map in use follow the fit?
-        self.seen = 0.0                       # the fit's weight of data (its memory's count)
+        self.seen = 0                         # changes fitted since it forgot the body
         self.error_recent = self.error_usual = None   # mean squared prediction error, recent and usual
         self.alert = False                    # is a change of the body suspected?
         self.reset()
@@ -162,7 +162,7 @@ class BodyMap:
         self._surprised(r2)
         lam = 1.0 - 1.0 / (self.alert_memory if self.alert else self.memory)
         w = huber_weight(ds - self.M @ dc, self.huber)
-        self.seen = lam * self.seen + w
+        self.seen += 1
         self.sxy = lam * self.sxy + w * np.outer(ds, dc)
         self.sxx = lam * self.sxx + w * np.outer(dc, dc)
         # the prior: the last fit, as if seen over `prior` (deg/s)^2 of command change; it holds
@@ -170,7 +170,7 @@ class BodyMap:
         self.M = (self.sxy + self.prior * self.M) @ np.linalg.inv(self.sxx + self.prior * np.eye(2))
         B = one_motor(bounded(self.estimate, self.bounds))
         off = np.linalg.norm(B - np.eye(2))
-        if self.seen < self.alert_memory:      # too little seen yet to tell a change from noise
+        if self.seen < self.warmup:            # too little seen yet to tell a change from noise
             return
         if self.engaged and off < self.deadband / 2:
             self.engaged = False

@@ -281,6 +281,7 @@ def calibrate_body_run(path: str | Path, textures: str | list[np.ndarray] | None
 def save_sense(path: str | Path, sense: SlipSense) -> Path:
     """Write ``sense`` into the model file behind ``path`` (a run directory or a checkpoint),
     atomically (the model is never half-written); returns the file."""
+    pretrained.check_writable(resolve(path))
     return save_state(path, "sense", sense.state_dict(), sense.n_features)
 
 
