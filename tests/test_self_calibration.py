@@ -26,7 +26,7 @@ def _changes(B, n, rng, scene=1.0, noise=0.5, outliers=0.05):
     """n command changes and the read-out's changes in a body B, the read-out's gain on the
     scene ``scene``; a share ``outliers`` of the changes are a new scene (the read-out jumps)."""
     dc = rng.normal(0, 3.0, (n, 2))
-    ds = scene * dc @ (B @ M0).T + rng.normal(0, noise, (n, 2))
+    ds = scene * dc @ (M0 @ B).T + rng.normal(0, noise, (n, 2))   # the read-out answers the eye: M0 B
     cut = rng.random(n) < outliers
     ds[cut] = rng.normal(0, 30.0, (cut.sum(), 2))
     return ds, dc

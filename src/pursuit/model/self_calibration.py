@@ -12,15 +12,16 @@ in a few thousand frames, with no label from the world.
   sent, ``B`` the body's map from commands to eye velocity, ``u`` the velocity that would
   hold the image still (eq. 9's timing). While ``u`` holds, the read-out's change follows
   the sent command's change, ``ds(k) = M dc`` with ``dc = c(k-2) - c(k-3)``. In the body the
-  model trained in, ``M = M0`` (fitted when it calibrates, :func:`fit_map`); in a changed
-  body ``M = B M0``.
+  model trained in, ``M = M0`` (fitted when it calibrates, :func:`fit_map`): how the
+  read-out answers the eye's motion. In a changed body the eye moves by ``B dc``, so
+  ``M = M0 B``.
 * **The fit.** :class:`BodyMap` fits ``M`` at every frame by least squares with forgetting
   (a memory of ``memory`` frames), each change weighted down by its prediction error beyond
   ``huber`` deg/s (Huber's weights): a reversal of the object or a new scene changes ``s``
   by far more than the command did, and the model is not told of them. Pairs it knows span a
   jump (the efference copy of an eye reset, its jump detector) are left out.
 * **What it can tell.** How strongly the read-out answers a slip depends on the photograph
-  as well as on the body, by a factor common to both axes. So the fit's ``M M0^-1`` is
+  as well as on the body, by a factor common to both axes. So the fit's ``M0^-1 M`` is
   divided by its singular value nearest 1 (:func:`one_motor`): a sign, a swap and the ratio of
   the axes' gains are learned, and a change is read as a change of one motor. A gain common
   to both motors, or a zoom, is not learned.
@@ -140,8 +141,8 @@ class BodyMap:
 
     @property
     def estimate(self) -> np.ndarray:
-        """The fit's map of the body, ``M M0^-1``."""
-        return self.M @ self._ideal_inv
+        """The fit's map of the body, ``M0^-1 M``."""
+        return self._ideal_inv @ self.M
 
     def step(self, D: np.ndarray | None, known_jump: bool, command: np.ndarray) -> np.ndarray:
         """One frame: fit on the read-out of its odd features ``D`` (pair ``(k-1, k)``; None: no
