@@ -199,3 +199,22 @@ def test_the_bundled_model_learns_an_inverted_pan_motor_as_it_works():
     assert ctrl.body_map.B[0, 0] < -0.7 and abs(ctrl.body_map.B[1, 1] - 1) < 0.3
     late = [w for w in r.windows(500) if w["from"] >= 1000]
     assert np.mean([w["mae_pan"] for w in late]) < 3.0 and np.mean([w["mae_tilt"] for w in late]) < 2.0
+
+
+def test_the_adaptation_experiment_writes_its_table_json_and_figure(calibrated, tmp_path, capsys):
+    """python -m pursuit.experiments.adaptation, shortened: one change, two models, a few windows."""
+    import json
+
+    from pursuit.experiments import adaptation
+
+    out, _ = calibrated
+    assert adaptation.main([str(out), str(out), "--changes", "inverted_pan", "--before", "40", "--after", "60",
+                            "--window", "20", "--workers", "1", "--out", str(tmp_path / "r")]) == 0
+    r = json.loads((tmp_path / "r.json").read_text())
+    c = r["changes"]["inverted_pan"]
+    assert len(c["adapting"]["frames"]) == 3 and len(c["frozen"]["per_model"]) == 2
+    assert (tmp_path / "r.png").stat().st_size > 1000
+    printed = capsys.readouterr().out
+    assert "pan motor wired backwards" in printed and "before, frozen" in printed
+    with pytest.raises(SystemExit, match="unknown change 'tilt'"):
+        adaptation.main([str(out), "--changes", "tilt", "--out", str(tmp_path / "r")])

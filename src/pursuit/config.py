@@ -282,8 +282,9 @@ class SenseConfig:
     greedy model watches the training textures on the test schedule, its commands jittered,
     and fits a read-out of the retinal slip on the changes of the velocities it commanded (the
     efference copy; no label from the world). It is kept in the model file, and the model then
-    takes its small velocity changes from it. Not part of training: it changes nothing the
-    training learns, so a run may be resumed under other values."""
+    takes its small velocity changes from it. Then the body sense, which a model that adapts to
+    its body fits on (``body``, :mod:`pursuit.model.self_calibration`). Not part of training:
+    it changes nothing the training learns, so a run may be resumed under other values."""
 
     calibrate: bool = _f(True, "calibrate the slip sense when the training completes (the paper: no such sense)")
     sequences: int = _f(300, "test-schedule sequences of the training textures it is calibrated on", 1, 10**6)

@@ -135,13 +135,14 @@ def pt(x) -> str:
 
 def table(result: dict) -> tuple[list[str], list[list[str]]]:
     """The header and rows of the table of :func:`through_changes`'s result, MAE pan / tilt."""
-    head = ["change", "before", "just after", "frozen, 3,000+ after", "adapting, 3,000+ after", "back after (frames)",
-            "servo, old calibration", "servo, recalibrated"]
+    head = ["change", "before, frozen", "before, adapting", "just after", "frozen, 3,000+ after",
+            "adapting, 3,000+ after", "back after (frames)", "servo, old calibration", "servo, recalibrated"]
     rows = []
     for r in result["changes"].values():
         a, f = r["adapting"], r["frozen"]
         so, sn = ([r[k]["mae_pan"], r[k]["mae_tilt"]] for k in ("servo_old", "servo_new"))
-        rows.append([r["label"], pt(a["before"]), pt(a["just_after"]), pt(f["after_3000"]), pt(a["after_3000"]),
+        rows.append([r["label"], pt(f["before"]), pt(a["before"]), pt(a["just_after"]), pt(f["after_3000"]),
+                     pt(a["after_3000"]),
                      "not back" if a["back_at"] is None else f"{a['back_at']:,}", pt(so), pt(sn)])
     return head, rows
 
