@@ -230,6 +230,9 @@ def test_adaptation_time_follows_its_rule():
     assert s["back_at"] == 1500 and s["after_3000"] == [pytest.approx(1.1), pytest.approx(1.1)]
     never = summarise([_windows([1.0] * 4 + [9.0] * 12)], 2000, 500)
     assert never["back_at"] is None
+    # one window under the bound while the error has not come back for good does not count
+    dip = summarise([_windows([1.0] * 4 + [9.0, 1.0, 3.0, 3.0, 1.2, 1.1] + [1.2] * 6)], 2000, 500)
+    assert dip["back_at"] == 2500
     # two models: their mean curve decides
     two = summarise([_windows([1.0] * 4 + [9.0, 1.0] + [1.0] * 10), _windows([1.0] * 4 + [9.0, 3.0] + [1.0] * 10)],
                     2000, 500)

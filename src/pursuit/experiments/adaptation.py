@@ -14,7 +14,8 @@ after the change.
 
 The adaptation time is the end of the first window of ``--window`` frames after the change
 whose error (the mean of pan and tilt over the models) is back within 1.25x its level before
-the change, or within 0.3 deg/s of it. ``--unchanged N`` instead tests each model on N
+the change, or within 0.3 deg/s of it, and stays back on average: the mean of that window and
+every later one is within the same bound (:func:`back_after`). ``--unchanged N`` instead tests each model on N
 sequences in the body it knows, adapting and not: what adapting costs where nothing changed.
 """
 
@@ -108,6 +109,17 @@ def mean_error(windows: list[dict]) -> np.ndarray:
     return np.array([(w["mae_pan"] + w["mae_tilt"]) / 2 for w in windows])
 
 
+def back_after(curve, bound: float, ends) -> int | None:
+    """The end (``ends``, frames after the change) of the first window of ``curve`` within
+    ``bound`` from which the mean error of the windows to the end is within it too; None if
+    none is. A window that dips under the bound while the error is not back for good does
+    not count."""
+    curve = np.asarray(curve, float)
+    tail = np.cumsum(curve[::-1])[::-1] / np.arange(len(curve), 0, -1)      # mean from each window on
+    back = np.flatnonzero((curve <= bound) & (tail <= bound))
+    return int(ends[back[0]]) if len(back) else None
+
+
 def summarise(curves: list[list[dict]], before: int, window: int) -> dict:
     """Of one change's windows per model: the level before, just after, after 3,000 frames,
     and the adaptation time (module docstring)."""
@@ -119,12 +131,10 @@ def summarise(curves: list[list[dict]], before: int, window: int) -> dict:
     level = float(e[pre].mean())
     bound = max(BACK * level, level + OR_WITHIN)
     late = starts >= before + min(LATE, starts[-1] - before)     # a test shorter than LATE: its last window
-    back = np.flatnonzero(post & (e <= bound))
     return {"before": [float(pan[pre].mean()), float(tilt[pre].mean())],
             "just_after": [float(pan[post][0]), float(tilt[post][0])],
             "after_3000": [float(pan[late].mean()), float(tilt[late].mean())],
-            "back_at": int(starts[back[0]] - before + window) if len(back) else None,
-            "bound": bound, "frames": (starts[post] - before + window).tolist(), "curve": e[post].tolist(),
+            "back_at": back_after(e[post], bound, starts[post] - before + window), "bound": bound, "frames": (starts[post] - before + window).tolist(), "curve": e[post].tolist(),
             "per_model": [mean_error(c)[post].tolist() for c in curves]}
 
 
