@@ -123,7 +123,8 @@ def test_interrupted_training_exits_130(tmp_path, capsys, monkeypatch):
 
 def test_calibrate_writes_the_slip_sense_that_test_then_uses(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["train", "--iterations", "40", "--seed", "3", "--out", str(out), *SMALL]) == 0
+    assert main(["train", "--iterations", "40", "--seed", "3", "--out", str(out), *SMALL,
+                 "--set", "sense.body_sequences=2", "--set", "sense.body_ideal_sequences=3"]) == 0
     assert main(["calibrate", str(out), "--sigma", "-1"]) == 2
     assert "--sigma = -1.0 must be >= 0" in capsys.readouterr().err
     assert main(["calibrate", str(out), "--seed", "-2"]) == 2
@@ -142,7 +143,8 @@ def test_calibrate_writes_the_slip_sense_that_test_then_uses(tmp_path, capsys):
 def test_train_calibrates_the_slip_sense_by_its_config(tmp_path, capsys):
     out = tmp_path / "run"
     sets = [*SMALL, "--set", "sense.calibrate=true", "--set", "sense.sequences=2", "--set", "sense.span=2",
-            "--set", "sense.wide=0", "--set", "sense.trial_sequences=2"]
+            "--set", "sense.wide=0", "--set", "sense.trial_sequences=2", "--set", "sense.body_sequences=2",
+            "--set", "sense.body_ideal_sequences=3"]
     assert main(["train", "--iterations", "20", "--out", str(out), *sets]) == 0
     said = capsys.readouterr().out
     assert "slip sense: 336 odd features" in said and "within 2 deg/s" in said     # 24 + 24 + 288 bases

@@ -198,7 +198,9 @@ def test_training_ends_with_its_slip_sense_calibrated_once(tmp_path, monkeypatch
     from pursuit.training import loop
     from pursuit.training.calibration import calibrate_run
 
-    out = _train(tmp_path / "run", "sense.calibrate=true", "sense.sequences=3", "sense.small=1.5", "sense.wide=0")
+    quick = ("sense.body_sequences=2", "sense.body_ideal_sequences=3")      # the body sense: tested elsewhere
+    out = _train(tmp_path / "run", "sense.calibrate=true", "sense.sequences=3", "sense.small=1.5", "sense.wide=0",
+                 *quick)
     model = out / "model.npz"
     sense = Controller.load(out).sense
     assert sense is not None and sense.small == 1.5
@@ -225,7 +227,7 @@ def test_training_ends_with_its_slip_sense_calibrated_once(tmp_path, monkeypatch
     assert stopped.sense_stopped and stopped.sense is None and "sense" not in checkpoint.load(model)
     # a sweep or reproduction reuses a run only when it is complete: here, with its sense
     assert not training.complete(out, cfg) and training.complete(out, cfg.override(["sense.calibrate=false"]))
-    _train(out, "sense.calibrate=true", "sense.sequences=3", "sense.small=1.5", "sense.wide=0")
+    _train(out, "sense.calibrate=true", "sense.sequences=3", "sense.small=1.5", "sense.wide=0", *quick)
     np.testing.assert_array_equal(Controller.load(out).sense.weights, sense.weights)
     assert training.complete(out, cfg) and not training.complete(out, cfg.override(["training.iterations=61"]))
     assert not training.complete(tmp_path / "nothing", cfg)

@@ -423,7 +423,7 @@ def test_the_plain_engine_trains_end_to_end(small_cfg, texture, tmp_path):
     from pursuit import Controller, evaluate
 
     cfg = small_cfg.override(["training.engine=plain", "sense.calibrate=true", "sense.sequences=2",
-                              "sense.trial_sequences=2",
+                              "sense.trial_sequences=2", "sense.body_sequences=2", "sense.body_ideal_sequences=3",
                               'coding.scales="coarser+coarse+fine"', "coding.coarser.n_bases=16",
                               *(f"coding.{s}.n_coefficients=3" for s in ("coarser", "coarse", "fine"))])
     full = cfg.override(["training.iterations=200"])
