@@ -25,10 +25,14 @@ in a few thousand frames, with no label from the world.
   divided by its singular value nearest 1 (:func:`one_motor`): a sign, a swap and the ratio of
   the axes' gains are learned, and a change is read as a change of one motor. A gain common
   to both motors, or a zoom, is not learned.
-* **Noticing a change.** The map in use, ``B``, stays the identity while the fit's map is
-  within ``deadband`` (Frobenius norm) of it: the prediction error of the map in use is then
-  within the fit's own noise. Beyond it the map follows the fit, until the fit is back within
-  half the deadband of the identity.
+* **Noticing a change.** The fit follows its own prediction error. While the recent error
+  (over ``recent`` changes) is ``surprise`` times its usual level, a change of the body is
+  suspected, and the fit forgets over ``alert_memory`` frames instead of ``memory``: the old
+  body is dropped within a few hundred frames.
+* **The map in use.** ``B`` stays the identity while the fit's map is within ``deadband``
+  (Frobenius norm) of it, and for the first ``warmup`` changes: the fit's noise alone must
+  not move it. Beyond it the map follows the fit, until the fit is back within half the
+  deadband of the identity.
 * **Use.** The command sent is ``B^-1 v``, ``v`` the model's own command (the policy's
   changes and the sense's): the eye then moves as the model meant it to. The map's singular
   values are held within ``bounds``, so that no estimate can blow a command up.
