@@ -69,12 +69,17 @@ def servo_test(change: str, recalibrated: bool, sequences: int) -> dict:
         return evaluate(servo, sequences, 0, load_set("test"), body=body).summary()
 
 
+def in_turn(fn, *lists) -> list:
+    """``[fn(*a) for a in zip(*lists)]``: the tests one after another (the default mapper)."""
+    return [fn(*a) for a in zip(*lists)]
+
+
 def through_changes(models: list[str], changes: list[str], before: int, after: int, window: int,
                     mapper=None) -> dict:
     """Every model through every change, adapting and frozen, beside the servo: the result the
     table and the figure are made of. ``mapper(fn, *lists)``: how the independent tests run
-    (default: one after another)."""
-    mapper = mapper or (lambda fn, *a: [fn(*x) for x in zip(*a)])
+    (default: :func:`in_turn`)."""
+    mapper = mapper or in_turn
     jobs = [(m, c, a) for c in changes for a in (True, False) for m in models]
     windows = mapper(model_windows, *zip(*[(m, c, a, before, after, window) for m, c, a in jobs]))
     got = dict(zip(jobs, windows))
@@ -93,7 +98,7 @@ def through_changes(models: list[str], changes: list[str], before: int, after: i
 
 def without_change(models: list[str], sequences: int, mapper=None) -> dict:
     """Each model in the body it knows, adapting and frozen: what adapting costs there."""
-    mapper = mapper or (lambda fn, *a: [fn(*x) for x in zip(*a)])
+    mapper = mapper or in_turn
     jobs = [(m, a) for a in (False, True) for m in models]
     tests = dict(zip(jobs, mapper(unchanged_test, *zip(*[(m, a, sequences) for m, a in jobs]))))
     out = {"sequences": sequences, "models": list(models)}

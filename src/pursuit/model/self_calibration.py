@@ -64,6 +64,10 @@ class BodySense:
         if abs(np.linalg.det(self.ideal)) < 1e-6:
             raise ValueError("a body sense needs an invertible ideal map: its read-out does not follow the commands")
 
+    @property
+    def n_features(self) -> int:
+        return self.readout.n_features
+
     def state_dict(self) -> dict:
         return {"readout": self.readout.state_dict(), "ideal": self.ideal.copy()}
 
@@ -72,10 +76,10 @@ class BodySense:
         return cls(SlipSense.from_state(s["readout"]), s["ideal"])
 
 
-def huber_weight(residual: np.ndarray, huber: float) -> float:
-    """Huber's weight of a prediction error (deg/s, pan and tilt): 1 within ``huber``, then
-    ``huber / |r|``."""
-    return 1.0 / max(1.0, float(np.linalg.norm(residual)) / huber)
+def huber_weight(size, huber: float):
+    """Huber's weight of a prediction error of ``size`` (its norm, deg/s; or an array of them):
+    1 within ``huber``, then ``huber / size``."""
+    return 1.0 / np.maximum(1.0, np.asarray(size, float) / huber)
 
 
 def fit_map(ds: np.ndarray, dc: np.ndarray, huber: float = 3.0, passes: int = 5) -> np.ndarray:
@@ -89,8 +93,7 @@ def fit_map(ds: np.ndarray, dc: np.ndarray, huber: float = 3.0, passes: int = 5)
     for _ in range(passes + 1):
         sxx, sxy = (dc * w[:, None]).T @ dc, (ds * w[:, None]).T @ dc
         M = sxy @ np.linalg.pinv(sxx)
-        r = np.linalg.norm(ds - dc @ M.T, axis=1)
-        w = 1.0 / np.maximum(1.0, r / huber)
+        w = huber_weight(np.linalg.norm(ds - dc @ M.T, axis=1), huber)
     return M
 
 
@@ -163,10 +166,10 @@ class BodyMap:
     def observe(self, ds: np.ndarray, dc: np.ndarray) -> None:
         """One change of the read-out ``ds`` after a change ``dc`` of the command sent; the map
         in use follows (module docstring)."""
-        r2 = float(np.sum((ds - self.M @ dc) ** 2))
-        self._surprised(r2)
+        r = ds - self.M @ dc                  # the prediction error of the fit so far
+        self._surprised(float(np.sum(r ** 2)))
         lam = 1.0 - 1.0 / (self.alert_memory if self.alert else self.memory)
-        w = huber_weight(ds - self.M @ dc, self.huber)
+        w = float(huber_weight(np.linalg.norm(r), self.huber))
         self.seen += 1
         self.sxy = lam * self.sxy + w * np.outer(ds, dc)
         self.sxx = lam * self.sxx + w * np.outer(dc, dc)

@@ -135,19 +135,15 @@ class ModelController:
                 policy.use_current_weights()
         sense = None
         if "sense" in state and not paper_strict:
-            try:
-                sense = SlipSense.from_state(state["sense"])
-            except (KeyError, TypeError, ValueError) as exc:
-                raise checkpoint.CheckpointError(f"checkpoint {path}: its slip sense is damaged ({exc})") from None
-            n = sum(sc.n_bases for sc in agent.scales.values())
-            if sense.n_features != n:
-                raise checkpoint.CheckpointError(f"checkpoint {path}: its slip sense reads {sense.n_features} "
-                                                 f"features, the model has {n}")
+            sense = read_readout(path, state, "sense", SlipSense.from_state, agent)
         body_map = None
         if adapt:
             if paper_strict:
                 raise ValueError("adapt is not part of the paper's protocol: leave out paper_strict")
-            body_map = BodyMap(load_body_sense(path, state, agent), agent.limits)
+            if "body_sense" not in state:
+                raise checkpoint.CheckpointError(f"checkpoint {path} holds no body sense to adapt with: "
+                                                 f"pursuit calibrate {path} --body-only")
+            body_map = BodyMap(read_readout(path, state, "body_sense", BodySense.from_state, agent), agent.limits)
         return cls(agent, int(state["iteration"]), sense, body_map)
 
     @property
@@ -201,20 +197,20 @@ class ModelController:
         return check_frame(frame, self.shape)
 
 
-def load_body_sense(path: Path, state: dict, agent: Agent) -> BodySense:
-    """The body sense in a loaded model file, or a one-line CheckpointError."""
-    if "body_sense" not in state:
-        raise checkpoint.CheckpointError(f"checkpoint {path} holds no body sense to adapt with: "
-                                         f"pursuit calibrate {path} --body-only")
+def read_readout(path: Path, state: dict, key: str, build, agent: Agent):
+    """The read-out ``build(state[key])`` of a loaded model file (its slip sense or its body
+    sense), or a one-line CheckpointError: damaged, or reading another number of features than
+    the model has."""
+    what = {"sense": "slip sense", "body_sense": "body sense"}[key]
     try:
-        body = BodySense.from_state(state["body_sense"])
+        readout = build(state[key])
     except (KeyError, TypeError, ValueError) as exc:
-        raise checkpoint.CheckpointError(f"checkpoint {path}: its body sense is damaged ({exc})") from None
+        raise checkpoint.CheckpointError(f"checkpoint {path}: its {what} is damaged ({exc})") from None
     n = sum(sc.n_bases for sc in agent.scales.values())
-    if body.readout.n_features != n:
-        raise checkpoint.CheckpointError(f"checkpoint {path}: its body sense reads {body.readout.n_features} "
+    if readout.n_features != n:
+        raise checkpoint.CheckpointError(f"checkpoint {path}: its {what} reads {readout.n_features} "
                                          f"features, the model has {n}")
-    return body
+    return readout
 
 
 def check_frame(frame, shape: tuple[int, int]) -> np.ndarray:

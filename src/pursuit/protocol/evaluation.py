@@ -142,7 +142,8 @@ class TestResult:
             raise ValueError(f"a window of {size} frames: it must be >= 1")
         out, e = [], np.abs(self.errors)
         last = int(self.frames.max()) + 1 if len(self.frames) else 0
-        for lo in range(at - -(-at // size) * size if at > 0 else at, last, size):
+        first = -(-at % size)          # at or before frame 0, a whole number of windows before `at`
+        for lo in range(first, last, size):
             m = (self.frames >= lo) & (self.frames < lo + size)
             if m.any():
                 out.append({"from": max(lo, 0), "to": min(lo + size, last), "mae_pan": float(e[m, 0].mean()),

@@ -203,7 +203,7 @@ def calibrate_run(path: str | Path, textures: str | list[np.ndarray] | None = No
     if stream is not None:
         stream.write(f"calibrating the slip sense of {path} on {s.sequences} sequences of the {name} textures...\n")
         stream.flush()
-    images = load_set(name) if textures is None or isinstance(textures, str) else textures
+    images = _images(textures, ctrl)
     sense = calibrate(ctrl, s.sequences, s.sigma, seed, images, s.ridge, s.small, s.span, stream, stop,
                       s.wide, s.trial_sequences, s.confidence)
     if sense is not None:
@@ -211,6 +211,14 @@ def calibrate_run(path: str | Path, textures: str | list[np.ndarray] | None = No
         if s.body and calibrate_body_run(path, images, stream, stop, seed) is None:
             return None
     return sense
+
+
+def _images(textures: str | list[np.ndarray] | None, controller: ModelController) -> list[np.ndarray]:
+    """The images a calibration watches: ``textures`` (a set's name or the images), by default
+    the model's training textures."""
+    if textures is None or isinstance(textures, str):
+        return load_set(textures or controller.config.world.textures)
+    return textures
 
 
 class _Recording(BodyMap):
@@ -265,8 +273,7 @@ def calibrate_body_run(path: str | Path, textures: str | list[np.ndarray] | None
     pretrained.check_writable(resolve(path))
     ctrl = ModelController.load(path)
     s = ctrl.config.sense
-    images = load_set(textures or ctrl.config.world.textures) if textures is None or isinstance(textures, str) \
-        else textures
+    images = _images(textures, ctrl)
     if stream is not None:
         stream.write(f"calibrating the body sense of {path}: a wide read-out on {s.body_sequences} sequences, "
                      f"jitter {s.body_sigma:g} deg/s...\n")
@@ -274,27 +281,27 @@ def calibrate_body_run(path: str | Path, textures: str | list[np.ndarray] | None
     body = calibrate_body(ctrl, s.body_sequences, s.body_sigma, s.body_ideal_sequences, seed, images, s.ridge,
                           stream, stop)
     if body is not None:
-        save_state(path, "body_sense", body.state_dict(), body.readout.n_features)
+        save_state(path, "body_sense", body)
     return body
 
 
 def save_sense(path: str | Path, sense: SlipSense) -> Path:
     """Write ``sense`` into the model file behind ``path`` (a run directory or a checkpoint),
     atomically (the model is never half-written); returns the file."""
-    pretrained.check_writable(resolve(path))
-    return save_state(path, "sense", sense.state_dict(), sense.n_features)
+    return save_state(path, "sense", sense)
 
 
-def save_state(path: str | Path, key: str, value: dict, n_features: int) -> Path:
-    """Write ``value`` (a read-out of ``n_features`` features) as ``key`` into the model file
-    behind ``path``, atomically (the model is never half-written); returns the file."""
+def save_state(path: str | Path, key: str, readout: SlipSense | BodySense) -> Path:
+    """Write ``readout`` (its ``state_dict()``) as ``key`` into the model file behind ``path``,
+    atomically (the model is never half-written); returns the file."""
     path = resolve(path)
     pretrained.check_writable(path)
     state = checkpoint.load(path)
     n = sum(int(np.size(c["D"], 0)) for c in state["agent"]["coders"].values())
-    if n_features != n:
-        raise ValueError(f"the {key.replace('_', ' ')} reads {n_features} features, the model in {path} has {n}")
-    state[key] = value
+    if readout.n_features != n:
+        raise ValueError(f"the {key.replace('_', ' ')} reads {readout.n_features} features, the model in {path} "
+                         f"has {n}")
+    state[key] = readout.state_dict()
     checkpoint.save(path, state)
     return path
 

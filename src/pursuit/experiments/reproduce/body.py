@@ -204,7 +204,8 @@ def adaptation_claims(r: dict) -> list[Claim]:
         out.append(Claim(f"The default, adapting while it works, is back after the change ({c['label']}) "
                          "within 3,000 frames.",
                          "the first window of frames after the change whose MAE (mean of pan and tilt, mean over "
-                         "trials) is within 1.25x the level before it, or within 0.3 deg/s, ends by frame 3,000",
+                         "trials) is within 1.25x the level before it, or within 0.3 deg/s, and from which the mean of "
+                         "the later windows stays within it, ends by frame 3,000",
                          f"before {np.mean(a['before']):.2f}, just after {np.mean(a['just_after']):.2f} deg/s; "
                          + ("not back" if a["back_at"] is None else f"back after {a['back_at']:,} frames"),
                          a["back_at"] is not None and a["back_at"] <= 3000))
@@ -317,7 +318,8 @@ def _write_adaptation(rep, r: dict, figs: dict) -> None:
           "(Controller.load(path, adapt=True): it fits how its body maps its commands from the frames and its own "
           "commands) and frozen; the servo in the changed body, with its old calibration and recalibrated. MAE "
           f"pan / tilt (deg/s), mean over trials; windows of {first['window']} frames. Back after: the end of the "
-          "first window after the change within 1.25x the level before, or within 0.3 deg/s.")
+          "first window after the change within 1.25x the level before, or within 0.3 deg/s, from which the mean "
+          "of the later windows stays within it.")
     for kind, (label, _) in MODEL_SETS.items():
         rep.h(3, label)
         head, rows = table(r[kind]["changes"])
