@@ -76,6 +76,8 @@ def check(model: Path) -> dict:
         problems.append("it holds no slip sense (pursuit calibrate)")
     if "body_sense" not in state:
         problems.append("it holds no body sense (pursuit calibrate --body-only)")
+    elif "pixels" not in state["body_sense"]:
+        problems.append("its body sense predates the lens's map (pursuit calibrate --body-only)")
     if problems:
         raise SystemExit(f"{model}: " + "; ".join(problems))
     return state
@@ -105,6 +107,7 @@ def main(argv=None) -> int:
 
     run = args.run
     command = f"python benchmarks/make_pretrained.py --from {run}" if run else "python benchmarks/make_pretrained.py"
+    command += f" --commit {args.commit}" if args.commit else ""
     if run is None:
         run = args.out
         t0 = time.perf_counter()

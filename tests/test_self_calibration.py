@@ -1,13 +1,15 @@
 """The body map (pursuit.model.self_calibration): fitted from the model's own commands, it
-learns a sign, a swap and the ratio of the motors' gains, stays the identity in the body the
-model knows, and a controller that adapts keeps it across a new scene."""
+learns a sign, a swap and the ratio of the motors' gains, and from the image's shift a zoom;
+it stays the identity in the body the model knows, and a controller that adapts keeps it
+across a new scene."""
 
 import numpy as np
 import pytest
 from test_controller import _train
 
 from pursuit import Controller
-from pursuit.model.self_calibration import BodyMap, BodySense, fit_map, one_motor
+from pursuit.model.retina import central
+from pursuit.model.self_calibration import BodyMap, BodySense, fit_map, image_shift, one_motor, unzoomed
 from pursuit.model.slip_sense import SlipSense
 from pursuit.protocol.evaluation import evaluate
 from pursuit.store import checkpoint
@@ -15,11 +17,12 @@ from pursuit.store.checkpoint import CheckpointError
 from pursuit.training.calibration import calibrate_body_run
 
 M0 = np.array([[0.7, 0.05], [0.02, 0.85]])     # a read-out's change per command change, as calibrated
+P0 = np.diag([-0.45, 0.44])                     # the image shift's (pixels), as calibrated
 
 
 def _sense() -> BodySense:
     """A read-out that reads D's first two entries as the slip (the map is fed ds directly)."""
-    return BodySense(SlipSense(np.ones(2), np.eye(2)), M0)
+    return BodySense(SlipSense(np.ones(2), np.eye(2)), M0, P0)
 
 
 def _changes(B, n, rng, scene=1.0, noise=0.5, outliers=0.05):
@@ -94,7 +97,68 @@ def test_the_map_steps_with_the_timing_of_eq_9():
     with pytest.raises(ValueError, match="a body map needs"):
         BodyMap(_sense(), (30.0, 30.0), memory=10, alert_memory=100)
     with pytest.raises(ValueError, match="invertible ideal map"):
-        BodySense(SlipSense(np.ones(2), np.eye(2)), np.zeros((2, 2)))
+        BodySense(SlipSense(np.ones(2), np.eye(2)), np.zeros((2, 2)), P0)
+    with pytest.raises(ValueError, match="invertible pixels map"):
+        BodySense(SlipSense(np.ones(2), np.eye(2)), M0, np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="predates the lens"):
+        BodySense.from_state({"readout": SlipSense(np.ones(2), np.eye(2)).state_dict(), "ideal": M0})
+
+
+def _smooth(shape, seed=0, sigma=3.0):
+    """A smooth random photograph (float32)."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    return cv2.GaussianBlur(rng.random(shape).astype(np.float32), (0, 0), sigma)
+
+
+def test_unzoomed_is_the_central_window_at_zoom_1_and_undoes_a_zoom():
+    frame = _smooth((240, 320))
+    np.testing.assert_array_equal(unzoomed(frame, 96, 1.0), central(frame, 96))
+    # a lens of twice the focal length: the central half of the frame, magnified 2x
+    import cv2
+
+    zoomed = cv2.resize(frame[60:180, 80:240], (320, 240), interpolation=cv2.INTER_LINEAR)
+    seen = unzoomed(zoomed, 96, 2.0)
+    assert seen.shape == (96, 96)
+    err = np.abs(seen - central(frame, 96)).mean() / central(frame, 96).std()
+    assert err < 0.1, err                                  # the view the model trained on, to resampling
+    assert np.abs(unzoomed(zoomed, 96, 1.0) - central(frame, 96)).mean() / central(frame, 96).std() > 0.5
+    # beyond the frame: its mean grey
+    small = _smooth((100, 100))
+    wide = unzoomed(small, 80, 2.0)
+    np.testing.assert_allclose(wide[:5, :5], small.mean(), atol=1e-5)
+
+
+def test_image_shift_reads_the_pixels_slip():
+    import cv2
+
+    scene = _smooth((200, 200), 1, sigma=1.0)
+    before = np.ascontiguousarray(scene[40:168, 40:168])
+    after = np.ascontiguousarray(scene[42:170, 37:165])    # the scene 3 columns right, 2 rows up
+    np.testing.assert_allclose(image_shift(before, after, cv2.createHanningWindow((128, 128), cv2.CV_32F)),
+                               [3.0, -2.0], atol=0.15)
+
+
+@pytest.mark.parametrize("z, B", [(2.0, np.eye(2)), (0.5, np.eye(2)), (1.0, np.diag([2.0, 1.0])),
+                                  (1.0, np.array([[0.0, 1.0], [1.0, 0.0]])), (2.0, np.diag([-1.0, 1.0]))])
+def test_the_lens_fit_reads_a_zoom_and_only_a_zoom(z, B):
+    """The image's shift per command change, read through P0, is ``z B``: the zoom is its gain
+    common to both axes, and a motor's change alone leaves it at 1."""
+    rng = np.random.default_rng(3)
+    m = BodyMap(_sense(), (30.0, 30.0))
+    for changed in (False, True):
+        dc = rng.normal(0, 3.0, (800, 2))
+        dp = dc @ (z * B if changed else np.eye(2)).T + rng.normal(0, 0.3, (800, 2))
+        cut = rng.random(800) < 0.05
+        dp[cut] = rng.normal(0, 20.0, (cut.sum(), 2))      # a new scene
+        for a, b in zip(dp, dc):
+            m.observe_lens(a, b)
+        if not changed:
+            assert m.zoom == 1.0
+    assert m.zoom == pytest.approx(z, rel=0.1)
+    m.forget()
+    assert m.zoom == 1.0
 
 
 @pytest.fixture(scope="module")

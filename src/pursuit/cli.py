@@ -418,7 +418,8 @@ def _test(args) -> int:
                      hold_on_jumps=args.hold_on_jumps, body=body, simulator=args.world, change_at=args.change_at)
         w = ctrl.config.world
         return {**r.summary(), "paper_strict": args.paper_strict, "slip_sense": ctrl.sense is not None,
-                **({"adapt": True, "body_map": ctrl.body_map.B.tolist()} if ctrl.body_map is not None else {}),
+                **({"adapt": True, "body_map": ctrl.body_map.B.tolist(), "zoom": ctrl.body_map.zoom}
+                   if ctrl.body_map is not None else {}),
                 **({"change_at": args.change_at, "windows": r.windows(args.window, args.change_at)} if trained and windowed else {}),
                 **({"per_texture": r.per_texture(names)} if trained and args.per_texture else {}),
                 **({"by_speed": r.by_speed((w.max_pan_speed, w.max_tilt_speed))}
@@ -508,7 +509,7 @@ def _print_windows(res: dict) -> None:
     if "body_map" in res:
         (a, b), (c, d) = res["body_map"]
         print(f"body map in use at the end: [[{a:.2f}, {b:.2f}], [{c:.2f}, {d:.2f}]] (eye velocity per command, "
-              f"pan and tilt)")
+              f"pan and tilt); zoom {res['zoom']:.2f} (the lens's magnification, undone in the frames it sees)")
 
 
 def _calibrate(args) -> int:

@@ -182,7 +182,8 @@ class ModelController:
         """
         img = self._check(frame)
         earlier = self.agent.history[0].copy()                        # v(k-1)
-        v, info = self.agent.step(central(img, self.agent.window), learn=False, hold=hold, eye_reset=eye_reset)
+        window = central(img, self.agent.window) if self.body_map is None else self.body_map.see(img, self.agent.window)
+        v, info = self.agent.step(window, learn=False, hold=hold, eye_reset=eye_reset)
         self.info = info                     # what the model measured itself: its errors, its reward
         D = None
         if info.actions is not None and (self.sense is not None or self.body_map is not None):

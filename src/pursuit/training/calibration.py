@@ -222,10 +222,11 @@ def _images(textures: str | list[np.ndarray] | None, controller: ModelController
 
 
 class _Recording(BodyMap):
-    """A body map that only keeps the changes it is shown (the ideal map's data), its map the identity."""
+    """A body map that only keeps the changes it is shown (the ideal maps' data), its map the
+    identity and its zoom 1: the read-out's changes, and the image shift's in pixels."""
 
     def __init__(self, sense: BodySense, limits, stop=None):
-        self.changes, self.stop = [], stop
+        self.changes, self.shifts, self.stop = [], [], stop
         super().__init__(sense, limits)
 
     def observe(self, ds: np.ndarray, dc: np.ndarray) -> None:
@@ -233,15 +234,19 @@ class _Recording(BodyMap):
             raise _Stopped
         self.changes.append((ds.copy(), dc.copy()))
 
+    def observe_lens(self, dp: np.ndarray, dc: np.ndarray) -> None:
+        self.shifts.append((dp.copy(), dc.copy()))
+
 
 def calibrate_body(controller: ModelController, sequences: int = 100, sigma: float = 8.0,
                    ideal_sequences: int = 150, seed: int = 1, textures: list[np.ndarray] | None = None,
                    ridge: float = 1.0, stream=None, stop=None) -> BodySense | None:
     """The body sense of ``controller``'s model (:mod:`pursuit.model.self_calibration`): a slip
     read-out fitted like the slip sense (:func:`calibrate`) on ``sequences`` sequences with the
-    commands jittered by ``sigma`` deg/s, then its map ``M0`` of the sent commands' changes,
-    fitted while the model (with its slip sense, unjittered, as it works) watches
-    ``ideal_sequences`` more, in the body it is in. None where ``stop`` ended it."""
+    commands jittered by ``sigma`` deg/s, then the maps of the sent commands' changes, ``M0``
+    for the read-out's changes and ``P0`` for the image shift's, fitted while the model (with
+    its slip sense, unjittered, as it works) watches ``ideal_sequences`` more, in the body it
+    is in. None where ``stop`` ended it."""
     textures = textures if textures is not None else load_set("train")
     own, controller.sense = controller.sense, None
     try:
@@ -253,7 +258,7 @@ def calibrate_body(controller: ModelController, sequences: int = 100, sigma: flo
     if stream is not None:
         stream.write(f"body sense: its map of the commands, over {ideal_sequences} sequences...\n")
         stream.flush()
-    recording = _Recording(BodySense(readout, np.eye(2)), controller.agent.limits, stop)
+    recording = _Recording(BodySense(readout, np.eye(2), np.eye(2)), controller.agent.limits, stop)
     try:
         evaluate(ModelController(controller.agent, controller.iteration, own, recording), ideal_sequences,
                  seed + 2, textures)
@@ -262,7 +267,8 @@ def calibrate_body(controller: ModelController, sequences: int = 100, sigma: flo
     finally:
         controller.reset()
     ds, dc = (np.array(x) for x in zip(*recording.changes))
-    return BodySense(readout, fit_map(ds, dc))
+    dp, dcp = (np.array(x) for x in zip(*recording.shifts))
+    return BodySense(readout, fit_map(ds, dc), fit_map(dp, dcp))
 
 
 def calibrate_body_run(path: str | Path, textures: str | list[np.ndarray] | None = None, stream=None,
@@ -316,7 +322,9 @@ def describe(sense: SlipSense) -> str:
 
 def describe_body(body: BodySense) -> str:
     """One line: the body sense's read-out and its map of the commands in the calibrated body."""
-    (a, b), (c, d) = body.ideal
+    def m(x):
+        return f"[[{x[0, 0]:.2f}, {x[0, 1]:.2f}], [{x[1, 0]:.2f}, {x[1, 1]:.2f}]]"
     return (f"body sense: a read-out of {body.readout.n_features} odd features, its residual "
-            f"{body.readout.spread[0]:.2f} / {body.readout.spread[1]:.2f} deg/s; its change per command change "
-            f"in this body [[{a:.2f}, {b:.2f}], [{c:.2f}, {d:.2f}]] (Controller.load(path, adapt=True) fits it anew)")
+            f"{body.readout.spread[0]:.2f} / {body.readout.spread[1]:.2f} deg/s; per command change in this body, "
+            f"its change {m(body.ideal)} and the image's shift {m(body.pixels)} px "
+            f"(Controller.load(path, adapt=True) fits both anew)")
