@@ -277,6 +277,7 @@ def test_the_adaptation_experiment_writes_its_table_json_and_figure(calibrated, 
     r = json.loads((tmp_path / "r.json").read_text())
     c = r["changes"]["inverted_pan"]
     assert len(c["adapting"]["frames"]) == 3 and len(c["frozen"]["per_model"]) == 2
+    assert [set(x) for x in c["adapting"]["learned"]] == [{"map", "zoom"}] * 2 and "learned" not in c["frozen"]
     assert (tmp_path / "r.png").stat().st_size > 1000
     printed = capsys.readouterr().out
     assert "pan motor wired backwards" in printed and "before, frozen" in printed

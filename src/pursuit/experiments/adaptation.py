@@ -46,13 +46,16 @@ def body_of(name: str) -> BodyConfig:
     return Config().override(list(BODY_CHANGES[name][1])).body
 
 
-def model_windows(path: str, change: str, adapt: bool, before: int, after: int, window: int) -> list[dict]:
+def model_windows(path: str, change: str, adapt: bool, before: int, after: int,
+                  window: int) -> tuple[list[dict], dict | None]:
     """The windows of one model through one change (``before`` frames in the known body, then
-    ``after`` in the changed one), adapting or frozen."""
+    ``after`` in the changed one), adapting or frozen; and, adapting, what it ended with: the
+    body map in use and the zoom."""
     with single_threaded_libraries():
         ctrl = Controller.load(path, adapt=adapt)
         r = evaluate(ctrl, (before + after) // SEQUENCE, 0, load_set("test"), body=body_of(change), change_at=before)
-    return r.windows(window, before)
+    learned = None if ctrl.body_map is None else {"map": ctrl.body_map.B.tolist(), "zoom": ctrl.body_map.zoom}
+    return r.windows(window, before), learned
 
 
 def unchanged_test(path: str, adapt: bool, sequences: int) -> dict:
@@ -90,9 +93,10 @@ def through_changes(models: list[str], changes: list[str], before: int, after: i
     for c in changes:
         out["changes"][c] = {
             "label": BODY_CHANGES[c][0],
-            **{mode: summarise([got[(m, c, a)] for m in models], before, window)
+            **{mode: summarise([got[(m, c, a)][0] for m in models], before, window)
                for mode, a in (("adapting", True), ("frozen", False))},
             "servo_old": servo[(c, False)], "servo_new": servo[(c, True)]}
+        out["changes"][c]["adapting"]["learned"] = [got[(m, c, True)][1] for m in models]
     return out
 
 
