@@ -53,6 +53,20 @@ def test_one_motor_keeps_the_shape_and_drops_the_scene_gain():
     np.testing.assert_allclose(one_motor(1.3 * np.eye(2)), np.eye(2))
 
 
+def test_one_motor_takes_the_scene_gain_from_the_lens_fit():
+    """Where the read-out's gain makes a weak motor as near 1 as the other axis, the pixels
+    (which no photograph scales) tell which axis changed; a zoom is left to the lens."""
+    weak = np.diag([0.5, 1.0])
+    np.testing.assert_allclose(one_motor(1.45 * weak), np.diag([1.0, 2.0]))   # read the wrong way
+    np.testing.assert_allclose(one_motor(1.45 * weak, lens=weak), weak)
+    np.testing.assert_allclose(one_motor(0.7 * np.eye(2), lens=2.0 * np.eye(2)), np.eye(2))
+    swap = np.array([[0.0, 1.0], [1.0, 0.0]])
+    np.testing.assert_allclose(one_motor(1.3 * swap, lens=2.0 * swap), swap)
+    # a lens fit of the other sign is not trusted: the shape's own gain nearest 1
+    np.testing.assert_allclose(one_motor(1.3 * np.diag([-1.0, 1.0]), lens=np.diag([1.0, -1.0])),
+                               np.diag([-1.0, 1.0]))
+
+
 @pytest.mark.parametrize("B", [np.diag([-1.0, 1.0]), np.diag([2.0, 1.0]), np.diag([1.0, 0.5]),
                                np.array([[0.0, 1.0], [1.0, 0.0]])])
 def test_the_map_learns_a_changed_body_after_the_known_one(B):

@@ -22,8 +22,9 @@ in a few thousand frames, with no label from the world.
   jump (the efference copy of an eye reset, its jump detector) are left out.
 * **What it can tell.** How strongly the read-out answers a slip depends on the photograph
   as well as on the body, by a factor common to both axes. So the fit's ``M0^-1 M`` is
-  divided by its singular value nearest 1 (:func:`one_motor`): a sign, a swap and the ratio of
-  the axes' gains are learned, and a change is read as a change of one motor.
+  divided by that factor (:func:`one_motor`), read from the lens fit below: a sign, a swap
+  and the ratio of the axes' gains are learned, and a gain common to both is left to the
+  lens.
 * **The lens.** The learned features cannot tell a zoom: a magnified photograph is a less
   detailed one, and they answer it less strongly though its pixels slip further. The image's
   shift between the two frames of a pair, in pixels (phase correlation,
@@ -130,13 +131,21 @@ def nearest_one(B: np.ndarray) -> float:
     return float(sv[np.argmin(np.abs(np.log(sv)))])
 
 
-def one_motor(B: np.ndarray) -> np.ndarray:
-    """``B`` divided by its singular value nearest 1 (:func:`nearest_one`): the map's one part
-    the read-out can tell from the scene. How strongly the read-out answers a slip depends on
-    the photograph (its detail and contrast), a factor common to both axes that its frames do
-    not tell from a gain common to both motors or from a zoom. What they do tell is the map's
-    shape: a sign, a swap, the ratio of the axes' gains. Taking the gain nearest 1 as
-    unchanged reads that shape as a change of one motor."""
+def one_motor(B: np.ndarray, lens: np.ndarray | None = None) -> np.ndarray:
+    """``B`` divided by the scene's gain: the map's one part the read-out can tell from the
+    scene. How strongly the read-out answers a slip depends on the photograph (its detail and
+    contrast), a factor common to both axes that its frames do not tell from a gain common to
+    both motors or from a zoom. What they do tell is the map's shape: a sign, a swap, the
+    ratio of the axes' gains. The lens fit ``lens`` (``L = z B``, in pixels, which no
+    photograph scales) gives the scale: the gain is the factor that best maps ``B`` onto
+    ``L / z``, ``z`` its singular value nearest 1. Without it (or where the two disagree in
+    sign), the gain is ``B``'s singular value nearest 1 (:func:`nearest_one`), which reads the
+    shape as a change of one motor."""
+    if lens is not None:
+        shape = lens / nearest_one(lens)
+        gain = float(np.sum(B * shape) / np.sum(shape * shape))
+        if gain > 0:
+            return B / gain
     return B / nearest_one(B)
 
 
@@ -288,7 +297,8 @@ class BodyMap:
         self.motors.observe(ds, dc)
         if self.motors.seen < self.warmup:     # too little seen yet to tell a change from noise
             return
-        B = one_motor(bounded(self.estimate, self.bounds))
+        lens = bounded(self.lens.M, self.bounds) if self.lens.seen >= self.warmup else None
+        B = one_motor(bounded(self.estimate, self.bounds), lens)
         off = np.linalg.norm(B - np.eye(2))
         if self.engaged and off < self.deadband / 2:
             self.engaged = False
