@@ -3,6 +3,7 @@ learns a sign, a swap and the ratio of the motors' gains, and from the image's s
 it stays the identity in the body the model knows, and a controller that adapts keeps it
 across a new scene."""
 
+import cv2
 import numpy as np
 import pytest
 from test_controller import _train
@@ -120,8 +121,6 @@ def test_the_map_steps_with_the_timing_of_eq_9():
 
 def _smooth(shape, seed=0, sigma=3.0):
     """A smooth random photograph (float32)."""
-    import cv2
-
     rng = np.random.default_rng(seed)
     return cv2.GaussianBlur(rng.random(shape).astype(np.float32), (0, 0), sigma)
 
@@ -130,8 +129,6 @@ def test_unzoomed_is_the_central_window_at_zoom_1_and_undoes_a_zoom():
     frame = _smooth((240, 320))
     np.testing.assert_array_equal(unzoomed(frame, 96, 1.0), central(frame, 96))
     # a lens of twice the focal length: the central half of the frame, magnified 2x
-    import cv2
-
     zoomed = cv2.resize(frame[60:180, 80:240], (320, 240), interpolation=cv2.INTER_LINEAR)
     seen = unzoomed(zoomed, 96, 2.0)
     assert seen.shape == (96, 96)
@@ -145,8 +142,6 @@ def test_unzoomed_is_the_central_window_at_zoom_1_and_undoes_a_zoom():
 
 
 def test_image_shift_reads_the_pixels_slip():
-    import cv2
-
     scene = _smooth((200, 200), 1, sigma=1.0)
     before = np.ascontiguousarray(scene[40:168, 40:168])
     after = np.ascontiguousarray(scene[42:170, 37:165])    # the scene 3 columns right, 2 rows up

@@ -507,8 +507,9 @@ def _print_windows(res: dict) -> None:
         mark = "  <- changed" if res["change_at"] and w["from"] <= res["change_at"] < w["to"] else ""
         print(f"{w['from']:>7,}-{w['to']:<8,}{w['mae_pan']:>10.2f}{w['mae_tilt']:>10.2f}{w['measurements']:>6}{mark}")
     if "body_map" in res:
-        (a, b), (c, d) = res["body_map"]
-        print(f"body map in use at the end: [[{a:.2f}, {b:.2f}], [{c:.2f}, {d:.2f}]] (eye velocity per command, "
+        from .model.self_calibration import map_text
+
+        print(f"body map in use at the end: {map_text(res['body_map'])} (eye velocity per command, "
               f"pan and tilt); zoom {res['zoom']:.2f} (the lens's magnification, undone in the frames it sees)")
 
 

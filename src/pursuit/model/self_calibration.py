@@ -149,6 +149,20 @@ def one_motor(B: np.ndarray, lens: np.ndarray | None = None) -> np.ndarray:
     return B / nearest_one(B)
 
 
+def follows(was: bool, off: float, deadband: float) -> bool:
+    """Does an estimate ``off`` its identity follow the fit? It starts to beyond ``deadband``
+    and stops within half of it (a hysteresis, so that the fit's noise does not toggle it)."""
+    if was:
+        return off >= deadband / 2
+    return off > deadband
+
+
+def map_text(M) -> str:
+    """A 2x2 map as ``[[a, b], [c, d]]`` to two decimals."""
+    (a, b), (c, d) = np.asarray(M, float)
+    return f"[[{a:.2f}, {b:.2f}], [{c:.2f}, {d:.2f}]]"
+
+
 def image_shift(previous: np.ndarray, current: np.ndarray, window: np.ndarray) -> np.ndarray:
     """The shift ``(columns, rows)`` in pixels of ``current`` against ``previous`` (two float32
     images of one shape), by phase correlation under the Hanning ``window``: the slip of the
@@ -299,11 +313,7 @@ class BodyMap:
             return
         lens = bounded(self.lens.M, self.bounds) if self.lens.seen >= self.warmup else None
         B = one_motor(bounded(self.estimate, self.bounds), lens)
-        off = np.linalg.norm(B - np.eye(2))
-        if self.engaged and off < self.deadband / 2:
-            self.engaged = False
-        elif not self.engaged and off > self.deadband:
-            self.engaged = True
+        self.engaged = follows(self.engaged, float(np.linalg.norm(B - np.eye(2))), self.deadband)
         self.B = B if self.engaged else np.eye(2)
 
     def observe_lens(self, dp: np.ndarray, dc: np.ndarray) -> None:
@@ -313,10 +323,4 @@ class BodyMap:
         if self.lens.seen < self.warmup:
             return
         z = nearest_one(bounded(self.lens.M, self.bounds))
-        off = abs(np.log(z))
-        engaged = self.zoom != 1.0
-        if engaged and off < self.zoom_deadband / 2:
-            engaged = False
-        elif not engaged and off > self.zoom_deadband:
-            engaged = True
-        self.zoom = z if engaged else 1.0
+        self.zoom = z if follows(self.zoom != 1.0, abs(np.log(z)), self.zoom_deadband) else 1.0

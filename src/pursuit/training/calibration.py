@@ -20,7 +20,7 @@ import numpy as np
 
 from .. import pretrained
 from ..model.retina import central
-from ..model.self_calibration import BodyMap, BodySense, fit_map
+from ..model.self_calibration import BodyMap, BodySense, fit_map, map_text
 from ..model.slip_sense import SlipSense, fit_sense, odd_features
 from ..protocol.controller import ModelController, resolve
 from ..protocol.evaluation import SEQUENCE, evaluate
@@ -322,9 +322,7 @@ def describe(sense: SlipSense) -> str:
 
 def describe_body(body: BodySense) -> str:
     """One line: the body sense's read-out and its map of the commands in the calibrated body."""
-    def m(x):
-        return f"[[{x[0, 0]:.2f}, {x[0, 1]:.2f}], [{x[1, 0]:.2f}, {x[1, 1]:.2f}]]"
     return (f"body sense: a read-out of {body.readout.n_features} odd features, its residual "
             f"{body.readout.spread[0]:.2f} / {body.readout.spread[1]:.2f} deg/s; per command change in this body, "
-            f"its change {m(body.ideal)} and the image's shift {m(body.pixels)} px "
+            f"its change {map_text(body.ideal)} and the image's shift {map_text(body.pixels)} px "
             f"(Controller.load(path, adapt=True) fits both anew)")
