@@ -292,3 +292,116 @@ def test_the_adaptation_experiment_writes_its_table_json_and_figure(calibrated, 
     assert "pan motor wired backwards" in printed and "before, frozen" in printed
     with pytest.raises(SystemExit, match="unknown change 'tilt'"):
         adaptation.main([str(out), "--changes", "tilt", "--out", str(tmp_path / "r")])
+
+
+def test_a_body_map_resumes_from_its_state_bit_for_bit():
+    """BodyMap.state_dict: a map loaded from it goes on as the one it was taken from."""
+    rng = np.random.default_rng(3)
+    a, b = BodyMap(_sense(), (30.0, 20.0)), BodyMap(_sense(), (30.0, 20.0))
+    frames = [_smooth((240, 320), seed=i) for i in range(6)]
+
+    def run(m, frames, seed):
+        r = np.random.default_rng(seed)
+        return [m.step(None if i == 0 else r.normal(size=2), False, r.normal(size=2) * 5)
+                for i, f in enumerate(frames) if m.see(f, 64) is not None]
+
+    for _ in range(150):                               # enough changes to leave the warm-up
+        a.observe(*(lambda dc: (M0 @ np.diag([-1.0, 1.0]) @ dc, dc))(rng.normal(size=2) * 3))
+    run(a, frames[:3], 0)
+    b.load_state_dict(checkpoint._unflatten(*_round_trip(a.state_dict())))
+    assert np.array_equal(a.B, b.B) and a.engaged == b.engaged
+    np.testing.assert_array_equal(run(a, frames[3:], 1), run(b, frames[3:], 1))
+    np.testing.assert_array_equal(a.motors.M, b.motors.M)
+    np.testing.assert_array_equal(a.lens.M, b.lens.M)
+
+
+def _round_trip(state):
+    """A state through a checkpoint's JSON skeleton and arrays, as saving and loading does."""
+    import json
+
+    arrays = {}
+    doc = json.loads(json.dumps(checkpoint._flatten(state, arrays, "")))
+    return doc, arrays
+
+
+@pytest.fixture(scope="module")
+def adapted(calibrated, tmp_path_factory):
+    """A toy default branched from a model with a body sense, its pan motor inverted, trained on
+    adapting (training.adapt): in one go, and stopped half-way and resumed."""
+    from pursuit.config import Config
+    from pursuit.training.loop import train
+
+    parent, _ = calibrated
+    start = checkpoint.iteration(parent / "model.npz")
+    cfg = Config.from_dict(checkpoint.load(parent / "model.npz")["config"]).override(
+        ["training.adapt=true", "body.pan_gain=-1", f"body.change_at={start}", "training.checkpoint_every=20"])
+    tex = [np.random.default_rng(0).random((200, 200)).astype(np.float32)]
+    whole, halves = tmp_path_factory.mktemp("whole"), tmp_path_factory.mktemp("halves")
+    train(cfg.override([f"training.iterations={start + 40}"]), whole, progress=False, textures=tex,
+          start_from=parent / "model.npz")
+    train(cfg.override([f"training.iterations={start + 20}"]), halves, progress=False, textures=tex,
+          start_from=parent / "model.npz")
+    train(cfg.override([f"training.iterations={start + 40}"]), halves, progress=False, textures=tex)
+    return parent, whole, halves
+
+
+def test_training_adapt_keeps_the_senses_and_the_body_map_and_resumes_bit_for_bit(adapted):
+    parent, whole, halves = adapted
+    a, b, p = (checkpoint.load(d / "model.npz") for d in (whole, halves, parent))
+    np.testing.assert_array_equal(a["body_sense"]["readout"]["weights"], p["body_sense"]["readout"]["weights"])
+    assert a["body_map"]["motors"]["seen"] > 0                 # it fitted as it trained
+    (doc_a, arr_a), (doc_b, arr_b) = _round_trip(a), _round_trip(b)
+    assert doc_a == doc_b and arr_a.keys() == arr_b.keys()     # the whole state: agent, world, body map
+    for key in arr_a:
+        np.testing.assert_array_equal(arr_a[key], arr_b[key])
+
+
+def test_a_model_trained_adapting_starts_from_its_body_map(adapted):
+    _, whole, _ = adapted
+    state = checkpoint.load(whole / "model.npz")
+    going_on, frozen = Controller.load(whole, adapt=True), Controller.load(whole)
+    for ctrl in (going_on, frozen):
+        np.testing.assert_array_equal(ctrl.body_map.B, state["body_map"]["B"])
+    assert going_on.body_map.fitting and not frozen.body_map.fitting
+    seen = frozen.body_map.motors.seen
+    evaluate(frozen, 2, 0, [np.random.default_rng(1).random((200, 200)).astype(np.float32)])
+    assert frozen.body_map.motors.seen == seen                 # frozen, it uses the map as it is
+
+
+def test_training_adapt_needs_a_body_sense(calibrated, tmp_path):
+    from pursuit.config import Config, ConfigError
+    from pursuit.training.loop import train
+
+    parent, _ = calibrated
+    cfg = Config.from_dict(checkpoint.load(parent / "model.npz")["config"]).override(["training.adapt=true"])
+    with pytest.raises(ConfigError, match="branch from one"):
+        train(cfg, tmp_path / "fresh", progress=False, textures=[np.ones((200, 200), np.float32)])
+    bare = tmp_path / "bare.npz"
+    state = checkpoint.load(parent / "model.npz")
+    del state["body_sense"]
+    checkpoint.save(bare, state)
+    more = cfg.override([f"training.iterations={int(state['iteration']) + 10}"])
+    with pytest.raises(ConfigError, match=f"{bare} holds none"):
+        train(more, tmp_path / "branch", progress=False, textures=[np.ones((200, 200), np.float32)], start_from=bare)
+
+
+def test_the_bundled_model_trained_on_adapting_learns_an_inverted_pan_motor(tmp_path):
+    """Behavioural: the bundled model, its pan motor wired backwards, trained on with
+    training.adapt; the map it fits from its own commands finds the sign within 2,000
+    iterations, and the eye follows the objects again (the training MAE of the last 100
+    measurements, against ~30 deg/s frozen; the tolerance leaves room for other CPUs'
+    rounding)."""
+    from pursuit import pretrained
+    from pursuit.config import Config
+    from pursuit.training.loop import train
+
+    src = pretrained.model_file()
+    state = checkpoint.load(src)
+    k = int(state["iteration"])
+    cfg = Config.from_dict(state["config"]).override(
+        ["training.adapt=true", "body.pan_gain=-1", f"body.change_at={k}", f"training.iterations={k + 2000}",
+         "training.threads=1", "training.mae_window=100", "training.checkpoint_every=100000"])
+    r = train(cfg, tmp_path / "run", progress=False, start_from=src)
+    B = checkpoint.load(tmp_path / "run" / "model.npz")["body_map"]["B"]
+    assert B[0, 0] < -0.6 and abs(B[1, 1] - 1) < 0.4
+    assert r.mae_pan < 5.0 and r.mae_tilt < 3.0

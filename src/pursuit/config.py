@@ -322,6 +322,9 @@ class TrainingConfig:
                         "thread; the same run to "
                         "rounding, another compilation of the kernels; "
                         "use 1 when several trainings share the cores)", 1, 2)
+    adapt: bool = _f(False, "the agent adapts to its body as it trains, as Controller.load(path, adapt=True) "
+                     "does at test: a body map between its commands and its motors, fitted on its body sense "
+                     "(docs/body.md); for a run branched (pursuit train --from) from a model that holds one")
     engine: str = _f("compiled", "'compiled': the model on the compiled engine; 'plain': the model as "
                      "written, plain NumPy in float64 (~20x slower; the same model to rounding)",
                      choices=("compiled", "plain"))

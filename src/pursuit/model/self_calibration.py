@@ -226,6 +226,17 @@ class ForgettingFit:
         # the fit where the commands do not change
         self.M = (self.sxy + self.prior * self.M) @ np.linalg.inv(self.sxx + self.prior * np.eye(2))
 
+    _STATE = ("sxy", "sxx", "M", "seen", "error_recent", "error_usual", "alert")
+
+    def state_dict(self) -> dict:
+        return {k: (v.copy() if isinstance(v, np.ndarray) else v) for k in self._STATE for v in [getattr(self, k)]}
+
+    def load_state_dict(self, s: dict) -> None:
+        for k in self._STATE:
+            v = s[k]
+            setattr(self, k, np.array(v, float) if k in ("sxy", "sxx", "M") else v)
+        self.seen, self.alert = int(self.seen), bool(self.alert)
+
     def _surprised(self, r2: float) -> None:
         r2 = min(r2, 100.0 * self.huber ** 2)          # a new scene is one bad change, not a body
         if self.error_recent is None:
@@ -244,7 +255,7 @@ class BodyMap:
     def __init__(self, sense: BodySense, limits, memory: float = 600.0, deadband: float = 0.4,
                  bounds: tuple[float, float] = (0.3, 3.0), huber: float = 3.0, prior: float = 1.0,
                  surprise: float = 4.0, recent: float = 25.0, alert_memory: float = 100.0, warmup: int = 100,
-                 zoom_deadband: float = 0.2):
+                 zoom_deadband: float = 0.2, fitting: bool = True):
         if not (deadband >= 0 and zoom_deadband >= 0 and 0 < bounds[0] <= 1 <= bounds[1] and warmup >= 0):
             raise ValueError("a body map needs deadbands >= 0, bounds around 1 and warmup >= 0")
         fit = dict(memory=memory, huber=huber, prior=prior, surprise=surprise, recent=recent,
@@ -255,6 +266,7 @@ class BodyMap:
         self.deadband, self.zoom_deadband, self.bounds, self.warmup = deadband, zoom_deadband, bounds, warmup
         self._ideal_inv, self._pixels_inv = np.linalg.inv(sense.ideal), np.linalg.inv(sense.pixels)
         self._hann = cv2.createHanningWindow((SHIFT_WINDOW, SHIFT_WINDOW), cv2.CV_32F)
+        self.fitting = fitting   # False: the map and zoom in use stay as they are (a model trained adapting, frozen)
         self.forget()
 
     def forget(self) -> None:
@@ -272,6 +284,25 @@ class BodyMap:
         self._reading = self._shift_reading = None
         self._sent = [np.zeros(2), np.zeros(2), np.zeros(2)]   # c(k-3), c(k-2), c(k-1)
 
+    def state_dict(self) -> dict:
+        """What it learned of the body and the readings of the last frame: a training checkpoint
+        resumes it where it stopped, and a model trained adapting starts its test from it."""
+        return {"motors": self.motors.state_dict(), "lens": self.lens.state_dict(), "B": self.B.copy(),
+                "engaged": self.engaged, "zoom": self.zoom,
+                "frame": None if self._frame is None else self._frame.copy(),
+                **{k: None if v is None else np.array(v, float) for k, v in
+                   (("shift", self._shift), ("reading", self._reading), ("shift_reading", self._shift_reading))},
+                "sent": [c.copy() for c in self._sent]}
+
+    def load_state_dict(self, s: dict) -> None:
+        self.motors.load_state_dict(s["motors"])
+        self.lens.load_state_dict(s["lens"])
+        self.B, self.engaged, self.zoom = np.array(s["B"], float), bool(s["engaged"]), float(s["zoom"])
+        self._frame = None if s["frame"] is None else np.array(s["frame"], np.float32)
+        self._shift, self._reading, self._shift_reading = (None if s[k] is None else np.array(s[k], float)
+                                                           for k in ("shift", "reading", "shift_reading"))
+        self._sent = [np.array(c, float) for c in s["sent"]]
+
     @property
     def estimate(self) -> np.ndarray:
         """The fit's map of the body, ``M0^-1 M``."""
@@ -283,9 +314,10 @@ class BodyMap:
         if min(frame.shape) < SHIFT_WINDOW:
             raise ValueError(f"a body map reads the lens from the central {SHIFT_WINDOW} pixels; the frame is "
                              f"{frame.shape}")
-        raw = np.ascontiguousarray(central(frame, SHIFT_WINDOW), np.float32)
-        self._shift = None if self._frame is None else image_shift(self._frame, raw, self._hann)
-        self._frame = raw
+        if self.fitting:
+            raw = np.ascontiguousarray(central(frame, SHIFT_WINDOW), np.float32)
+            self._shift = None if self._frame is None else image_shift(self._frame, raw, self._hann)
+            self._frame = raw
         return unzoomed(frame, side, self.zoom)
 
     def step(self, D: np.ndarray | None, known_jump: bool, command: np.ndarray) -> np.ndarray:
@@ -293,14 +325,15 @@ class BodyMap:
         pair yet; ``known_jump``: the model knows the pair spans a jump) and on the image's
         shift (:meth:`see`), then the command to send for the model's ``command``, clipped
         to the eye's limits."""
-        s = None if D is None or known_jump else self.sense.readout(D)
-        p = None if self._shift is None or known_jump else self._pixels_inv @ self._shift
-        dc = self._sent[1] - self._sent[0]
-        if s is not None and self._reading is not None:
-            self.observe(s - self._reading, dc)
-        if p is not None and self._shift_reading is not None:
-            self.observe_lens(p - self._shift_reading, dc)
-        self._reading, self._shift_reading = s, p
+        if self.fitting:
+            s = None if D is None or known_jump else self.sense.readout(D)
+            p = None if self._shift is None or known_jump else self._pixels_inv @ self._shift
+            dc = self._sent[1] - self._sent[0]
+            if s is not None and self._reading is not None:
+                self.observe(s - self._reading, dc)
+            if p is not None and self._shift_reading is not None:
+                self.observe_lens(p - self._shift_reading, dc)
+            self._reading, self._shift_reading = s, p
         sent = np.clip(np.linalg.solve(self.B, np.asarray(command, float)), -self.limits, self.limits)
         self._sent = [self._sent[1], self._sent[2], sent]
         return sent

@@ -34,7 +34,9 @@ velocity changes come from it; ``paper_strict`` leaves it out.
 while it works (:mod:`pursuit.model.self_calibration`): from the frames and its own commands
 it fits how the body maps them (a motor's gain or sign, swapped axes) and sends its
 commands through the inverse. ``reset()`` keeps what it learned of the body; ``forget_body()``
-drops it. The model file must hold a body sense (``pursuit calibrate``).
+drops it. The model file must hold a body sense (``pursuit calibrate``). A model trained
+adapting (``training.adapt``) holds the body map it learned: with ``adapt`` the controller
+starts from it, without it uses that map as it is.
 """
 
 from __future__ import annotations
@@ -137,13 +139,19 @@ class ModelController:
         if "sense" in state and not paper_strict:
             sense = read_readout(path, state, "sense", SlipSense.from_state, agent)
         body_map = None
-        if adapt:
-            if paper_strict:
-                raise ValueError("adapt is not part of the paper's protocol: leave out paper_strict")
-            if "body_sense" not in state:
-                raise checkpoint.CheckpointError(f"checkpoint {path} holds no body sense to adapt with: "
-                                                 f"pursuit calibrate {path} --body-only")
-            body_map = BodyMap(read_readout(path, state, "body_sense", BodySense.from_state, agent), agent.limits)
+        if adapt and paper_strict:
+            raise ValueError("adapt is not part of the paper's protocol: leave out paper_strict")
+        if adapt and "body_sense" not in state:
+            raise checkpoint.CheckpointError(f"checkpoint {path} holds no body sense to adapt with: "
+                                             f"pursuit calibrate {path} --body-only")
+        if adapt or ("body_map" in state and not paper_strict):
+            body_map = BodyMap(read_readout(path, state, "body_sense", BodySense.from_state, agent), agent.limits,
+                               fitting=adapt)
+            if "body_map" in state:              # trained adapting (training.adapt): what it learned of its body
+                try:
+                    body_map.load_state_dict(state["body_map"])
+                except (KeyError, TypeError, ValueError) as exc:
+                    raise checkpoint.CheckpointError(f"checkpoint {path}: its body map is damaged ({exc})") from None
         return cls(agent, int(state["iteration"]), sense, body_map)
 
     @property

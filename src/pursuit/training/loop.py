@@ -90,6 +90,26 @@ class Trainer:
         self._frames = ([np.empty((side, side), np.float32) for _ in range(2)]
                         if hasattr(self.world, "window_job") else None)
         self._window = None                                # frame k, when rendered ahead
+        self.body_map = None         # training.adapt: the body map between the agent's commands and its motors
+        self.carried = {}            # training.adapt: the model's senses, as in the state it was loaded from
+
+    def adapting(self, state: dict, source) -> None:
+        """``training.adapt``: the agent adapts to its body as it trains, through the body map
+        its model's body sense fits (:class:`pursuit.model.self_calibration.BodyMap`), started
+        from what ``state`` learned of the body (if anything). The senses of ``state`` (a
+        model file's, read from ``source``) are kept in every state this trainer saves."""
+        from ..model.self_calibration import BodyMap, BodySense
+        from ..protocol.controller import read_readout
+
+        if "body_sense" not in state:
+            raise ConfigError(f"training.adapt needs a body sense to adapt with, and {source} holds none: branch "
+                              f"from a model that has one (pursuit calibrate MODEL --body-only)")
+        sense = read_readout(Path(source), state, "body_sense", BodySense.from_state, self.agent)
+        self.body_map = BodyMap(sense, self.agent.limits)
+        if "body_map" in state:
+            self.body_map.load_state_dict(state["body_map"])
+        self.carried = {k: state[k] for k in ("sense", "body_sense") if k in state}
+        self._frames = None                                # it sees the whole frame, rendered when due
 
     def _reset_interval(self) -> None:
         self.acc = {"reward": 0.0, **{s: 0.0 for s in self.cfg.coding.active}, "n": 0}
@@ -114,7 +134,9 @@ class Trainer:
             self.errors[0].append(float(err[0]))
             self.errors[1].append(float(err[1]))
         try:
-            if self._frames is not None:
+            if self.body_map is not None:
+                info = self._step_adapting()
+            elif self._frames is not None:
                 info = self._step_ahead()
             else:
                 cmd, info = self.agent.step(world.window(self.agent.window), learn=True,
@@ -155,6 +177,21 @@ class Trainer:
         self._window = job[-1]
         return info
 
+    def _step_adapting(self):
+        """The iteration of ``training.adapt``: the agent sees the whole frame through the body
+        map's zoom and its command goes to the motors through the map, as a controller that
+        adapts does at test (:meth:`pursuit.protocol.controller.ModelController.step`), while
+        it learns."""
+        from ..model.slip_sense import odd_features
+
+        world, agent = self.world, self.agent
+        window = self.body_map.see(world.frame(), agent.window)
+        recentred = world.recentred
+        v, info = agent.step(window, learn=True, eye_reset=recentred)
+        D = odd_features(agent, info.features) if info.actions is not None else None
+        world.advance(self.body_map.step(D, bool(recentred or info.jump), v))
+        return info
+
     def metrics_row(self, rate: float) -> dict:
         a, n = self.acc, max(self.acc["n"], 1)
         mae = self.mae()
@@ -167,7 +204,8 @@ class Trainer:
     def state_dict(self) -> dict:
         return {"iteration": self.iteration, "config": self.cfg.to_dict(),
                 "world": self.world.state_dict(), "agent": self.agent.state_dict(),
-                "errors": [np.array(e) for e in self.errors], "acc": dict(self.acc)}
+                "errors": [np.array(e) for e in self.errors], "acc": dict(self.acc), **self.carried,
+                **({"body_map": self.body_map.state_dict()} if self.body_map is not None else {})}
 
     def load_state_dict(self, s: dict) -> None:
         self.world.load_state_dict(s["world"])
@@ -312,12 +350,16 @@ class Run:
                 raise ConfigError(f"{out} holds a run with another configuration; "
                                   f"use another --out or the same config (see {out / 'config.toml'})")
             trainer.load_state_dict(state)
+            if cfg.training.adapt:
+                trainer.adapting(state, self.ckpt_path)
             self.resumed_from = trainer.iteration
             self.rows = _read_metrics(self.metrics_path, self.resumed_from)
         elif start_from is not None:
             start_from = Path(start_from)
             branch = _branch_state(start_from, cfg)
             trainer.load_state_dict(branch)
+            if cfg.training.adapt:
+                trainer.adapting(branch, start_from)
             self.resumed_from = trainer.iteration
             branch["config"] = cfg.to_dict()
             checkpoint.save(out / "initial.npz", branch)
@@ -325,6 +367,9 @@ class Run:
             self.rows = _read_metrics(parent_dir / "metrics.csv", self.resumed_from)
             _write_metrics(self.metrics_path, self.rows, metrics_columns(self.cfg))
         else:
+            if cfg.training.adapt:
+                raise ConfigError("training.adapt needs the body sense of a trained model: branch from one "
+                                  "(pursuit train --from RUN)")
             checkpoint.save(out / "initial.npz", trainer.state_dict())
             self.rows = []
         (out / "config.toml").write_text(cfg.to_toml())
