@@ -191,18 +191,47 @@ def test_body_claims_follow_their_rules():
     assert "1,100,000" in c[0].found and "never back" in c[2].found and "nothing to recover from" in c[4].found
 
 
+def test_the_default_trained_on_adapting_is_back_by_its_rule():
+    """Back: its test within 1.25x the default's level before the change, or within 0.3 deg/s of it."""
+    from pursuit.experiments.reproduce.body import trained_adapting_claims
+    from pursuit.experiments.reproduce.plan import PRESETS
+
+    def change(pan, tilt):
+        return {"label": "x", "trained_adapting": {"tests": [{"mae_pan": pan, "mae_tilt": tilt}] * 2}}
+
+    r = {"adapt": {"default": {"unchanged": {"frozen": {"mae_pan": 0.8, "mae_tilt": 0.4}, "sequences": 10}}},
+         "changes": {"near": change(1.0, 0.6), "far": change(1.3, 0.7), "better": change(0.5, 0.3)}}
+    c = trained_adapting_claims(r, PRESETS["body"])              # level 0.6: back within 0.9 deg/s
+    assert [x.reproduced for x in c] == [True, False, True] and "1,020,000" in c[0].text
+
+
+def test_recovery_reads_a_shorter_continuation():
+    from pursuit.experiments.reproduce.body import recovery
+    from pursuit.experiments.reproduce.plan import PRESETS
+
+    p = PRESETS["body"]
+    end = p.iterations + p.adapt_training
+    k = np.arange(p.iterations - 100_000, end + 1, 1000)
+    e = np.where(k <= p.iterations, 1.0, np.where(k <= p.iterations + 2000, 5.0, 1.05))
+    r = recovery(k, e, p, end)
+    assert r["peak"] == 5.0 and r["end"] == pytest.approx(1.05) and r["recovered_at"] == p.iterations + 3000
+
+
 @pytest.mark.slow
 def test_body_smoke_preset_end_to_end(tmp_path):
     from pursuit.experiments.reproduce import reproduce
 
     report = reproduce("body-smoke", tmp_path / "body", workers=2, log=lambda *a: None)
     md = report.read_text()
-    # per change: recovery and the servo; adapting at test: back in time and the servos; the unchanged body
-    assert "preset 'body-smoke'" in md and md.count("| yes |") + md.count("| **no** |") == 4 * len(BODY_CHANGES) + 1
+    # per change: recovery and the servo, the default trained on adapting back by the end, adapting at test
+    # back in time and the servos; the unchanged body
+    assert "preset 'body-smoke'" in md and md.count("| yes |") + md.count("| **no** |") == 5 * len(BODY_CHANGES) + 1
+    assert "trained on adapting" in md
     for change in BODY_CHANGES.values():
         assert f"| {change[0]} |" in md
     assert "Adapting while it works" in md
-    for fig in ("body_recovery", "body_tests", "body_adaptation_default", "body_adaptation_paper"):
+    for fig in ("body_recovery", "body_recovery_adapting", "body_tests", "body_adaptation_default",
+                "body_adaptation_paper"):
         assert (tmp_path / "body" / "figures" / f"{fig}.png").stat().st_size > 1000
 
 

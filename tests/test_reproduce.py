@@ -20,9 +20,12 @@ def test_plan_puts_parents_first():
         for i, r in enumerate(runs):
             if r.parent:
                 assert r.parent in names[:i]
-                assert r.iterations == preset.perturbed_iterations
+                adapting = r.name.startswith("body_adapt/")       # the default, trained on adapting
+                assert r.iterations == (preset.iterations + preset.adapt_training if adapting
+                                        else preset.perturbed_iterations)
+                assert adapting == ("training.adapt=true" in r.overrides) == r.parent.startswith("default/")
         assert sum(r.name.startswith("two_scale/") for r in runs) == preset.trials
-        branches = len(BODY_CHANGES) if preset.kind == "body" else len(ANGLES)
+        branches = 2 * len(BODY_CHANGES) if preset.kind == "body" else len(ANGLES)
         assert sum(r.parent is not None for r in runs) == preset.trials * branches
     paper = PRESETS["paper"]
     assert (paper.iterations, paper.perturbed_iterations, paper.trials, paper.sequences) == (1_000_000, 1_500_000, 4, 200)

@@ -342,23 +342,23 @@ def sweep_figure(spec, rows: list[dict], path: Path) -> Path:
     return path
 
 
-def body_recovery(r: dict, preset, out: Path) -> Path:
-    """The pan and tilt training MAE through each change of the body, SD over trials; the
+def body_recovery(changes: dict, change_at: int, end: int, out: Path, name: str = "body_recovery") -> Path:
+    """The pan and tilt training MAE through each change of the body (``changes``: name -> its
+    label and curves), at ``change_at`` with training continued to ``end``, SD over trials; the
     change (dashed) and the recovery of their mean (green)."""
     plt = _pyplot()
-    changes = r["changes"]
     cols = 4
     rows = -(-len(changes) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), sharey=True, squeeze=False)
-    span = preset.perturbed_iterations - preset.iterations
+    span = end - change_at
     for ax, c in zip(axes.flat, changes.values()):
         k = np.array(c["iteration"])
-        shown = k > preset.iterations - span
+        shown = (k > change_at - span) & (k <= end)
         for axis, color in (("pan", "C0"), ("tilt", "C1")):
             m, s = np.array(c[axis]), np.array(c[f"{axis}_sd"])
             ax.plot(k[shown], m[shown], color=color, label=axis)
             ax.fill_between(k[shown], (m - s)[shown], (m + s)[shown], color=color, alpha=0.25)
-        ax.axvline(preset.iterations, color="k", ls="--", lw=0.8)
+        ax.axvline(change_at, color="k", ls="--", lw=0.8)
         if c["recovery"]["recovered_at"] is not None:
             ax.axvline(c["recovery"]["recovered_at"], color="C2", lw=0.8)
         ax.set(title=c["label"], xlabel="training iterations")
@@ -367,7 +367,7 @@ def body_recovery(r: dict, preset, out: Path) -> Path:
         ax.axis("off")
     for ax in axes[:, 0]:
         ax.set_ylabel("training MAE (deg/s)")
-    return _save(fig, out, "body_recovery")
+    return _save(fig, out, name)
 
 
 def body_tests(r: dict, out: Path) -> Path:

@@ -113,7 +113,12 @@ def reproduce(preset_name: str = "quick", out: str | Path | None = None, workers
     fig_dir.mkdir(exist_ok=True)
     if preset.kind in ("body", "beyond"):
         if preset.kind == "body":
-            figs = {"recovery": figures.body_recovery(r["body"], preset, fig_dir),
+            ch = r["body"]["changes"]
+            figs = {"recovery": figures.body_recovery(ch, preset.iterations, preset.perturbed_iterations, fig_dir),
+                    "recovery_adapting": figures.body_recovery(
+                        {n: {"label": c["label"], **c["trained_adapting"]} for n, c in ch.items()},
+                        preset.iterations, preset.iterations + preset.adapt_training, fig_dir,
+                        "body_recovery_adapting"),
                     "tests": figures.body_tests(r["body"], fig_dir),
                     **{f"adapt_{k}": figures.body_adaptation(a["changes"], fig_dir, f"body_adaptation_{k}")
                        for k, a in r["body"]["adapt"].items()}}

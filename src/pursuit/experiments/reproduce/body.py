@@ -46,14 +46,15 @@ def _body(sets: tuple) -> dict:
     return dataclasses.asdict(Config().override(list(sets)).body) | {"change_at": 0}
 
 
-def _model_test(path: str, body: dict | None, sequences: int) -> dict:
-    """The test protocol of one model, in its own body (``None``) or in ``body``."""
+def _model_test(path: str, body: dict | None, sequences: int, adapt: bool = False) -> dict:
+    """The test protocol of one model, in its own body (``None``) or in ``body``; ``adapt``:
+    adapting to its body as it works."""
     from ...engine.timing import single_threaded_libraries
     from ...protocol.controller import Controller
     from ...protocol.evaluation import evaluate
 
     with single_threaded_libraries():
-        r = evaluate(Controller.load(path), sequences, 0, texture_set("test"),
+        r = evaluate(Controller.load(path, adapt=adapt), sequences, 0, texture_set("test"),
                      body=None if body is None else BodyConfig(**body))
     return r.summary()
 
@@ -80,9 +81,10 @@ def _curves(lab: Lab, runs: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return k, pan, tilt
 
 
-def recovery(k: np.ndarray, e: np.ndarray, preset: Preset) -> dict:
+def recovery(k: np.ndarray, e: np.ndarray, preset: Preset, end: int | None = None) -> dict:
     """Before, peak, end and the recovery of a training-error curve ``e`` (one per row of ``k``)
-    through a change at ``preset.iterations``.
+    through a change at ``preset.iterations``, the training continued to ``end`` (default:
+    ``preset.perturbed_iterations``).
 
     before: mean over the last 10 % of the nominal training; peak: the maximum in the first
     half of the continued training; end: the mean over its last fifth; recovered: the end
@@ -91,11 +93,12 @@ def recovery(k: np.ndarray, e: np.ndarray, preset: Preset) -> dict:
     the level before by more than the windows' own swing (:data:`DISTURBED`), else there was
     nothing to recover from."""
     p = preset
-    span = p.perturbed_iterations - p.iterations
+    last = p.perturbed_iterations if end is None else end
+    span = last - p.iterations
     before = float(e[rows_within(k, p.iterations - max(p.iterations // 10, 1), p.iterations, last=True)].mean())
     after = rows_within(k, p.iterations, p.iterations + max(span // 2, 1))
     peak = float(e[after].max())
-    end = float(e[rows_within(k, p.perturbed_iterations - max(span // 5, 1), p.perturbed_iterations, last=True)].mean())
+    end = float(e[rows_within(k, last - max(span // 5, 1), last, last=True)].mean())
     rise = peak - before
     level = before + (1 - RECOVERED) * rise
     i_peak = int(np.flatnonzero(after)[np.argmax(e[after])])
@@ -133,15 +136,38 @@ def body_changes(lab: Lab) -> dict:
             return {"just_after": tests[:m], "recovered": tests[m:], "servo_old": servo_old, "servo_new": servo_new}
 
         c = dict(lab.cached(f"body_{name}", lab.key(*parents, *paths, body=body, servo=1), compute))
-        # the curves and their rule from the runs' metrics each time (cheap; the tests are cached)
-        k, pan, tilt = _curves(lab, runs)
-        both = (pan + tilt) / 2
-        c.update({"iteration": k.tolist(), "mean": both.mean(0).tolist(), "sd": both.std(0).tolist(),
-                  "pan": pan.mean(0).tolist(), "pan_sd": pan.std(0).tolist(),
-                  "tilt": tilt.mean(0).tolist(), "tilt_sd": tilt.std(0).tolist(),
-                  "recovery": recovery(k, both.mean(0), p), "trials": [recovery(k, e, p) for e in both]})
+        c.update(_curve_summary(lab, runs, p.perturbed_iterations))
+        c["trained_adapting"] = trained_adapting(lab, name, body)
         out["changes"][name] = {"label": label, "sets": list(sets), **c}
     return out
+
+
+def _curve_summary(lab: Lab, runs: list[str], end: int) -> dict:
+    """The runs' training curves through the change (mean and SD over trials) and their recovery
+    (:func:`recovery`), from their metrics each time (cheap)."""
+    k, pan, tilt = _curves(lab, runs)
+    both = (pan + tilt) / 2
+    p = lab.preset
+    return {"iteration": k.tolist(), "mean": both.mean(0).tolist(), "sd": both.std(0).tolist(),
+            "pan": pan.mean(0).tolist(), "pan_sd": pan.std(0).tolist(),
+            "tilt": tilt.mean(0).tolist(), "tilt_sd": tilt.std(0).tolist(),
+            "recovery": recovery(k, both.mean(0), p, end), "trials": [recovery(k, e, p, end) for e in both]}
+
+
+def trained_adapting(lab: Lab, name: str, body: dict) -> dict:
+    """The default trained on through a change, adapting (``training.adapt``): its training
+    curves, and each trial's test in the changed body, adapting from what it learned."""
+    p = lab.preset
+    runs = [f"body_adapt/{name}/seed{s}" for s in range(p.trials)]
+    paths = [lab.model(r) for r in runs]
+    m = len(paths)
+
+    def compute():
+        return {"tests": lab.map(_model_test, [str(q) for q in paths], [None] * m, [p.sequences] * m, [True] * m)}
+
+    c = dict(lab.cached(f"body_adapt_{name}", lab.key(*paths, body=body), compute))
+    c.update(_curve_summary(lab, runs, p.iterations + p.adapt_training))
+    return c
 
 
 MODEL_SETS = {"default": ("pursuit train's default", "default"), "paper": ("the paper's model", "two_scale")}
@@ -273,7 +299,28 @@ def body_claims(r: dict, preset: Preset) -> list[Claim]:
                          "servo calibrated for the old body",
                          f"model {_pt(c['recovered'])}, servo {_pt(c['servo_old'])} deg/s (pan / tilt)",
                          aec < servo))
-    return out + (adaptation_claims(r["adapt"]) if "adapt" in r else [])
+    return out + (trained_adapting_claims(r, preset) + adaptation_claims(r["adapt"]) if "adapt" in r else [])
+
+
+def trained_adapting_claims(r: dict, preset: Preset) -> list[Claim]:
+    """Per change, of the default trained on adapting: its test in the changed body is back
+    within 1.25x (or 0.3 deg/s) of its level before the change, as at test (:func:`adaptation_claims`)."""
+    from ..adaptation import BACK, OR_WITHIN
+
+    b = _trained_before(r)
+    level = (b["mae_pan"] + b["mae_tilt"]) / 2
+    bound = max(BACK * level, level + OR_WITHIN)
+    end = preset.iterations + preset.adapt_training
+    out = []
+    for c in r["changes"].values():
+        tests = c["trained_adapting"]["tests"]
+        e = (mean_of(tests, "mae_pan") + mean_of(tests, "mae_tilt")) / 2
+        out.append(Claim(f"The default, trained on adapting through the change ({c['label']}), is back by "
+                         f"{end:,} iterations.",
+                         f"its test MAE (mean of pan and tilt, mean over trials), adapting, within {BACK:g}x the "
+                         f"default's before the change, or within {OR_WITHIN:g} deg/s of it",
+                         f"before {level:.2f}, at {end:,} {e:.2f} deg/s ({_pt(tests)} pan / tilt)", e <= bound))
+    return out
 
 
 def write_body_report(rep, r: dict, preset: Preset, figs: dict) -> None:
@@ -305,7 +352,40 @@ def write_body_report(rep, r: dict, preset: Preset, figs: dict) -> None:
                for c in r["changes"].values()
                for s, (a, b, t) in enumerate(zip(c["just_after"], c["recovered"], c["trials"]))])
     if "adapt" in r:
+        _write_trained_adapting(rep, r, preset, figs)
         _write_adaptation(rep, r["adapt"], figs)
+
+
+def _trained_before(r: dict) -> dict:
+    """The default before any change: its frozen test in the body it knows (the unchanged check)."""
+    return r["adapt"]["default"]["unchanged"]["frozen"]
+
+
+def _write_trained_adapting(rep, r: dict, preset: Preset, figs: dict) -> None:
+    end = preset.iterations + preset.adapt_training
+    before = _trained_before(r)
+    rep.h(2, "The default trained on through the change, adapting")
+    rep.p(f"pursuit train's default ({preset.iterations:,} iterations), its body changed, trained on to {end:,} "
+          "with training.adapt: it fits how its body maps its commands as it learns, as a controller loaded with "
+          "adapt=True does. Test protocol, held-out photographs, mean over trials; the test adapting, from what "
+          f"training learned of the body. Before: the default frozen in the body it knows "
+          f"({r['adapt']['default']['unchanged']['sequences']} sequences per trial). Training MAE over windows of "
+          "100 measurements (1,000 iterations): its level before the change, its peak and its end, and the "
+          "iteration where it came back within 10 % of the rise.")
+    rows = []
+    for c in r["changes"].values():
+        t = c["trained_adapting"]
+        rec = t["recovery"]
+        at = rec["recovered_at"]
+        when = f"{at:,}" if at is not None else "not back" if rec["disturbed"] else "no rise"
+        rows.append([c["label"], f"{before['mae_pan']:.2f} / {before['mae_tilt']:.2f}", _pt(t["tests"]),
+                     f"{rec['before']:.2f} / {rec['peak']:.2f} / {rec['end']:.2f}", when,
+                     _pt(c["servo_old"]), _pt(c["servo_new"])])
+    rep.table(["change", "default before", f"trained on adapting, at {end:,}", "training: before / peak / end",
+               "training back at", "servo, old calibration", "servo, recalibrated"], rows)
+    rep.figure(figs["recovery_adapting"], "Training MAE (windows of 100 measurements after the change) of pan and "
+               "tilt of the default trained on adapting through each change, mean and SD over trials; dashed: the "
+               "change; green: where the mean of the two axes came back within 10 % of its rise.")
 
 
 def _write_adaptation(rep, r: dict, figs: dict) -> None:

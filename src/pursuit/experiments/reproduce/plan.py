@@ -9,6 +9,10 @@ from ...config import Config
 
 ANGLES = (30, 90)               # the perturbations of §3.2.3, deg
 
+# the default trained on adapting: its training MAE over 100 measurements (1,000 iterations), so that
+# the curve resolves the first thousands of iterations after a change
+ADAPT_WINDOW = "training.mae_window=100"
+
 # The changes of the body (docs/body.md): name -> (what it is, the config that makes it)
 BODY_CHANGES = {
     "zoom_out": ("focal length x0.5", ("body.focal_scale=0.5",)),
@@ -72,6 +76,8 @@ class Preset:
     adapt_frames: tuple = (2000, 5000, 500)   # "body": frames before and after a change made while a
                                               # model adapts at test (docs/body.md), and the window
     adapt_sequences: int = 1000  # "body": test sequences of the unchanged-body check, adapting and not
+    adapt_training: int = 20_000  # "body": iterations the default trains on after each change, adapting
+                                  # (training.adapt)
 
 
 PRESETS = {
@@ -87,7 +93,7 @@ PRESETS = {
                                "training continued to 1.2M, against a calibrated servo", kind="body"),
     "body-smoke": Preset("body-smoke", 2_000, 3_000, 2, 6, 1_000, (0, 20, 40), 1_000,
                          "a smoke test of the body pipeline (numbers meaningless)", kind="body",
-                         adapt_frames=(100, 200, 100), adapt_sequences=10),
+                         adapt_frames=(100, 200, 100), adapt_sequences=10, adapt_training=500),
     "beyond": Preset("beyond", 1_000_000, 1_000_000, 4, 1_000, 100_000, checkpoint_every=50_000,
                      description="beyond the paper: discrete and continuous policies, with and without the eye's "
                                  "resets told, 4 trials of 1M iterations, 1,000 test sequences, paper-strict beside "
@@ -128,13 +134,19 @@ def plan(preset: Preset) -> list[RunSpec]:
     if preset.kind == "beyond":     # every variant, every trial, each with its learning curve
         return [RunSpec(f"{name}/seed{s}", s, preset.iterations, sets, snapshot_every=preset.curve_every)
                 for name, (_, sets) in VARIANTS.items() for s in range(preset.trials)]
-    if preset.kind == "body":       # each change of the body from the end of the nominal training; and
-        # pursuit train's default, with its senses, for the changes made while a model adapts at test
-        return runs + [RunSpec(f"body/{name}/seed{s}", s, preset.perturbed_iterations,
-                               (*sets, f"body.change_at={preset.iterations}"), parent=f"two_scale/seed{s}")
-                       for name, (_, sets) in BODY_CHANGES.items() for s in range(preset.trials)] \
-            + [RunSpec(f"default/seed{s}", s, preset.iterations, (*DEFAULT, "sense.calibrate=true"))
-               for s in range(preset.trials)]
+    if preset.kind == "body":
+        # pursuit train's default, with its senses (for the changes made while a model adapts at
+        # test), and trained on through each change, adapting; then the paper's model trained on
+        # through each change from the end of its nominal training
+        return [RunSpec(f"default/seed{s}", s, preset.iterations, (*DEFAULT, "sense.calibrate=true"))
+                for s in range(preset.trials)] \
+            + [RunSpec(f"body_adapt/{name}/seed{s}", s, preset.iterations + preset.adapt_training,
+                       (*DEFAULT, "sense.calibrate=true", "training.adapt=true", ADAPT_WINDOW, *sets,
+                        f"body.change_at={preset.iterations}"), parent=f"default/seed{s}")
+               for name, (_, sets) in BODY_CHANGES.items() for s in range(preset.trials)] \
+            + runs + [RunSpec(f"body/{name}/seed{s}", s, preset.perturbed_iterations,
+                              (*sets, f"body.change_at={preset.iterations}"), parent=f"two_scale/seed{s}")
+                      for name, (_, sets) in BODY_CHANGES.items() for s in range(preset.trials)]
     runs += [RunSpec(f"{scale}/seed0", 0, preset.iterations, (f'coding.scales="{scale}"',),
                      snapshot_every=preset.curve_every) for scale in ("fine", "coarse")]
     runs += [RunSpec(f"rot{a}/seed{s}", s, preset.perturbed_iterations, (f"world.rotation={a}",),
