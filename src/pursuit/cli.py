@@ -418,7 +418,8 @@ def _test(args) -> int:
                      hold_on_jumps=args.hold_on_jumps, body=body, simulator=args.world, change_at=args.change_at)
         w = ctrl.config.world
         return {**r.summary(), "paper_strict": args.paper_strict, "slip_sense": ctrl.sense is not None,
-                **({"adapt": True, "body_map": ctrl.body_map.B.tolist(), "zoom": ctrl.body_map.zoom}
+                **({"adapt": ctrl.body_map.fitting, "body_map": ctrl.body_map.B.tolist(),
+                    "zoom": ctrl.body_map.zoom}
                    if ctrl.body_map is not None else {}),
                 **({"change_at": args.change_at, "windows": r.windows(args.window, args.change_at)} if trained and windowed else {}),
                 **({"per_texture": r.per_texture(names)} if trained and args.per_texture else {}),

@@ -120,7 +120,7 @@ class ModelController:
         greedy policy reads the current actor weights (not their running average), the
         feature normaliser is frozen (at the long-memory state ``reset`` restores), and an
         ``eye_reset`` from the driver is ignored (a learned jump detector is the model's
-        own and stays), and so is a slip sense the model file holds. An
+        own and stays), and so are a slip sense and a body map the model file holds. An
         untrained model's normaliser has seen nothing to freeze (it would map every frame
         to zero features): it adapts, as by default."""
         path = resolve(path)

@@ -427,12 +427,14 @@ class Run:
 
 
 def complete(out: str | Path, cfg: Config) -> bool:
-    """The run in ``out`` holds its final model, with its slip sense where ``[sense]`` asks for one."""
+    """The run in ``out`` holds its final model, with its slip sense where ``[sense]`` asks for one
+    (a run trained adapting keeps the senses it branched with, if any)."""
     try:
         state = checkpoint.load(Path(out) / "model.npz")
     except checkpoint.CheckpointError:                  # none yet, or unreadable: train it
         return False
-    return int(state["iteration"]) == cfg.training.iterations and (not cfg.sense.calibrate or "sense" in state)
+    return int(state["iteration"]) == cfg.training.iterations and (
+        not cfg.sense.calibrate or cfg.training.adapt or "sense" in state)
 
 
 def _sense(result: TrainResult, cfg: Config, textures, progress: bool, stop=None) -> TrainResult:
@@ -440,8 +442,10 @@ def _sense(result: TrainResult, cfg: Config, textures, progress: bool, stop=None
     once into ``model.npz``, unless that file holds one already. SIGINT/SIGTERM stop it; the
     model is then kept without it, and the same command calibrates it."""
     model = result.out / "model.npz"
+    # trained adapting (training.adapt), it keeps the senses it branched with: they read the features in
+    # the body it was calibrated in, which its map restores; fitted anew in the changed body, they would not
     if not (cfg.sense.calibrate and result.iterations >= cfg.training.iterations and model.exists()) \
-            or "sense" in checkpoint.load(model):
+            or cfg.training.adapt or "sense" in checkpoint.load(model):
         return result
     from .calibration import calibrate_run
 
