@@ -405,3 +405,13 @@ def test_the_bundled_model_trained_on_adapting_learns_an_inverted_pan_motor(tmp_
     B = checkpoint.load(tmp_path / "run" / "model.npz")["body_map"]["B"]
     assert B[0, 0] < -0.6 and abs(B[1, 1] - 1) < 0.4
     assert r.mae_pan < 5.0 and r.mae_tilt < 3.0
+
+
+def test_a_damaged_body_map_is_a_one_line_error(adapted, tmp_path):
+    _, whole, _ = adapted
+    state = checkpoint.load(whole / "model.npz")
+    del state["body_map"]["motors"]
+    bad = tmp_path / "bad.npz"
+    checkpoint.save(bad, state)
+    with pytest.raises(CheckpointError, match=f"{bad}: its body map is damaged"):
+        Controller.load(bad, adapt=True)

@@ -147,11 +147,7 @@ class ModelController:
         if adapt or ("body_map" in state and not paper_strict):
             body_map = BodyMap(read_readout(path, state, "body_sense", BodySense.from_state, agent), agent.limits,
                                fitting=adapt)
-            if "body_map" in state:              # trained adapting (training.adapt): what it learned of its body
-                try:
-                    body_map.load_state_dict(state["body_map"])
-                except (KeyError, TypeError, ValueError) as exc:
-                    raise checkpoint.CheckpointError(f"checkpoint {path}: its body map is damaged ({exc})") from None
+            read_body_map(path, state, body_map)
         return cls(agent, int(state["iteration"]), sense, body_map)
 
     @property
@@ -220,6 +216,17 @@ def read_readout(path: Path, state: dict, key: str, build, agent: Agent):
         raise checkpoint.CheckpointError(f"checkpoint {path}: its {what} reads {readout.n_features} "
                                          f"features, the model has {n}")
     return readout
+
+
+def read_body_map(path: Path, state: dict, body_map: BodyMap) -> None:
+    """What a model file trained adapting (``training.adapt``) learned of its body, loaded into
+    ``body_map``; nothing where it holds none; a one-line CheckpointError where it is damaged."""
+    if "body_map" not in state:
+        return
+    try:
+        body_map.load_state_dict(state["body_map"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise checkpoint.CheckpointError(f"checkpoint {path}: its body map is damaged ({exc})") from None
 
 
 def check_frame(frame, shape: tuple[int, int]) -> np.ndarray:

@@ -99,15 +99,14 @@ class Trainer:
         from what ``state`` learned of the body (if anything). The senses of ``state`` (a
         model file's, read from ``source``) are kept in every state this trainer saves."""
         from ..model.self_calibration import BodyMap, BodySense
-        from ..protocol.controller import read_readout
+        from ..protocol.controller import read_body_map, read_readout
 
         if "body_sense" not in state:
             raise ConfigError(f"training.adapt needs a body sense to adapt with, and {source} holds none: branch "
                               f"from a model that has one (pursuit calibrate MODEL --body-only)")
         sense = read_readout(Path(source), state, "body_sense", BodySense.from_state, self.agent)
         self.body_map = BodyMap(sense, self.agent.limits)
-        if "body_map" in state:
-            self.body_map.load_state_dict(state["body_map"])
+        read_body_map(Path(source), state, self.body_map)
         self.carried = {k: state[k] for k in ("sense", "body_sense") if k in state}
         self._frames = None                                # it sees the whole frame, rendered when due
 
