@@ -200,9 +200,11 @@ def test_the_default_trained_on_adapting_is_back_by_its_rule():
         return {"label": "x", "trained_adapting": {"tests": [{"mae_pan": pan, "mae_tilt": tilt}] * 2}}
 
     r = {"adapt": {"default": {"unchanged": {"frozen": {"mae_pan": 0.8, "mae_tilt": 0.4}, "sequences": 10}}},
+         "trained_unchanged": change(1.4, 0.6)["trained_adapting"],
          "changes": {"near": change(1.0, 0.6), "far": change(1.3, 0.7), "better": change(0.5, 0.3)}}
     c = trained_adapting_claims(r, PRESETS["body"])              # level 0.6: back within 0.9 deg/s
-    assert [x.reproduced for x in c] == [True, False, True] and "1,020,000" in c[0].text
+    assert [x.reproduced for x in c] == [False, True, False, True] and "1,020,000" in c[1].text
+    assert "body unchanged" in c[0].text
 
 
 def test_recovery_reads_a_shorter_continuation():
@@ -225,7 +227,7 @@ def test_body_smoke_preset_end_to_end(tmp_path):
     md = report.read_text()
     # per change: recovery and the servo, the default trained on adapting back by the end, adapting at test
     # back in time and the servos; the unchanged body
-    assert "preset 'body-smoke'" in md and md.count("| yes |") + md.count("| **no** |") == 5 * len(BODY_CHANGES) + 1
+    assert "preset 'body-smoke'" in md and md.count("| yes |") + md.count("| **no** |") == 5 * len(BODY_CHANGES) + 2
     assert "trained on adapting" in md
     for change in BODY_CHANGES.values():
         assert f"| {change[0]} |" in md

@@ -25,7 +25,7 @@ def test_plan_puts_parents_first():
                                         else preset.perturbed_iterations)
                 assert adapting == ("training.adapt=true" in r.overrides) == r.parent.startswith("default/")
         assert sum(r.name.startswith("two_scale/") for r in runs) == preset.trials
-        branches = 2 * len(BODY_CHANGES) if preset.kind == "body" else len(ANGLES)
+        branches = 2 * len(BODY_CHANGES) + 1 if preset.kind == "body" else len(ANGLES)   # body: and the control
         assert sum(r.parent is not None for r in runs) == preset.trials * branches
     paper = PRESETS["paper"]
     assert (paper.iterations, paper.perturbed_iterations, paper.trials, paper.sequences) == (1_000_000, 1_500_000, 4, 200)

@@ -334,7 +334,8 @@ def adapted(calibrated, tmp_path_factory):
     parent, _ = calibrated
     start = checkpoint.iteration(parent / "model.npz")
     cfg = Config.from_dict(checkpoint.load(parent / "model.npz")["config"]).override(
-        ["training.adapt=true", "body.pan_gain=-1", f"body.change_at={start}", "training.checkpoint_every=20"])
+        ["training.adapt=true", "body.pan_gain=-1", f"body.change_at={start}", "training.checkpoint_every=20",
+         "sense.calibrate=true", "sense.sequences=2", "sense.wide=0"])
     tex = [np.random.default_rng(0).random((200, 200)).astype(np.float32)]
     whole, halves = tmp_path_factory.mktemp("whole"), tmp_path_factory.mktemp("halves")
     train(cfg.override([f"training.iterations={start + 40}"]), whole, progress=False, textures=tex,
@@ -349,6 +350,7 @@ def test_training_adapt_keeps_the_senses_and_the_body_map_and_resumes_bit_for_bi
     parent, whole, halves = adapted
     a, b, p = (checkpoint.load(d / "model.npz") for d in (whole, halves, parent))
     np.testing.assert_array_equal(a["body_sense"]["readout"]["weights"], p["body_sense"]["readout"]["weights"])
+    assert "sense" in a and "sense" not in p                   # the slip sense fitted when the run completed
     assert a["body_map"]["motors"]["seen"] > 0                 # it fitted as it trained
     (doc_a, arr_a), (doc_b, arr_b) = _round_trip(a), _round_trip(b)
     assert doc_a == doc_b and arr_a.keys() == arr_b.keys()     # the whole state: agent, world, body map
@@ -415,3 +417,38 @@ def test_a_damaged_body_map_is_a_one_line_error(adapted, tmp_path):
     checkpoint.save(bad, state)
     with pytest.raises(CheckpointError, match=f"{bad}: its body map is damaged"):
         Controller.load(bad, adapt=True)
+
+
+def test_a_model_trained_adapting_calibrates_its_slip_sense_through_its_map(adapted, texture):
+    """The jittered commands of the calibration go to the motors through the map the model
+    learned (held as it is); the rows keep the model's own commands."""
+    from pursuit.training.calibration import _Jittered
+
+    _, whole, _ = adapted
+    ctrl = Controller.load(whole)
+    ctrl.body_map.B = np.array([[-1.0, 0.0], [0.0, 0.5]])
+    j = _Jittered(ctrl, 1.0, 0, 10)
+    frame = texture[:240, :320]
+    for _ in range(3):
+        sent = np.array(j.step(frame))
+        own = j.agent.history[1]
+        np.testing.assert_allclose(sent, np.clip([-own[0], 2 * own[1]], -j.agent.limits, j.agent.limits))
+
+
+def test_a_map_shaped_by_the_pixels_ignores_a_biased_read_out():
+    """shape="pixels" (training.adapt): the map is the lens fit's ``L / z``; a read-out whose gains
+    are off per axis (as the exploration's command changes make them) does not move it."""
+    rng = np.random.default_rng(5)
+    for shape, expect in (("pixels", np.diag([-1.0, 1.0])), ("features", None)):
+        m = BodyMap(_sense(), (30.0, 20.0), shape=shape)
+        for _ in range(600):
+            dc = rng.normal(size=2) * 3
+            m.observe(M0 @ np.diag([1.4, 0.8]) @ np.diag([-1.0, 1.0]) @ dc, dc)
+            m.observe_lens(np.diag([-1.0, 1.0]) @ dc + rng.normal(size=2) * 0.05, dc)
+        if expect is not None:
+            np.testing.assert_allclose(m.B, expect, atol=0.05)
+            assert m.zoom == 1.0
+        else:                                    # the read-out's bias is in the features' map
+            assert abs(m.B[0, 0] / m.B[1, 1]) > 1.3
+    with pytest.raises(ValueError, match="shape"):
+        BodyMap(_sense(), (30.0, 20.0), shape="both")

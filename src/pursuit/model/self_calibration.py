@@ -255,7 +255,7 @@ class BodyMap:
     def __init__(self, sense: BodySense, limits, memory: float = 600.0, deadband: float = 0.4,
                  bounds: tuple[float, float] = (0.3, 3.0), huber: float = 3.0, prior: float = 1.0,
                  surprise: float = 4.0, recent: float = 25.0, alert_memory: float = 100.0, warmup: int = 100,
-                 zoom_deadband: float = 0.2, fitting: bool = True):
+                 zoom_deadband: float = 0.2, fitting: bool = True, shape: str = "features"):
         if not (deadband >= 0 and zoom_deadband >= 0 and 0 < bounds[0] <= 1 <= bounds[1] and warmup >= 0):
             raise ValueError("a body map needs deadbands >= 0, bounds around 1 and warmup >= 0")
         fit = dict(memory=memory, huber=huber, prior=prior, surprise=surprise, recent=recent,
@@ -267,6 +267,9 @@ class BodyMap:
         self._ideal_inv, self._pixels_inv = np.linalg.inv(sense.ideal), np.linalg.inv(sense.pixels)
         self._hann = cv2.createHanningWindow((SHIFT_WINDOW, SHIFT_WINDOW), cv2.CV_32F)
         self.fitting = fitting   # False: the map and zoom in use stay as they are (a model trained adapting, frozen)
+        if shape not in ("features", "pixels"):
+            raise ValueError(f"a body map's shape is read from 'features' or 'pixels', not {shape!r}")
+        self.shape = shape       # what the map's shape is read from (module docstring)
         self.forget()
 
     def forget(self) -> None:
@@ -342,8 +345,8 @@ class BodyMap:
         """One change of the read-out ``ds`` after a change ``dc`` of the command sent; the map
         in use follows (module docstring)."""
         self.motors.observe(ds, dc)
-        if self.motors.seen < self.warmup:     # too little seen yet to tell a change from noise
-            return
+        if self.motors.seen < self.warmup or self.shape == "pixels":   # too little seen yet to tell a change
+            return                                                     # from noise; or the pixels tell it
         lens = bounded(self.lens.M, self.bounds) if self.lens.seen >= self.warmup else None
         B = one_motor(bounded(self.estimate, self.bounds), lens)
         self.engaged = follows(self.engaged, float(np.linalg.norm(B - np.eye(2))), self.deadband)
@@ -355,5 +358,10 @@ class BodyMap:
         self.lens.observe(dp, dc)
         if self.lens.seen < self.warmup:
             return
-        z = nearest_one(bounded(self.lens.M, self.bounds))
+        L = bounded(self.lens.M, self.bounds)
+        z = nearest_one(L)
         self.zoom = z if follows(self.zoom != 1.0, abs(np.log(z)), self.zoom_deadband) else 1.0
+        if self.shape == "pixels":
+            B = L / z
+            self.engaged = follows(self.engaged, float(np.linalg.norm(B - np.eye(2))), self.deadband)
+            self.B = B if self.engaged else np.eye(2)

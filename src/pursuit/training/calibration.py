@@ -34,13 +34,15 @@ class _Stopped(Exception):
 
 
 class _Jittered(ModelController):
-    """The greedy model (no slip sense), each command jittered; keeps the rows :func:`fit_sense` reads."""
+    """The greedy model (no slip sense), each command jittered; keeps the rows :func:`fit_sense` reads.
+    A model trained adapting (``training.adapt``) sees and commands through the body map it
+    learned, held as it is: its sense is fitted in the body as the map restores it."""
 
     def __init__(self, controller: ModelController, sigma: float, seed: int, total: int, stream=None, stop=None):
         self.rows, self.sigma, self.rng = [], float(sigma), np.random.default_rng([seed, 13])
         self.total, self.stream, self.stop, self.t0 = total, stream, stop, time.perf_counter()
         self.last = self.t0
-        super().__init__(controller.agent, controller.iteration)
+        super().__init__(controller.agent, controller.iteration, body_map=controller.body_map)
 
     def reset(self) -> None:
         super().reset()
@@ -49,13 +51,15 @@ class _Jittered(ModelController):
     def step(self, frame, *, eye_reset: bool = False, hold: bool = False) -> tuple[float, float]:
         if self.stop is not None and self.stop():
             raise _Stopped
-        agent = self.agent
+        agent, body_map, img = self.agent, self.body_map, self._check(frame)
         held = agent.history[0].copy()                     # v(k-1): the eye's velocity across this pair
-        v, info = agent.step(central(self._check(frame), agent.window), learn=False, hold=hold,
-                             eye_reset=eye_reset)
+        window = central(img, agent.window) if body_map is None else body_map.see(img, agent.window)
+        v, info = agent.step(window, learn=False, hold=hold, eye_reset=eye_reset)
         self.rows.append((odd_features(agent, info.features), held, bool(eye_reset or info.jump)) if info.errors else None)
         v = np.clip(v + self.rng.normal(0.0, self.sigma, 2), -agent.limits, agent.limits)
         agent.history[1] = v
+        if body_map is not None:        # trained adapting: through the map it learned, as it works (frozen)
+            v = body_map.step(None, False, v)
         self._report()
         return float(v[0]), float(v[1])
 

@@ -91,13 +91,13 @@ class Trainer:
                         if hasattr(self.world, "window_job") else None)
         self._window = None                                # frame k, when rendered ahead
         self.body_map = None         # training.adapt: the body map between the agent's commands and its motors
-        self.carried = {}            # training.adapt: the model's senses, as in the state it was loaded from
+        self.carried = {}            # training.adapt: the body sense, as in the state it was loaded from
 
     def adapting(self, state: dict, source) -> None:
         """``training.adapt``: the agent adapts to its body as it trains, through the body map
         its model's body sense fits (:class:`pursuit.model.self_calibration.BodyMap`), started
-        from what ``state`` learned of the body (if anything). The senses of ``state`` (a
-        model file's, read from ``source``) are kept in every state this trainer saves."""
+        from what ``state`` learned of the body (if anything). The body sense of ``state`` (a
+        model file's, read from ``source``) is kept in every state this trainer saves."""
         from ..model.self_calibration import BodyMap, BodySense
         from ..protocol.controller import read_body_map, read_readout
 
@@ -105,9 +105,13 @@ class Trainer:
             raise ConfigError(f"training.adapt needs a body sense to adapt with, and {source} holds none: branch "
                               f"from a model that has one (pursuit calibrate MODEL --body-only)")
         sense = read_readout(Path(source), state, "body_sense", BodySense.from_state, self.agent)
-        self.body_map = BodyMap(sense, self.agent.limits)
+        # the map's shape from the pixels: the exploration's command changes bias the read-out's
+        # (fitted on the greedy policy's), the pixels' shift is linear in the slip (docs/body.md)
+        self.body_map = BodyMap(sense, self.agent.limits, shape="pixels")
         read_body_map(Path(source), state, self.body_map)
-        self.carried = {k: state[k] for k in ("sense", "body_sense") if k in state}
+        # the body sense goes on; the slip sense is fitted anew when the run completes, through the map,
+        # on the features as training leaves them
+        self.carried = {"body_sense": state["body_sense"]}
         self._frames = None                                # it sees the whole frame, rendered when due
 
     def _reset_interval(self) -> None:
@@ -426,14 +430,12 @@ class Run:
 
 
 def complete(out: str | Path, cfg: Config) -> bool:
-    """The run in ``out`` holds its final model, with its slip sense where ``[sense]`` asks for one
-    (a run trained adapting keeps the senses it branched with, if any)."""
+    """The run in ``out`` holds its final model, with its slip sense where ``[sense]`` asks for one."""
     try:
         state = checkpoint.load(Path(out) / "model.npz")
     except checkpoint.CheckpointError:                  # none yet, or unreadable: train it
         return False
-    return int(state["iteration"]) == cfg.training.iterations and (
-        not cfg.sense.calibrate or cfg.training.adapt or "sense" in state)
+    return int(state["iteration"]) == cfg.training.iterations and (not cfg.sense.calibrate or "sense" in state)
 
 
 def _sense(result: TrainResult, cfg: Config, textures, progress: bool, stop=None) -> TrainResult:
@@ -441,16 +443,17 @@ def _sense(result: TrainResult, cfg: Config, textures, progress: bool, stop=None
     once into ``model.npz``, unless that file holds one already. SIGINT/SIGTERM stop it; the
     model is then kept without it, and the same command calibrates it."""
     model = result.out / "model.npz"
-    # trained adapting (training.adapt), it keeps the senses it branched with: they read the features in
-    # the body it was calibrated in, which its map restores; fitted anew in the changed body, they would not
     if not (cfg.sense.calibrate and result.iterations >= cfg.training.iterations and model.exists()) \
-            or cfg.training.adapt or "sense" in checkpoint.load(model):
+            or "sense" in checkpoint.load(model):
         return result
     from .calibration import calibrate_run
 
+    # trained adapting, the slip sense is fitted through the body map the run learned; the body sense
+    # it branched with is kept: fitted anew in the changed body, it would read the change as the norm
+    keep_body = {"body": False} if cfg.training.adapt else {}
     with StopOnSignal() as signals:
         sense = calibrate_run(model, textures, sys.stderr if progress else None,
-                              lambda: signals.stop or (stop is not None and stop()))
+                              lambda: signals.stop or (stop is not None and stop()), **keep_body)
     if sense is None:
         print(f"interrupted while calibrating the slip sense of {result.out}: the model is kept without one; "
               f"run the same command (or pursuit calibrate {result.out}) to calibrate it", file=sys.stderr)

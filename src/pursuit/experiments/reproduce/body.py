@@ -123,7 +123,8 @@ def body_changes(lab: Lab) -> dict:
         return {"tests": tests, "servo": servo}
 
     base = lab.cached("body_nominal", lab.key(*parents, servo=1), nominal)
-    out = {"nominal": base, "changes": {}, "adapt": adaptation_tests(lab)}
+    out = {"nominal": base, "changes": {}, "adapt": adaptation_tests(lab),
+           "trained_unchanged": trained_adapting(lab, "unchanged", ideal)}
     for name, (label, sets) in BODY_CHANGES.items():
         runs = [f"body/{name}/seed{s}" for s in range(p.trials)]
         paths = [lab.model(r) for r in runs]
@@ -198,23 +199,25 @@ def with_body_sense(src: str, dst: str) -> str:
 def adaptation_tests(lab: Lab) -> dict:
     """For the default and the paper's models: every change made while they work, adapting
     and frozen, beside the servo; and the unchanged body, adapting and not (module docstring)."""
+    return {kind: adaptation_test(lab, kind) for kind in MODEL_SETS}
+
+
+def adaptation_test(lab: Lab, kind: str) -> dict:
+    """One of :data:`MODEL_SETS` through every change made while it works, and unchanged."""
     from ..adaptation import through_changes, without_change
 
     p = lab.preset
     before, after, window = p.adapt_frames
-    out = {}
-    for kind, (_, prefix) in MODEL_SETS.items():
-        sources = [lab.model(f"{prefix}/seed{s}") for s in range(p.trials)]
+    sources = [lab.model(f"{MODEL_SETS[kind][1]}/seed{s}") for s in range(p.trials)]
 
-        def compute(sources=sources, kind=kind):
-            copies = lab.map(with_body_sense, [str(q) for q in sources],
-                             [str(lab.results / "adapt" / f"{kind}_seed{s}.npz") for s in range(p.trials)])
-            return {"changes": through_changes(copies, list(BODY_CHANGES), before, after, window, lab.map),
-                    "unchanged": without_change(copies, p.adapt_sequences, lab.map)}
+    def compute():
+        copies = lab.map(with_body_sense, [str(q) for q in sources],
+                         [str(lab.results / "adapt" / f"{kind}_seed{s}.npz") for s in range(p.trials)])
+        return {"changes": through_changes(copies, list(BODY_CHANGES), before, after, window, lab.map),
+                "unchanged": without_change(copies, p.adapt_sequences, lab.map)}
 
-        out[kind] = lab.cached(f"adapt_{kind}", lab.key(*sources, frames=list(p.adapt_frames),
-                                                        unchanged=p.adapt_sequences), compute)
-    return out
+    return lab.cached(f"adapt_{kind}", lab.key(*sources, frames=list(p.adapt_frames),
+                                               unchanged=p.adapt_sequences), compute)
 
 
 def adaptation_claims(r: dict) -> list[Claim]:
@@ -311,7 +314,12 @@ def trained_adapting_claims(r: dict, preset: Preset) -> list[Claim]:
     level = (b["mae_pan"] + b["mae_tilt"]) / 2
     bound = max(BACK * level, level + OR_WITHIN)
     end = preset.iterations + preset.adapt_training
-    out = []
+    u = r["trained_unchanged"]["tests"]
+    e = (mean_of(u, "mae_pan") + mean_of(u, "mae_tilt")) / 2
+    out = [Claim(f"The default, trained on adapting to {end:,} with its body unchanged, tracks as well as before.",
+                 f"its test MAE (mean of pan and tilt, mean over trials), adapting, within {BACK:g}x the default's "
+                 f"before, or within {OR_WITHIN:g} deg/s of it",
+                 f"before {level:.2f}, at {end:,} {e:.2f} deg/s ({_pt(u)} pan / tilt)", e <= bound)]
     for c in r["changes"].values():
         tests = c["trained_adapting"]["tests"]
         e = (mean_of(tests, "mae_pan") + mean_of(tests, "mae_tilt")) / 2
@@ -371,8 +379,12 @@ def _write_trained_adapting(rep, r: dict, preset: Preset, figs: dict) -> None:
           f"training learned of the body. Before: the default frozen in the body it knows "
           f"({r['adapt']['default']['unchanged']['sequences']} sequences per trial). Training MAE over windows of "
           "100 measurements (1,000 iterations): its level before the change, its peak and its end, and the "
-          "iteration where it came back within 10 % of the rise.")
-    rows = []
+          "iteration where it came back within 10 % of the rise. The control is trained on alike with its body "
+          "unchanged: what training on costs by itself.")
+    u = r["trained_unchanged"]
+    rows = [["body unchanged (the control)", f"{before['mae_pan']:.2f} / {before['mae_tilt']:.2f}",
+             _pt(u["tests"]), f"{u['recovery']['before']:.2f} / - / {u['recovery']['end']:.2f}", "-",
+             _pt(r["nominal"]["servo"]), _pt(r["nominal"]["servo"])]]
     for c in r["changes"].values():
         t = c["trained_adapting"]
         rec = t["recovery"]

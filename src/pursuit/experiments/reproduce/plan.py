@@ -24,6 +24,11 @@ BODY_CHANGES = {
     "swapped": ("pan and tilt motors swapped", ("body.swap_axes=true",)),
 }
 
+# the default trained on adapting: with its body unchanged (the control) and through each change,
+# the motors' first (the order they train in)
+ADAPT_CHANGES = {"unchanged": (), **{name: BODY_CHANGES[name][1] for name in (
+    "inverted_pan", "swapped", "strong_pan", "weak_pan", "zoom_in", "zoom_out", "barrel")}}
+
 # Every run of a reproduction starts from the paper's setup (src/pursuit/presets/paper.toml),
 # whatever pursuit train's defaults are; a run's overrides change it from there.
 BASE = "paper"
@@ -143,7 +148,7 @@ def plan(preset: Preset) -> list[RunSpec]:
             + [RunSpec(f"body_adapt/{name}/seed{s}", s, preset.iterations + preset.adapt_training,
                        (*DEFAULT, "sense.calibrate=true", "training.adapt=true", ADAPT_WINDOW, *sets,
                         f"body.change_at={preset.iterations}"), parent=f"default/seed{s}")
-               for name, (_, sets) in BODY_CHANGES.items() for s in range(preset.trials)] \
+               for name, sets in ADAPT_CHANGES.items() for s in range(preset.trials)] \
             + runs + [RunSpec(f"body/{name}/seed{s}", s, preset.perturbed_iterations,
                               (*sets, f"body.change_at={preset.iterations}"), parent=f"two_scale/seed{s}")
                       for name, (_, sets) in BODY_CHANGES.items() for s in range(preset.trials)]
