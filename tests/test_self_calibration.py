@@ -294,6 +294,7 @@ def test_the_adaptation_experiment_writes_its_table_json_and_figure(calibrated, 
         adaptation.main([str(out), "--changes", "tilt", "--out", str(tmp_path / "r")])
 
 
+@pytest.mark.rounding
 def test_a_body_map_resumes_from_its_state_bit_for_bit():
     """BodyMap.state_dict: a map loaded from it goes on as the one it was taken from."""
     rng = np.random.default_rng(3)
@@ -346,7 +347,8 @@ def adapted(calibrated, tmp_path_factory):
     return parent, whole, halves
 
 
-def test_training_adapt_keeps_the_senses_and_the_body_map_and_resumes_bit_for_bit(adapted):
+@pytest.mark.rounding
+def test_training_adapt_keeps_the_body_sense_refits_the_slip_sense_and_resumes_bit_for_bit(adapted):
     parent, whole, halves = adapted
     a, b, p = (checkpoint.load(d / "model.npz") for d in (whole, halves, parent))
     np.testing.assert_array_equal(a["body_sense"]["readout"]["weights"], p["body_sense"]["readout"]["weights"])
@@ -402,7 +404,8 @@ def test_the_bundled_model_trained_on_adapting_learns_an_inverted_pan_motor(tmp_
     k = int(state["iteration"])
     cfg = Config.from_dict(state["config"]).override(
         ["training.adapt=true", "body.pan_gain=-1", f"body.change_at={k}", f"training.iterations={k + 2000}",
-         "training.threads=1", "training.mae_window=100", "training.checkpoint_every=100000"])
+         "training.threads=1", "training.mae_window=100", "training.checkpoint_every=100000",
+         "sense.calibrate=false"])
     r = train(cfg, tmp_path / "run", progress=False, start_from=src)
     B = checkpoint.load(tmp_path / "run" / "model.npz")["body_map"]["B"]
     assert B[0, 0] < -0.6 and abs(B[1, 1] - 1) < 0.4
