@@ -42,6 +42,10 @@ in a few thousand frames, with no label from the world.
   not move it. Beyond it the map follows the fit, until the fit is back within half the
   deadband of the identity. The zoom in use is 1 likewise while ``|log z|`` is within
   ``zoom_deadband``.
+* **In training** (``training.adapt``) the map's shape is read from the pixels alone,
+  ``B = L / z`` (``shape="pixels"``): the read-out was fitted on the greedy policy's command
+  changes, and the exploration's changes bias it per axis; the pixels' shift does not depend
+  on them.
 * **Use.** The command sent is ``B^-1 v``, ``v`` the model's own command (the policy's
   changes and the sense's): the eye then moves as the model meant it to. The map's singular
   values are held within ``bounds``, so that no estimate can blow a command up.
@@ -348,7 +352,10 @@ class BodyMap:
         if self.motors.seen < self.warmup or self.shape == "pixels":   # too little seen yet to tell a change
             return                                                     # from noise; or the pixels tell it
         lens = bounded(self.lens.M, self.bounds) if self.lens.seen >= self.warmup else None
-        B = one_motor(bounded(self.estimate, self.bounds), lens)
+        self._follow(one_motor(bounded(self.estimate, self.bounds), lens))
+
+    def _follow(self, B: np.ndarray) -> None:
+        """The map in use: ``B`` while it follows the fit (:func:`follows`), else the identity."""
         self.engaged = follows(self.engaged, float(np.linalg.norm(B - np.eye(2))), self.deadband)
         self.B = B if self.engaged else np.eye(2)
 
@@ -362,6 +369,4 @@ class BodyMap:
         z = nearest_one(L)
         self.zoom = z if follows(self.zoom != 1.0, abs(np.log(z)), self.zoom_deadband) else 1.0
         if self.shape == "pixels":
-            B = L / z
-            self.engaged = follows(self.engaged, float(np.linalg.norm(B - np.eye(2))), self.deadband)
-            self.B = B if self.engaged else np.eye(2)
+            self._follow(L / z)

@@ -186,11 +186,11 @@ class ModelController:
         """
         img = self._check(frame)
         earlier = self.agent.history[0].copy()                        # v(k-1)
-        window = central(img, self.agent.window) if self.body_map is None else self.body_map.see(img, self.agent.window)
-        v, info = self.agent.step(window, learn=False, hold=hold, eye_reset=eye_reset)
+        v, info = self.agent.step(self._window(img), learn=False, hold=hold, eye_reset=eye_reset)
         self.info = info                     # what the model measured itself: its errors, its reward
-        D = None
-        if info.actions is not None and (self.sense is not None or self.body_map is not None):
+        D = None                             # the odd features, for the senses that read them
+        if info.actions is not None and (self.sense is not None or (self.body_map is not None
+                                                                    and self.body_map.fitting)):
             D = odd_features(self.agent, info.features)
         if self.sense is not None and D is not None:
             v = self.sense.correct(self.agent, earlier, info, D)
@@ -200,6 +200,11 @@ class ModelController:
 
     def _check(self, frame) -> np.ndarray:
         return check_frame(frame, self.shape)
+
+    def _window(self, img: np.ndarray) -> np.ndarray:
+        """The central window the model sees of a checked frame: through the body map's zoom, if any."""
+        side = self.agent.window
+        return central(img, side) if self.body_map is None else self.body_map.see(img, side)
 
 
 def read_readout(path: Path, state: dict, key: str, build, agent: Agent):

@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from .. import pretrained
-from ..model.retina import central
 from ..model.self_calibration import BodyMap, BodySense, fit_map, map_text
 from ..model.slip_sense import SlipSense, fit_sense, odd_features
 from ..protocol.controller import ModelController, resolve
@@ -51,15 +50,14 @@ class _Jittered(ModelController):
     def step(self, frame, *, eye_reset: bool = False, hold: bool = False) -> tuple[float, float]:
         if self.stop is not None and self.stop():
             raise _Stopped
-        agent, body_map, img = self.agent, self.body_map, self._check(frame)
+        agent = self.agent
         held = agent.history[0].copy()                     # v(k-1): the eye's velocity across this pair
-        window = central(img, agent.window) if body_map is None else body_map.see(img, agent.window)
-        v, info = agent.step(window, learn=False, hold=hold, eye_reset=eye_reset)
+        v, info = agent.step(self._window(self._check(frame)), learn=False, hold=hold, eye_reset=eye_reset)
         self.rows.append((odd_features(agent, info.features), held, bool(eye_reset or info.jump)) if info.errors else None)
         v = np.clip(v + self.rng.normal(0.0, self.sigma, 2), -agent.limits, agent.limits)
         agent.history[1] = v
-        if body_map is not None:        # trained adapting: through the map it learned, as it works (frozen)
-            v = body_map.step(None, False, v)
+        if self.body_map is not None:   # trained adapting: through the map it learned, as it works (frozen)
+            v = self.body_map.step(None, False, v)
         self._report()
         return float(v[0]), float(v[1])
 
