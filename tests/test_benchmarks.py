@@ -130,3 +130,21 @@ def test_make_pretrained_packages_only_the_default_at_full_length(tmp_path, caps
     assert make_pretrained.check(pretrained.model_file())["iteration"] == 1_000_000
     with pytest.raises(SystemExit, match="records no commit: give --commit"):
         make_pretrained.commit_of(tmp_path, None)
+
+
+def test_the_adapting_benchmark_branches_the_bundled_model_both_ways():
+    """Two trainers from the bundled model's state, one through its body map; the cases measured in turn."""
+    import bench_adapting
+
+    ts = bench_adapting.trainers(1)
+    assert list(ts) == ["plain", "training.adapt"]
+    assert ts["plain"].body_map is None and ts["training.adapt"].body_map is not None
+    start = {name: t.iteration for name, t in ts.items()}
+    assert start["plain"] == start["training.adapt"] > 0
+    for t in ts.values():
+        for _ in range(3):
+            t.step()
+    assert {name: t.iteration - start[name] for name, t in ts.items()} == {"plain": 3, "training.adapt": 3}
+    order = []
+    rates = bench_adapting.alternate({"a": 1.0, "b": 2.0}, lambda x: order.append(x) or x, 2)
+    assert order == [1.0, 2.0, 1.0, 2.0] and rates == {"a": [1.0, 1.0], "b": [2.0, 2.0]}
