@@ -30,6 +30,8 @@ BUNDLED = ("paper",)
 TEXTURE_SETS = ("train", "test", "low_texture")
 # The keys that name a part of the model from a registry, or "module:name" (pursuit.model.rules)
 PLUGINS = ("coding.basis_rule", "actor_critic.policy", "actor_critic.reward")
+# The rates schedule.rates may anneal (pursuit.model.schedule)
+SCHEDULED = ("bases", "actor", "critic", "exploration")
 
 
 class ConfigError(ValueError):
@@ -309,6 +311,21 @@ class SenseConfig:
 
 
 @dataclass
+class ScheduleConfig:
+    """Learning rates annealed once the bases settle (:mod:`pursuit.model.schedule`). Before
+    ``start`` every rate is the configured one; from it, the rates ``rates`` names are multiplied
+    by ``max(floor, (start / k) ** power)`` at iteration ``k``, a factor that changes every
+    :data:`pursuit.model.schedule.BLOCK` iterations. Off by default, as in the paper."""
+
+    start: int = _f(0, "iteration from which the rates fall; 0: constant rates (the paper)", 0, 10**10)
+    power: float = _f(1.0, "the rates fall as (start / k) ** power: 1 is the Robbins-Monro 1/k, 0.5 a gentler fall",
+                      0.0, 10.0, True)
+    floor: float = _f(0.25, "the least factor of a rate", 0.0, 1.0)
+    rates: str = _f("bases+actor", "the rates annealed, joined by '+': 'bases' (coding.*.eta), 'actor' (alpha_n, "
+                    "alpha_p, cacla_rate), 'critic' (alpha_v), 'exploration' (the softmax temperature: colder)")
+
+
+@dataclass
 class TrainingConfig:
     """The online training loop and what it records."""
 
@@ -344,6 +361,7 @@ class Config:
     actor_critic: ActorCriticConfig = field(default_factory=ActorCriticConfig)
     jumps: JumpsConfig = field(default_factory=JumpsConfig)
     sense: SenseConfig = field(default_factory=SenseConfig)
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     training: TrainingConfig = field(default_factory=TrainingConfig)
 
     # ------------------------------------------------------------------ I/O
@@ -432,6 +450,10 @@ class Config:
             value = self.value(key)
             if not (value.isidentifier() or ":" in value):
                 raise ConfigError(f"{key} = {value!r} is neither a name nor 'module:name'")
+        unknown = set(self.schedule.rates.split("+")) - set(SCHEDULED)
+        if unknown:
+            raise ConfigError(f"schedule.rates = {self.schedule.rates!r} names {', '.join(sorted(unknown))}: "
+                              f"not one of {', '.join(SCHEDULED)}")
         if self.world.textures not in TEXTURE_SETS and not Path(self.world.textures).is_dir():
             raise ConfigError(f"world.textures = {self.world.textures!r} is neither "
                               f"{', '.join(repr(k) for k in TEXTURE_SETS)} nor a folder")

@@ -16,6 +16,7 @@ threads, timers, workspaces or render jobs in it (those are the engine's,
     jumps.py          the learned detector of frame pairs across a new scene
     slip_sense.py     the slip read out of the model's own commands (the efference copy)
     self_calibration.py  the body map a working model fits from its own commands
+    schedule.py       the learning rates annealed from schedule.start ([schedule])
     rules.py          the parts a configuration names (basis step, reward, policy)
 
 Data flows one way, world -> retina -> sparse coders -> agent -> world:

@@ -38,6 +38,7 @@ import numpy as np
 from ..build import build_agent, build_world, check
 from ..config import Config, ConfigError
 from ..engine.timing import single_threaded_libraries
+from ..model import schedule
 from ..model.agent import NumericalError
 from ..store import checkpoint, provenance
 from ..textures import load_set
@@ -92,6 +93,7 @@ class Trainer:
         self._window = None                                # frame k, when rendered ahead
         self.body_map = None         # training.adapt: the body map between the agent's commands and its motors
         self.carried = {}            # training.adapt: the body sense, as in the state it was loaded from
+        self._block = None           # [schedule]: the block of iterations whose rates the agent holds
 
     def adapting(self, state: dict, source) -> None:
         """``training.adapt``: the agent adapts to its body as it trains, through the body map
@@ -132,6 +134,9 @@ class Trainer:
         if timer:
             timer.start()
         k = world.k
+        if self.cfg.schedule.start and k // schedule.BLOCK != self._block:
+            self._block = k // schedule.BLOCK
+            schedule.anneal(self.agent, self.cfg, schedule.factor(self.cfg, k))
         if world.measuring:                            # |v_eye - v_obj| of frame k (paper §3.2)
             err = np.abs(world.error)
             self.errors[0].append(float(err[0]))
