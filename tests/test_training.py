@@ -396,20 +396,24 @@ def test_one_thread_per_library_covers_the_blas_the_kernels_load(tmp_path):
     assert len(threads) >= 2 and threads == [1] * len(threads), threads
 
 
-def test_the_model_loop_is_the_plain_training(small_cfg, texture):
+@pytest.mark.parametrize("annealed, n", [((), 25), (("schedule.start=50",), 150)])
+def test_the_model_loop_is_the_plain_training(small_cfg, texture, annealed, n):
     """pursuit.model.loop (frame, step, advance: the paper's loop, plainly) trains the run the
-    Trainer trains on the plain engine, bit for bit (the same calls in the same order)."""
+    Trainer trains on the plain engine, bit for bit (the same calls in the same order), with
+    its rates annealed by a [schedule] too."""
     from pursuit.model import Agent, World, loop
 
-    cfg = small_cfg.override(["training.engine=plain"])
+    cfg = small_cfg.override(["training.engine=plain", *annealed])
     t = Trainer(cfg, [texture])
     world_rng, agent_seed = seeds(cfg.training.seed)
     world, agent = World(cfg, [texture], world_rng), Agent(cfg, agent_seed)
     seen = []
-    loop(world, agent, 25, observe=lambda w, info: seen.append((w.k, info.reward)))
-    for _ in range(25):
+    loop(world, agent, n, observe=lambda w, info: seen.append((w.k, info.reward)))
+    for _ in range(n):
         t.step()
-    assert [k for k, _ in seen] == list(range(25)) and seen[0][1] is None and seen[-1][1] is not None
+    assert [k for k, _ in seen] == list(range(n)) and seen[0][1] is None and seen[-1][1] is not None
+    assert agent.coders["fine"].cfg.eta == t.agent.coders["fine"].cfg.eta == (
+        cfg.coding.fine.eta * (0.5 if annealed else 1.0))               # 50/100 from k = 100
     for (k, x), (_, y) in zip(_agent_arrays({"agent": agent.state_dict()}).items(),
                               _agent_arrays(t.state_dict()).items()):
         np.testing.assert_array_equal(x, y, err_msg=k)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from typing import Callable
 
+from . import schedule
 from .agent import Agent, StepInfo
 from .world import World
 
@@ -38,9 +39,11 @@ def loop(world: World, agent: Agent, iterations: int,
     Each iteration the eye sees frame ``k`` (its central window: all the agent reads),
     the agent encodes it, learns and answers with ``v(k+1)``, and the world moves on to
     frame ``k+1``. ``observe(world, info)`` (optional) sees each step, the world still at
-    frame ``k``.
+    frame ``k``. The rates follow ``[schedule]`` (:mod:`.schedule`).
     """
     for _ in range(iterations):
+        if agent.cfg.schedule.start:
+            schedule.anneal(agent, agent.cfg, schedule.factor(agent.cfg, world.k))
         frame = world.window(agent.window)
         command, info = agent.step(frame, learn=True, eye_reset=world.recentred)
         if observe is not None:
