@@ -34,7 +34,7 @@ def trainers(threads: int) -> dict[str, Trainer]:
     """The bundled model's training state, branched plain and adapting."""
     path = model_file()
     state = checkpoint.load(path)
-    base = Config.from_dict(state["config"]).override([f"training.threads={threads}"])
+    base = Config.from_saved(state["config"]).override([f"training.threads={threads}"])
     textures = load_set(base.world.textures)
     out = {}
     for name, adapt in (("plain", False), ("training.adapt", True)):

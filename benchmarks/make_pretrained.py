@@ -62,7 +62,7 @@ def _model_keys(cfg: Config) -> dict:
 def check(model: Path) -> dict:
     """The run's state, after checking that it is what the bundle promises."""
     state = checkpoint.load(model)
-    cfg = Config.from_dict(state["config"])
+    cfg = Config.from_saved(state["config"])
     want = Config()
     mine, theirs = (_model_keys(c) for c in (cfg, want))
     problems = []

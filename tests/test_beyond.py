@@ -44,9 +44,11 @@ def test_the_variants_are_changes_to_the_papers_setup():
     assert residual.actor_critic.policy == "softmax_gaussian"
     assert residual.override(['actor_critic.policy="softmax"']) == three     # the default before that
     overlap = cfg["continuous_three_fine_jumps_overlap"]
-    assert default_variant() == "continuous_three_fine_jumps_overlap"      # pursuit train's defaults
     assert overlap.coding.fine.n_patches == 289 and three.coding.fine.n_patches == 81
     assert overlap.override(["coding.fine.stride=8"]) == residual     # the default before
+    annealed = cfg["continuous_three_fine_jumps_overlap_annealed"]
+    assert default_variant() == "continuous_three_fine_jumps_overlap_annealed"      # pursuit train's defaults
+    assert annealed.override(["schedule.start=0"]) == overlap         # the default before
 
 
 def _test(pan, tilt, sd=(2.0, 1.5), tail=(0.01, 0.01)):

@@ -16,7 +16,8 @@ def test_the_paper_and_the_defaults():
     assert not paper.jumps.efference_copy and paper.training.iterations == 1_000_000
     # the defaults: the paper's model with a third, coarser scale, half the actor's step, finer
     # actions, the eye's resets told, a Gaussian residual beside the softmax, overlapping fine
-    # patches and a slip sense calibrated when the training completes, nothing else
+    # patches, the bases' and the actor's rates annealed from 50k and a slip sense calibrated when
+    # the training completes, nothing else
     cfg = Config()
     assert cfg.sense.calibrate and not paper.sense.calibrate
     assert cfg.coding.active == ("coarser", "coarse", "fine") and cfg.actor_critic.alpha_p == 0.2
@@ -24,11 +25,12 @@ def test_the_paper_and_the_defaults():
     assert cfg.actor_critic.pan_actions == (-32, -16, -8, -4, -2, -1, 0, 1, 2, 4, 8, 16, 32)
     assert cfg.actor_critic.tilt_actions == (-24, -16, -8, -4, -2, -1, 0, 1, 2, 4, 8, 16, 24)
     assert cfg.jumps.efference_copy and cfg.coding.fine.stride == 4 and cfg.coding.fine.n_patches == 289
+    assert cfg.schedule.start == 50_000 and paper.schedule.start == 0
     assert cfg.override(['coding.scales="coarse+fine"', "coding.fine.stride=8", "actor_critic.alpha_p=0.4",
                          "actor_critic.pan_actions=[-32, -16, -8, -4, 0, 4, 8, 16, 32]",
                          "actor_critic.tilt_actions=[-24, -16, -8, -4, 0, 4, 8, 16, 24]",
                          "jumps.efference_copy=false", 'actor_critic.policy="softmax"',
-                         "sense.calibrate=false"]) == paper
+                         "sense.calibrate=false", "schedule.start=0"]) == paper
 
 
 def test_toml_round_trip(tmp_path):
@@ -128,7 +130,7 @@ def test_the_departures_from_the_paper_are_listed_once_from_the_fields():
     keys = [k for k, _, _, _ in departures()]
     assert keys == ["coding.fine.stride", "coding.scales", "actor_critic.alpha_p", "actor_critic.policy",
                     "actor_critic.pan_actions", "actor_critic.tilt_actions", "jumps.efference_copy",
-                    "sense.calibrate"]
+                    "sense.calibrate", "schedule.start"]
     paper = Config.from_toml("paper").override([f"{k}={v}" for k, v, _, _ in departures()])
     assert paper.to_dict() | {"training": None} == Config().to_dict() | {"training": None}
     train_help = next(a for a in _parser()._subparsers._group_actions[0].choices.items() if a[0] == "train")[1]
@@ -148,3 +150,23 @@ def test_the_plug_in_keys_list_their_registries_names_in_the_help():
     for key, names in registered().items():
         line = next(l for l in text.splitlines() if l.strip().startswith(key + " "))
         assert line.endswith(f"[registered: {', '.join(names)}]"), line
+
+
+def test_a_saved_config_without_a_later_section_keeps_the_values_it_trained_with():
+    """A run saved before [schedule] existed trained with constant rates: resumed, branched or
+    tested, it stays that run, whatever today's default."""
+    saved = Config().to_dict()
+    del saved["schedule"]
+    assert Config().schedule.start > 0
+    assert Config.from_saved(saved).schedule.start == 0
+    assert Config.from_saved(Config().to_dict()) == Config()      # a section it has is its own
+
+
+def test_the_reproduce_presets_default_is_pursuit_trains():
+    from pursuit.experiments.reproduce.plan import BASE, DEFAULT
+
+    ours = Config.from_toml(BASE).override(list(DEFAULT)).to_dict()
+    want = Config().to_dict()
+    for section in ("training", "sense"):          # set per run by the presets
+        ours.pop(section), want.pop(section)
+    assert ours == want

@@ -19,7 +19,8 @@ def test_the_factor_is_one_until_start_then_falls_as_a_power_of_the_iteration_to
     assert schedule.factor(cfg, 10**6) == 0.25
     gentle = cfg.override(["schedule.power=0.5"])
     assert schedule.factor(gentle, 4000) == pytest.approx(0.5)
-    assert schedule.factor(Config(), 10**6) == 1.0            # off by default
+    assert schedule.factor(Config.from_toml("paper"), 10**6) == 1.0      # the paper's constant rates
+    assert schedule.factor(Config(), 50_000) == 1.0 and schedule.factor(Config(), 10**6) == 0.25   # the default
 
 
 def test_an_unknown_rate_is_refused_by_name():

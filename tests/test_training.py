@@ -83,7 +83,7 @@ def test_run_directory_contents(small_cfg, texture, tmp_path):
 
 def test_resume_with_another_model_config_is_refused(small_cfg, texture, tmp_path):
     train(small_cfg.override(["training.iterations=50"]), tmp_path, progress=False, textures=[texture])
-    with pytest.raises(ConfigError, match="another configuration"):
+    with pytest.raises(ConfigError, match=r"another configuration \(actor_critic.gamma differ\)"):
         train(small_cfg.override(["training.iterations=100", "actor_critic.gamma=0.5"]), tmp_path,
               progress=False, textures=[texture])
     # the engine's ways are not the model: another thread count or Gram update resumes

@@ -357,7 +357,7 @@ def _train(args) -> int:
         if args.seeds is not None:
             raise ConfigError("--from branches one run: use --seed, not --seeds")
         start_from = resolve(args.start_from)
-        parent = Config.from_dict(checkpoint.load(start_from)["config"])
+        parent = Config.from_saved(checkpoint.load(start_from)["config"])
     cfg = Config.from_toml(args.config) if args.config else (parent if start_from else Config())
     sets = list(args.overrides)
     if args.iterations is not None:

@@ -34,6 +34,11 @@ PLUGINS = ("coding.basis_rule", "actor_critic.policy", "actor_critic.reward")
 SCHEDULED = ("bases", "actor", "critic", "exploration")
 
 
+# Sections added after runs were first saved, with the values of a run saved before them:
+# [schedule] (the rates annealed by default from 50,000) did not exist, so such a run's were constant
+_BEFORE_SECTIONS = {"schedule": {"start": 0}}
+
+
 class ConfigError(ValueError):
     """A configuration value that cannot be used (the message names it)."""
 
@@ -315,9 +320,10 @@ class ScheduleConfig:
     """Learning rates annealed once the bases settle (:mod:`pursuit.model.schedule`). Before
     ``start`` every rate is the configured one; from it, the rates ``rates`` names are multiplied
     by ``max(floor, (start / k) ** power)`` at iteration ``k``, a factor that changes every
-    :data:`pursuit.model.schedule.BLOCK` iterations. Off by default, as in the paper."""
+    :data:`pursuit.model.schedule.BLOCK` iterations. By default the bases' and the actor's rates
+    fall from 50,000 (docs/performance.md, "Ways to weigh"); the paper keeps them constant."""
 
-    start: int = _f(0, "iteration from which the rates fall; 0: constant rates (the paper)", 0, 10**10)
+    start: int = _f(50000, "iteration from which the rates fall; 0: constant rates (the paper)", 0, 10**10)
     power: float = _f(1.0, "the rates fall as (start / k) ** power: 1 is the Robbins-Monro 1/k, 0.5 a gentler fall",
                       0.0, 10.0, True)
     floor: float = _f(0.25, "the least factor of a rate", 0.0, 1.0)
@@ -370,6 +376,14 @@ class Config:
         cfg = _build(cls, data, "")
         cfg.validate()
         return cfg
+
+    @classmethod
+    def from_saved(cls, data: dict) -> "Config":
+        """The configuration a run saved (a checkpoint's or a model file's). A section that did
+        not exist when the run was saved takes the values that run trained with
+        (:data:`_BEFORE_SECTIONS`), not today's defaults: an old run resumed, branched or tested
+        is the run it was."""
+        return cls.from_dict({**_BEFORE_SECTIONS, **data})
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "Config":

@@ -125,7 +125,7 @@ class ModelController:
         to zero features): it adapts, as by default."""
         path = resolve(path)
         state = checkpoint.load(path)
-        cfg = Config.from_dict(state["config"])
+        cfg = Config.from_saved(state["config"])
         trained_normaliser = int(state["agent"]["normaliser"]["t"]) > 0
         if paper_strict:                   # the paper's protocol tells a model nothing of its resets
             cfg = cfg.override(["jumps.efference_copy=false"]

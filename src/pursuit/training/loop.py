@@ -243,18 +243,24 @@ def _write_metrics(path: Path, rows: list[dict], columns: tuple[str, ...]) -> No
     tmp.replace(path)
 
 
-def _same_model(saved: dict, cfg: Config) -> bool:
-    """A checkpoint may be resumed under a config that differs only in run length, logging, the
-    engine's ways (threads, how the Gram matrix is kept: the same model to rounding) or the slip
-    sense calibrated after the training (``[sense]``)."""
-    a, b = Config.from_dict(saved).to_dict(), cfg.to_dict()
+def _model_differences(saved: dict, cfg: Config) -> list[str]:
+    """The keys in which a checkpoint's config and ``cfg`` differ, beyond what a resumed run may
+    change: run length, logging, the engine's ways (threads, how the Gram matrix is kept: the
+    same model to rounding) and the slip sense calibrated after the training (``[sense]``)."""
+    a, b = Config.from_saved(saved).to_dict(), cfg.to_dict()
     a.pop("sense"), b.pop("sense")
     a["coding"].pop("gram_update", None), b["coding"].pop("gram_update", None)
-    a_tr, b_tr = dict(a.pop("training")), dict(b.pop("training"))
-    a_tr.pop("iterations"), b_tr.pop("iterations")
-    for key in ("checkpoint_every", "snapshot_every", "threads", "engine"):
-        a_tr.pop(key, None), b_tr.pop(key, None)
-    return a == b and a_tr == b_tr
+    for key in ("iterations", "checkpoint_every", "snapshot_every", "threads", "engine"):
+        a["training"].pop(key, None), b["training"].pop(key, None)
+
+    def leaves(d: dict, prefix: str = "") -> dict:
+        out = {}
+        for k, v in d.items():
+            out.update(leaves(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+        return out
+
+    la, lb = leaves(a), leaves(b)
+    return [k for k in la if la[k] != lb.get(k)]
 
 
 def train(cfg: Config, out: str | Path, progress: bool = True,
@@ -322,7 +328,7 @@ def check_finite(trainer: Trainer) -> None:
 def _branch_state(start_from: Path, cfg: Config) -> dict:
     """The training state to branch from, with the new configuration's model checked compatible."""
     state = checkpoint.load(start_from)
-    parent = Config.from_dict(state["config"])
+    parent = Config.from_saved(state["config"])
     for section in ("camera", "coding", "actor_critic"):
         if getattr(parent, section) != getattr(cfg, section):
             raise ConfigError(f"cannot branch from {start_from}: its [{section}] differs from this configuration's")
@@ -354,9 +360,10 @@ class Run:
         self.resumed_from = 0
         state = _resume_state(out)
         if state is not None:
-            if not _same_model(state["config"], cfg):
-                raise ConfigError(f"{out} holds a run with another configuration; "
-                                  f"use another --out or the same config (see {out / 'config.toml'})")
+            differ = _model_differences(state["config"], cfg)
+            if differ:
+                raise ConfigError(f"{out} holds a run with another configuration ({', '.join(differ)} "
+                                  f"differ); use another --out or the run's values (see {out / 'config.toml'})")
             trainer.load_state_dict(state)
             if cfg.training.adapt:
                 trainer.adapting(state, self.ckpt_path)

@@ -229,7 +229,7 @@ def fig8_scales(lab: Lab) -> dict:
 def _policy_weights(path: Path) -> dict:
     """The actor weights and the feature layout of a model."""
     state = checkpoint.load(path)
-    cfg = Config.from_dict(state["config"])
+    cfg = Config.from_saved(state["config"])
     ac = state["agent"]["ac"]
     sizes = {s: getattr(cfg.coding, s).n_bases for s in cfg.coding.active}
     return {"pan": np.asarray(ac["W_pan"]), "tilt": np.asarray(ac["W_tilt"]), "sizes": sizes, "cfg": cfg,

@@ -45,7 +45,8 @@ THREE = ('coding.scales="coarser+coarse+fine"', "actor_critic.alpha_p=0.2")
 DISCRETE = (*THREE, *FINE_ACTIONS, *TOLD)     # pursuit train's defaults with the paper's softmax
 RESIDUAL = ('actor_critic.policy="softmax_gaussian"',)
 OVERLAP = ("coding.fine.stride=4",)           # 289 overlapping fine patches instead of the paper's 81
-DEFAULT = (*OVERLAP, *RESIDUAL, *DISCRETE)    # pursuit train's defaults, as changes of the paper's setup
+SCHEDULE = ("schedule.start=50000",)          # the bases' and the actor's rates annealed from 50,000
+DEFAULT = (*OVERLAP, *RESIDUAL, *DISCRETE, *SCHEDULE)   # pursuit train's defaults, as changes of the paper's setup
 VARIANTS = {
     "discrete": ("discrete (the paper's softmax)", ()),
     "discrete_jumps": ("discrete + the eye's resets told (efference copy)", TOLD),
@@ -58,7 +59,9 @@ VARIANTS = {
                                     (*RESIDUAL, *DISCRETE)),
     "continuous_three_fine_jumps_overlap": ("continuous (softmax + Gaussian residual), three scales + actor step "
                                             "0.2 + finer actions + resets told + overlapping fine patches",
-                                            DEFAULT),
+                                            (*OVERLAP, *RESIDUAL, *DISCRETE)),
+    "continuous_three_fine_jumps_overlap_annealed": ("the same + the bases' and the actor's rates annealed "
+                                                     "from 50k", DEFAULT),
 }
 
 
