@@ -595,6 +595,12 @@ def describe() -> list[tuple[str, str, str]]:
     return [(key, value, doc) for key, (value, doc) in _leaves(Config()).items()]
 
 
+def differences(a: Config, b: Config) -> list[str]:
+    """The dotted keys whose values differ between ``a`` and ``b``, in field order."""
+    ours, theirs = _leaves(a), _leaves(b)
+    return [key for key, (value, _) in ours.items() if theirs[key][0] != value]
+
+
 def departures() -> list[tuple[str, str, str, str]]:
     """(key, default, the paper's value, help) of every model parameter whose default is not
     the paper's setup's (the bundled preset ``paper``); ``[training]`` is left out."""

@@ -36,7 +36,7 @@ from typing import Callable
 import numpy as np
 
 from ..build import build_agent, build_world, check
-from ..config import Config, ConfigError
+from ..config import Config, ConfigError, differences
 from ..engine.timing import single_threaded_libraries
 from ..model import schedule
 from ..model.agent import NumericalError
@@ -243,24 +243,15 @@ def _write_metrics(path: Path, rows: list[dict], columns: tuple[str, ...]) -> No
     tmp.replace(path)
 
 
+# what a resumed run may change: run length, logging, the engine's ways (threads, how the Gram
+# matrix is kept: the same model to rounding) and the slip sense calibrated after the training
+_RESUMABLE = ("sense.", "coding.gram_update", "training.iterations", "training.checkpoint_every",
+              "training.snapshot_every", "training.threads", "training.engine")
+
+
 def _model_differences(saved: dict, cfg: Config) -> list[str]:
-    """The keys in which a checkpoint's config and ``cfg`` differ, beyond what a resumed run may
-    change: run length, logging, the engine's ways (threads, how the Gram matrix is kept: the
-    same model to rounding) and the slip sense calibrated after the training (``[sense]``)."""
-    a, b = Config.from_saved(saved).to_dict(), cfg.to_dict()
-    a.pop("sense"), b.pop("sense")
-    a["coding"].pop("gram_update", None), b["coding"].pop("gram_update", None)
-    for key in ("iterations", "checkpoint_every", "snapshot_every", "threads", "engine"):
-        a["training"].pop(key, None), b["training"].pop(key, None)
-
-    def leaves(d: dict, prefix: str = "") -> dict:
-        out = {}
-        for k, v in d.items():
-            out.update(leaves(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
-        return out
-
-    la, lb = leaves(a), leaves(b)
-    return [k for k in la if la[k] != lb.get(k)]
+    """The keys in which a checkpoint's config and ``cfg`` differ, beyond :data:`_RESUMABLE`."""
+    return [k for k in differences(Config.from_saved(saved), cfg) if not k.startswith(_RESUMABLE)]
 
 
 def train(cfg: Config, out: str | Path, progress: bool = True,
